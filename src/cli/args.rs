@@ -1,0 +1,119 @@
+//! Raw flags (clap derive). [`super::run`] turns them into checked values.
+
+use clap::{Args, Parser, Subcommand};
+
+use crate::sim::Physics;
+
+/// Factored Contextual Policy Search with Bayesian Optimization on a physics-grounded toy cannon.
+#[derive(Debug, Parser)]
+#[command(name = "fcps", version, args_conflicts_with_subcommands = true)]
+pub struct Cli {
+    /// What to do; without one, the main learning run in the chosen world.
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    /// The world of the main run.
+    #[command(flatten)]
+    pub world: WorldArgs,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Fire one shot and print where it lands.
+    Shoot(ShootArgs),
+    /// Print a world as concrete TOML (a generator's hills drawn with the seed); it loads back to
+    /// the identical terrain.
+    World(WorldArgs),
+    /// Fly random launches through two backends and report how far apart they land.
+    Parity(ParityArgs),
+}
+
+/// Which world.
+#[derive(Debug, Clone, Args)]
+pub struct WorldArgs {
+    /// `random` (the paper's generator), a shipped world (paper, flat, fixed-hills) or a TOML file.
+    #[arg(long, default_value = "random")]
+    pub world: String,
+    /// Seed of a generator world's hills (ignored by concrete worlds).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// `fcps shoot`.
+#[derive(Debug, Args)]
+pub struct ShootArgs {
+    #[command(flatten)]
+    /// The world.
+    pub world: WorldArgs,
+    /// Commanded elevation, radians (within the world's launch bounds).
+    #[arg(long, allow_negative_numbers = true)]
+    pub elevation_rad: f64,
+    /// Commanded azimuth, radians, counter-clockwise from +x (within the world's bounds).
+    #[arg(long, allow_negative_numbers = true)]
+    pub azimuth_rad: f64,
+    /// Commanded speed, m/s (within the world's bounds).
+    #[arg(long, allow_negative_numbers = true)]
+    pub speed_mps: f64,
+    /// Score the shot against this target: `X,Y` in metres.
+    #[arg(long, allow_negative_numbers = true, value_parser = parse_xy)]
+    pub target: Option<[f64; 2]>,
+    /// Simulator backend.
+    #[arg(long, value_enum, default_value_t = Physics::Rapier)]
+    pub physics: Physics,
+    /// Apply the world's training launch noise, drawn from this seed (default: no noise).
+    #[arg(long)]
+    pub noise_seed: Option<u64>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Include the sampled trajectory (JSON only).
+    #[arg(long)]
+    pub trajectory: bool,
+}
+
+/// `fcps parity`.
+#[derive(Debug, Args)]
+pub struct ParityArgs {
+    #[command(flatten)]
+    /// The world.
+    pub world: WorldArgs,
+    /// Number of random launches.
+    #[arg(long, default_value_t = 200)]
+    pub launches: usize,
+    /// Seed of the launch draws.
+    #[arg(long, default_value_t = 7)]
+    pub launch_seed: u64,
+    /// Override rapier's step length, seconds.
+    #[arg(long)]
+    pub dt_secs: Option<f64>,
+    /// Override the heightfield cell size, metres.
+    #[arg(long)]
+    pub cell_m: Option<f64>,
+    /// Compare against this backend (the other side is rapier).
+    #[arg(long, value_enum, default_value_t = Physics::Analytic)]
+    pub against: Physics,
+    /// Landings at an incidence below this are reported apart as grazing, radians.
+    #[arg(long, default_value_t = 0.1)]
+    pub steep_incidence_rad: f64,
+    /// Also list the N launches with the largest gaps.
+    #[arg(long, default_value_t = 0)]
+    pub worst: usize,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Parses `X,Y`.
+fn parse_xy(s: &str) -> Result<[f64; 2], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let [x, y] = parts.as_slice() else {
+        return Err(format!("expected X,Y (two numbers in metres), got `{s}`"));
+    };
+    let num = |v: &str| {
+        v.parse::<f64>()
+            .ok()
+            .filter(|f| f.is_finite())
+            .ok_or_else(|| format!("`{v}` is not a finite number of metres"))
+    };
+    Ok([num(x)?, num(y)?])
+}

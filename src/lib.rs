@@ -1,0 +1,11 @@
+//! # fcps — Factored Contextual Policy Search with Bayesian Optimization, on a physics-grounded cannon
+//!
+//! A simulation study of Karkus, Kupcsik, Hsu & Lee (2016). The data flow of one episode reads as
+//! the module list: a [`world`] (terrain and settings, from `worlds/*.toml`) → the simulator
+//! ([`sim`]: rapier3d, analytic and the authors' backends) → the [`task`]'s reward.
+#![warn(missing_docs)]
+
+pub mod cli;
+pub mod sim;
+pub mod task;
+pub mod world;

@@ -1,0 +1,13 @@
+//! The `fcps` binary: parse the flags, run, print an error once.
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    match fcps::cli::run(std::env::args_os()) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

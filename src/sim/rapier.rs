@@ -1,0 +1,325 @@
+//! The rapier3d backend: the terrain is a rapier heightfield collider, the projectile a rapier
+//! dynamic rigid body integrated by rapier's pipeline; the impact comes from rapier's scene queries.
+//!
+//! Frames: the world is Z-up with (x, y) on the ground; rapier is Y-up. The one conversion is here:
+//! world (x, y, z) ↔ rapier (x, z, −y), a proper rotation.
+//!
+//! How the three known traits of rapier 0.36 are handled:
+//! - **Integrator bias.** rapier's symplectic Euler (velocity first, then position, per substep h)
+//!   puts a body under constant gravity ½·g·h·t below the true parabola, so shots land short. We
+//!   launch with the velocity offset by +½·g·h upward (a half-step stagger: the stored velocity is
+//!   then the mid-substep velocity), which makes the integrated positions lie *on* the parabola at
+//!   every step, up to f32 round-off (measured: 3e-5 m after 6 s). Substeps default to 1: the ball
+//!   has no constraints to solve, and each extra substep only adds round-off.
+//! - **Speculative contacts.** `CollisionEvent::Started` fires when a contact is *predicted*, up to a
+//!   few cm before the touch, and the solver would then bend the path. The ball therefore gets no
+//!   contact response at all (its collision groups are empty: the shot ends at first contact, so a
+//!   response would never be used), and neither events nor manifolds decide the impact.
+//! - **Tunnelling.** The impact is found by sweeping the ball along each step's path with the query
+//!   pipeline's shape cast against the heightfield collider — continuous, so no step can pass
+//!   through a slope. The path between two steps is the parabola through both positions (gravity is
+//!   known); it is swept as chords, enough of them that a chord strays < 10 µm from the arc.
+//!
+//! The cast brackets the touch; the contact is then solved on the exact ball–heightfield distance
+//! ([`refine_contact`]) and the impact point is the heightfield point closest to the ball centre then:
+//! exact for the heightfield, whose piecewise-linear surface differs from the smooth terrain by
+//! ≤ cell²·curvature/8 in height.
+
+use rapier3d::parry::query::ShapeCastOptions;
+use rapier3d::parry::shape::Ball;
+use rapier3d::prelude::{
+    Array2, ColliderBuilder, InteractionGroups, PhysicsWorld, Pose, QueryFilter, RigidBodyBuilder,
+    SharedShape, Vector,
+};
+use serde::{Deserialize, Serialize};
+
+use super::{Ballistics, Flight, Outcome, Record, SimError, TrajectorySample, check_flyable, incidence};
+use crate::task::Launch;
+use crate::world::{Terrain, World};
+
+/// rapier's integration settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RapierParams {
+    /// Step length, seconds (default 1/60, rapier's own default). The impact error it causes is
+    /// sub-millimetre once the integrator bias is corrected; the heightfield dominates.
+    pub dt_secs: f64,
+    /// Solver substeps per step (default 1: the free ball has no constraints, and more substeps
+    /// only add f32 round-off).
+    pub substeps: usize,
+}
+
+impl Default for RapierParams {
+    fn default() -> Self {
+        Self {
+            dt_secs: 1.0 / 60.0,
+            substeps: 1,
+        }
+    }
+}
+
+/// Most a sweep chord may stray from the true arc, metres.
+const CHORD_SAG_M: f64 = 1e-5;
+
+/// World (Z up) → rapier (Y up).
+pub fn to_rapier(p: [f64; 3]) -> Vector {
+    Vector::new(p[0] as f32, p[2] as f32, -p[1] as f32)
+}
+
+/// rapier (Y up) → world (Z up).
+pub fn from_rapier(v: Vector) -> [f64; 3] {
+    [f64::from(v.x), -f64::from(v.z), f64::from(v.y)]
+}
+
+/// The rapier heightfield of `terrain`: its exact heights at every grid node, spanning the square.
+pub fn heightfield(terrain: &Terrain) -> SharedShape {
+    let grid = terrain.grid();
+    let n = grid.nx;
+    // rapier's heightfield: rows along its Z (= −y), columns along X, column-major; row i is at
+    // Z = −E + i·cell, i.e. world y = E − i·cell, grid row n − 1 − i.
+    let mut data = vec![0.0_f32; n * n];
+    for j in 0..n {
+        for i in 0..n {
+            data[i + j * n] = grid.heights_m[(n - 1 - i) * n + j] as f32;
+        }
+    }
+    let side = (2.0 * terrain.half_extent_m()) as f32;
+    SharedShape::heightfield(Array2::new(n, n, data), Vector::new(side, 1.0, side))
+}
+
+/// The rapier-backed simulator of one world; cheap to share across threads (the heightfield is
+/// reference-counted and each shot builds its own small physics world).
+#[derive(Clone)]
+pub struct RapierBallistics {
+    terrain: Terrain,
+    shape: SharedShape,
+    top_m: f64,
+    gravity_mps2: f64,
+    radius_m: f64,
+    start: [f64; 3],
+    max_secs: f64,
+    params: RapierParams,
+}
+
+impl std::fmt::Debug for RapierBallistics {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RapierBallistics")
+            .field("params", &self.params)
+            .field("top_m", &self.top_m)
+            .finish_non_exhaustive()
+    }
+}
+
+impl RapierBallistics {
+    /// Builds the heightfield collider of `world` (the costly part, once per world).
+    pub fn new(world: &World) -> Self {
+        let shape = heightfield(&world.terrain);
+        // The heightfield is piecewise linear: its highest point is its highest vertex.
+        let top_m = world
+            .terrain
+            .grid()
+            .heights_m
+            .iter()
+            .copied()
+            .fold(f64::MIN, f64::max);
+        Self {
+            terrain: world.terrain.clone(),
+            shape,
+            top_m,
+            gravity_mps2: world.gravity_mps2,
+            radius_m: world.ball_radius_m,
+            start: world.ball_start_in_world(),
+            max_secs: world.flight_max_secs,
+            params: world.rapier,
+        }
+    }
+
+    /// The settings in use.
+    pub fn params(&self) -> RapierParams {
+        self.params
+    }
+
+    fn ground_below(&self, x: f64, y: f64) -> [f64; 3] {
+        [x, y, self.terrain.height(x, y)]
+    }
+}
+
+/// Distance from a point to the heightfield, metres (negative below it).
+fn signed_distance(pw: &PhysicsWorld, p: Vector, filter: QueryFilter<'_>) -> Option<(f64, Vector)> {
+    pw.project_point(p, f32::MAX, true, filter).map(|(_, proj)| {
+        let d = f64::from((p - proj.point).length());
+        (if proj.is_inside { -d } else { d }, proj.point)
+    })
+}
+
+/// Polishes a shape cast's time of impact. parry's cast stops within its own tolerance of the touch
+/// (measured: up to ~0.4 mm early, with the witness up to ~1.5 mm off along the path), so the
+/// contact is solved again on the exact ball–heightfield distance: Newton steps in the step fraction
+/// u on F(u) = dist(arc(u), heightfield) − r, with F'(u) = n·arc'(u). Returns (u, centre, foot).
+fn refine_contact(
+    pw: &PhysicsWorld,
+    filter: QueryFilter<'_>,
+    arc: &dyn Fn(f32) -> Vector,
+    u0: f32,
+    r: f64,
+) -> (f32, Vector, Vector) {
+    let mut u = u0;
+    let mut best = (u0, arc(u0), arc(u0) - Vector::new(0.0, r as f32, 0.0));
+    for _ in 0..6 {
+        let c = arc(u);
+        let Some((d, foot)) = signed_distance(pw, c, filter) else {
+            break;
+        };
+        best = (u, c, foot);
+        let f = d - r;
+        if f.abs() < 1e-7 {
+            break;
+        }
+        let n = (c - foot).normalize_or_zero();
+        let du = 1e-3_f32;
+        let slope = f64::from(n.dot(arc(u + du) - arc(u - du)) / (2.0 * du));
+        if slope.abs() < 1e-9 {
+            break;
+        }
+        u = (f64::from(u) - f / slope) as f32;
+    }
+    best
+}
+
+impl Ballistics for RapierBallistics {
+    fn fly(&self, realised: &Launch, record: Record) -> Result<Flight, SimError> {
+        check_flyable(realised)?;
+        let dt = self.params.dt_secs;
+        let h_sub = dt / self.params.substeps as f64;
+        let g = self.gravity_mps2;
+        let r = self.radius_m;
+        let half = self.terrain.half_extent_m();
+
+        let mut pw = PhysicsWorld::new();
+        pw.gravity = Vector::new(0.0, -(g as f32), 0.0);
+        pw.integration_parameters.dt = dt as f32;
+        pw.integration_parameters.num_solver_iterations = self.params.substeps;
+        pw.insert_collider(ColliderBuilder::new(self.shape.clone()), None);
+        let v = realised.velocity_in_world();
+        // Half-substep stagger against the symplectic bias (module doc).
+        let v_launch = [v[0], v[1], v[2] + 0.5 * g * h_sub];
+        let (ball, _) = pw.insert(
+            RigidBodyBuilder::dynamic()
+                .translation(to_rapier(self.start))
+                .linvel(to_rapier(v_launch))
+                .can_sleep(false),
+            ColliderBuilder::ball(r as f32).collision_groups(InteractionGroups::none()),
+        );
+        let sweep = Ball::new(r as f32);
+        let cast_options = ShapeCastOptions {
+            max_time_of_impact: 1.0,
+            target_distance: 0.0,
+            stop_at_penetration: true,
+            compute_impact_geometry_on_penetration: true,
+        };
+        // Chords per step so that each strays < CHORD_SAG_M from the arc (sag = g·(h/k)²/8).
+        let chords = ((g * dt * dt / 8.0 / CHORD_SAG_M).sqrt().ceil() as usize).max(1);
+        let g_vec = Vector::new(0.0, -(g as f32), 0.0);
+
+        let mut samples = Vec::new();
+        let mut push = |t_secs: f64, c: [f64; 3]| {
+            if record == Record::Trajectory {
+                samples.push(TrajectorySample {
+                    t_secs,
+                    centre_in_world: c,
+                });
+            }
+        };
+        push(0.0, self.start);
+        let mut prev = to_rapier(self.start);
+        let mut cleared = false;
+        let mut prev_distance = f64::INFINITY;
+        let max_steps = (self.max_secs / dt).ceil() as u64 + 1;
+        let finish = |outcome, t, point, incidence_rad, samples: Vec<TrajectorySample>| Flight {
+            outcome,
+            impact_in_world: point,
+            flight_secs: t,
+            incidence_rad,
+            trajectory: (record == Record::Trajectory).then_some(samples),
+        };
+
+        for k in 1..=max_steps {
+            pw.step();
+            let cur = pw.bodies[ball].translation();
+            let t0 = (k - 1) as f64 * dt;
+            let filter = QueryFilter::default().exclude_rigid_body(ball);
+            // The arc through prev and cur under known gravity: p(τ) = prev + (cur−prev)τ + ½g h² τ(τ−1).
+            let arc = |tau: f32| {
+                let h = dt as f32;
+                prev + (cur - prev) * tau + g_vec * (0.5 * h * h * tau * (tau - 1.0))
+            };
+            let n_chords = if cleared { chords } else { chords.max(16) };
+            let low = prev.y.min(cur.y) as f64 - r;
+            if !cleared || low <= self.top_m + 1e-3 {
+                for s in 0..n_chords {
+                    let (ta, tb) = (s as f32 / n_chords as f32, (s + 1) as f32 / n_chords as f32);
+                    let (a, b) = (arc(ta), arc(tb));
+                    if !cleared {
+                        // Still touching the ground at the muzzle: wait until the ball is clear, or
+                        // stop if it is being driven into the ground.
+                        let Some((d, foot)) = signed_distance(&pw, b, filter) else {
+                            continue;
+                        };
+                        if d > r {
+                            cleared = true;
+                        } else if d < prev_distance - 1e-7 && prev_distance.is_finite() {
+                            let start_foot = signed_distance(&pw, to_rapier(self.start), filter)
+                                .map_or(foot, |(_, f)| f);
+                            let normal = from_rapier((to_rapier(self.start) - start_foot).normalize_or_zero());
+                            let incidence_rad = incidence(normal, realised.velocity_in_world());
+                            return Ok(finish(Outcome::Landed, 0.0, from_rapier(start_foot), incidence_rad, samples));
+                        }
+                        prev_distance = d;
+                        continue;
+                    }
+                    if let Some((_, hit)) =
+                        pw.cast_shape(&Pose::from_translation(a), b - a, &sweep, cast_options, filter)
+                    {
+                        let u0 = ta + hit.time_of_impact / n_chords as f32;
+                        let (u, centre, foot) = refine_contact(&pw, filter, &arc, u0, r);
+                        let du = 1e-3_f32;
+                        let velocity = from_rapier((arc(u + du) - arc(u - du)) / (2.0 * du * dt as f32));
+                        let normal = from_rapier((centre - foot).normalize_or_zero());
+                        let incidence_rad = incidence(normal, velocity);
+                        // A touch while moving away from the ground is the muzzle contact the ball
+                        // is still leaving (it starts touching), not a landing.
+                        if incidence_rad.is_none_or(|i| i <= 0.0) {
+                            continue;
+                        }
+                        let t = t0 + f64::from(u) * dt;
+                        push(t, from_rapier(centre));
+                        return Ok(finish(Outcome::Landed, t, from_rapier(foot), incidence_rad, samples));
+                    }
+                }
+            }
+            let c = from_rapier(cur);
+            let t1 = k as f64 * dt;
+            if c[0].abs() > half || c[1].abs() > half {
+                // Horizontal motion is linear: interpolate to the edge crossing.
+                let p = from_rapier(prev);
+                let frac = super::exit_time(p[0], p[1], c[0] - p[0], c[1] - p[1], half).min(1.0);
+                let (x, y) = (p[0] + frac * (c[0] - p[0]), p[1] + frac * (c[1] - p[1]));
+                let t = t0 + frac * dt;
+                push(t, [x, y, p[2] + frac * (c[2] - p[2])]);
+                return Ok(finish(Outcome::LeftTerrain, t, self.ground_below(x, y), None, samples));
+            }
+            if t1 >= self.max_secs {
+                let p = from_rapier(prev);
+                let frac = ((self.max_secs - t0) / dt).clamp(0.0, 1.0);
+                let (x, y) = (p[0] + frac * (c[0] - p[0]), p[1] + frac * (c[1] - p[1]));
+                push(self.max_secs, [x, y, p[2] + frac * (c[2] - p[2])]);
+                return Ok(finish(Outcome::TimedOut, self.max_secs, self.ground_below(x, y), None, samples));
+            }
+            push(t1, c);
+            prev = cur;
+        }
+        // Unreachable in practice: the time limit ends the loop above.
+        let c = from_rapier(prev);
+        Ok(finish(Outcome::TimedOut, self.max_secs, self.ground_below(c[0], c[1]), None, samples))
+    }
+}

@@ -1,0 +1,152 @@
+//! Worlds as data: `worlds/*.toml` → [`WorldSpec`] (serde) → checked once → [`World`].
+//!
+//! A world holds everything the simulator and the reward need: gravity, launch bounds, the target
+//! square, launch noise, reward weights, the ball, flight limits, rapier's settings and the one
+//! [`Terrain`]. It feeds `sim` (the backends) and `task` (bounds and reward).
+//!
+//! `--world` takes `random` (the paper's generator), a shipped name (embedded in the binary, so it
+//! works from any directory) or a path to a file.
+
+mod error;
+mod spec;
+pub mod terrain;
+
+pub use error::WorldError;
+pub use spec::{
+    BallSpec, DrawnFrom, FlightSpec, HillsSpec, MAX_GRID_SIDE, RandomHills, TargetBox, TerrainSpec,
+    WorldSpec,
+};
+pub use terrain::{Hill, Terrain};
+
+use std::path::Path;
+
+use crate::sim::LaunchNoise;
+use crate::sim::rapier::RapierParams;
+use crate::task::{LaunchBounds, RewardWeights, TargetContext};
+
+/// The worlds shipped inside the binary: (name, TOML text).
+pub const SHIPPED: [(&str, &str); 3] = [
+    ("paper", include_str!("../../worlds/paper.toml")),
+    ("flat", include_str!("../../worlds/flat.toml")),
+    ("fixed-hills", include_str!("../../worlds/fixed-hills.toml")),
+];
+
+/// A checked world, ready to simulate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct World {
+    /// Its name.
+    pub name: String,
+    /// Free text.
+    pub description: Option<String>,
+    /// Gravitational acceleration, m/s² (acts along −z).
+    pub gravity_mps2: f64,
+    /// The box of commanded launches.
+    pub launch: LaunchBounds,
+    /// The target square.
+    pub targets: TargetBox,
+    /// Launch noise of training shots.
+    pub noise: LaunchNoise,
+    /// Reward weights.
+    pub reward: RewardWeights,
+    /// Ball radius, metres.
+    pub ball_radius_m: f64,
+    /// Longest flight simulated, seconds.
+    pub flight_max_secs: f64,
+    /// rapier's integration settings.
+    pub rapier: RapierParams,
+    /// The true surface.
+    pub terrain: Terrain,
+    /// Generator and seed, when the hills were drawn.
+    pub drawn_from: Option<DrawnFrom>,
+}
+
+impl World {
+    /// Loads `--world ARG` with `--seed SEED`: `random` (alias of the shipped `paper` generator), a
+    /// shipped name, or a file path.
+    pub fn load(arg: &str, seed: u64) -> Result<World, WorldError> {
+        let name = if arg == "random" { "paper" } else { arg };
+        if let Some((_, text)) = SHIPPED.iter().find(|(n, _)| *n == name) {
+            return WorldSpec::from_toml(text, name)?.check(name, seed);
+        }
+        let path = Path::new(arg);
+        if path.exists() {
+            return Self::from_file(path, seed);
+        }
+        Err(WorldError::Unknown {
+            name: arg.to_string(),
+            known: std::iter::once("random")
+                .chain(SHIPPED.iter().map(|(n, _)| *n))
+                .collect::<Vec<_>>()
+                .join(", "),
+        })
+    }
+
+    /// Loads a world file.
+    pub fn from_file(path: &Path, seed: u64) -> Result<World, WorldError> {
+        let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let source_name = path.display().to_string();
+        WorldSpec::from_toml(&text, &source_name)?.check(&source_name, seed)
+    }
+
+    /// The world's height of the ground at the cannon, metres.
+    pub fn cannon_ground_m(&self) -> f64 {
+        self.terrain.height(0.0, 0.0)
+    }
+
+    /// The ball's starting centre: one radius above the ground at the origin (world frame).
+    pub fn ball_start_in_world(&self) -> [f64; 3] {
+        [0.0, 0.0, self.cannon_ground_m() + self.ball_radius_m]
+    }
+
+    /// The paper's evaluation grid: `n × n` targets at linspace(min, max, n) in x and y (row-major by
+    /// y), over the target square (paper: n = 8).
+    pub fn target_grid(&self, n: usize) -> Vec<TargetContext> {
+        let lin = |iv: crate::task::Interval, i: usize| {
+            if n <= 1 {
+                0.5 * (iv.min + iv.max)
+            } else {
+                iv.min + iv.width() * i as f64 / (n - 1) as f64
+            }
+        };
+        (0..n)
+            .flat_map(|iy| {
+                (0..n).map(move |ix| TargetContext {
+                    x_m: lin(self.targets.x_m, ix),
+                    y_m: lin(self.targets.y_m, iy),
+                })
+            })
+            .collect()
+    }
+
+    /// The concrete spec of this world: its hills listed one by one. Loads back to an identical
+    /// world (floats are written in shortest round-trip form).
+    pub fn to_spec(&self) -> WorldSpec {
+        WorldSpec {
+            name: self.name.clone(),
+            description: self.description.clone(),
+            gravity_mps2: self.gravity_mps2,
+            launch: self.launch,
+            targets: self.targets,
+            noise: self.noise,
+            reward: self.reward,
+            ball: BallSpec {
+                radius_m: self.ball_radius_m,
+            },
+            terrain: TerrainSpec {
+                half_extent_m: self.terrain.half_extent_m(),
+                cell_m: self.terrain.cell_m(),
+            },
+            flight: FlightSpec {
+                max_secs: self.flight_max_secs,
+            },
+            rapier: self.rapier,
+            hills: HillsSpec::Fixed {
+                hill: self.terrain.hills().to_vec(),
+            },
+            drawn_from: self.drawn_from.clone(),
+        }
+    }
+}
