@@ -1,1 +1,51 @@
-fn main(){}
+//! One shot through each backend and building a world's terrain, on the paper's world, seed 1.
+//! The benchmark shot is elevation 45°, speed 5 m/s (about 7 s of flight at g = 0.981).
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use std::hint::black_box;
+
+use fcps::sim::Ballistics;
+use fcps::sim::analytic::AnalyticBallistics;
+use fcps::sim::authors::AuthorsBallistics;
+use fcps::sim::rapier::RapierBallistics;
+use fcps::task::Launch;
+use fcps::world::{Terrain, World};
+
+const SHOT: Launch = Launch {
+    elevation_rad: std::f64::consts::FRAC_PI_4,
+    azimuth_rad: 0.0,
+    speed_mps: 5.0,
+};
+
+fn paper_world() -> World {
+    World::load("paper", 1).unwrap_or_else(|e| panic!("paper world: {e}"))
+}
+
+fn shots(c: &mut Criterion) {
+    let world = paper_world();
+    let mut group = c.benchmark_group("shot");
+    let rapier = RapierBallistics::new(&world);
+    let analytic = AnalyticBallistics::new(&world);
+    let authors = AuthorsBallistics::new(&world);
+    group.bench_function("rapier", |b| b.iter(|| rapier.impact(black_box(&SHOT))));
+    group.bench_function("analytic", |b| b.iter(|| analytic.impact(black_box(&SHOT))));
+    group.bench_function("authors", |b| b.iter(|| authors.impact(black_box(&SHOT))));
+    group.finish();
+}
+
+fn terrain(c: &mut Criterion) {
+    let world = paper_world();
+    let hills = world.terrain.hills().to_vec();
+    let mut group = c.benchmark_group("terrain");
+    group.sample_size(20);
+    group.bench_function("smooth terrain (bounds)", |b| {
+        b.iter(|| Terrain::new(black_box(hills.clone()), 30.0, 0.05))
+    });
+    group.bench_function("rapier heightfield 1201x1201", |b| {
+        b.iter(|| RapierBallistics::new(black_box(&world)))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, shots, terrain);
+criterion_main!(benches);

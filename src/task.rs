@@ -141,7 +141,11 @@ impl LaunchBounds {
     /// Checks a commanded launch against the box (NaN is always outside).
     pub fn check(&self, launch: &Launch) -> Result<(), LaunchOutOfBounds> {
         let fields = [
-            (LaunchField::Elevation, launch.elevation_rad, self.elevation_rad),
+            (
+                LaunchField::Elevation,
+                launch.elevation_rad,
+                self.elevation_rad,
+            ),
             (LaunchField::Azimuth, launch.azimuth_rad, self.azimuth_rad),
             (LaunchField::Speed, launch.speed_mps, self.speed_mps),
         ];
@@ -204,15 +208,28 @@ mod tests {
     use super::*;
 
     const PAPER: LaunchBounds = LaunchBounds {
-        elevation_rad: Interval { min: 0.01, max: 1.3708 },
-        azimuth_rad: Interval { min: 0.0, max: std::f64::consts::TAU },
+        elevation_rad: Interval {
+            min: 0.01,
+            max: 1.3708,
+        },
+        azimuth_rad: Interval {
+            min: 0.0,
+            max: std::f64::consts::TAU,
+        },
         speed_mps: Interval { min: 0.1, max: 5.0 },
     };
 
     #[test]
     fn reward_matches_the_authors_formula() {
-        let launch = Launch { elevation_rad: 0.5, azimuth_rad: 1.0, speed_mps: 3.0 };
-        let target = TargetContext { x_m: 1.0, y_m: -2.0 };
+        let launch = Launch {
+            elevation_rad: 0.5,
+            azimuth_rad: 1.0,
+            speed_mps: 3.0,
+        };
+        let target = TargetContext {
+            x_m: 1.0,
+            y_m: -2.0,
+        };
         let r = RewardWeights::AUTHORS.reward(&target, [4.0, 2.0], &launch);
         let expected = -0.05 * (9.0 + 16.0 + 0.1 * 3.0 + 3.0 * 0.25);
         assert!((r - expected).abs() < 1e-12, "{r} vs {expected}");
@@ -220,13 +237,25 @@ mod tests {
 
     #[test]
     fn bounds_reject_nan_and_name_the_field() {
-        let nan = Launch { elevation_rad: 0.5, azimuth_rad: 1.0, speed_mps: f64::NAN };
+        let nan = Launch {
+            elevation_rad: 0.5,
+            azimuth_rad: 1.0,
+            speed_mps: f64::NAN,
+        };
         let err = PAPER.check(&nan).unwrap_err();
         assert_eq!(err.field, LaunchField::Speed);
         assert!(err.to_string().contains("speed_mps"), "{err}");
-        let low = Launch { elevation_rad: 0.0, azimuth_rad: 1.0, speed_mps: 1.0 };
+        let low = Launch {
+            elevation_rad: 0.0,
+            azimuth_rad: 1.0,
+            speed_mps: 1.0,
+        };
         assert_eq!(PAPER.check(&low).unwrap_err().field, LaunchField::Elevation);
-        let ok = Launch { elevation_rad: 0.7, azimuth_rad: 6.0, speed_mps: 5.0 };
+        let ok = Launch {
+            elevation_rad: 0.7,
+            azimuth_rad: 6.0,
+            speed_mps: 5.0,
+        };
         assert!(PAPER.check(&ok).is_ok());
     }
 }

@@ -1,1 +1,19 @@
-fn main(){}
+//! Integration tests, one binary (saves link time on two cores). Each module opens with the
+//! contract it checks.
+
+// Determinism is checked bit for bit: exact float comparison is the point there.
+#![allow(clippy::float_cmp)]
+
+mod common;
+
+/// rapier and the analytic model land together; on flat ground both match the textbook.
+mod parity;
+
+/// Same inputs, bit-identical outputs; worlds round-trip through `fcps world`.
+mod determinism;
+
+/// Bad world files and flags give errors that name the file, the field and what is allowed.
+mod bad_input;
+
+/// The authors' marching, the outcomes that are not landings, and the CLI's documented shot.
+mod backends;

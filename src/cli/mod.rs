@@ -81,10 +81,16 @@ fn shoot(a: &ShootArgs) -> Result<ExitCode> {
         .map_err(|e| anyhow::anyhow!("--{}: {e}", e.field.name().replace('_', "-")))?;
     let backend = a.physics.backend(&world);
     let realised = match a.noise_seed {
-        Some(seed) => world.noise.realise(&commanded, &mut ChaCha8Rng::seed_from_u64(seed)),
+        Some(seed) => world
+            .noise
+            .realise(&commanded, &mut ChaCha8Rng::seed_from_u64(seed)),
         None => LaunchNoise::NONE.realise(&commanded, &mut ChaCha8Rng::seed_from_u64(0)),
     };
-    let record = if a.trajectory { Record::Trajectory } else { Record::ImpactOnly };
+    let record = if a.trajectory {
+        Record::Trajectory
+    } else {
+        Record::ImpactOnly
+    };
     let flight = backend.fly(&realised, record)?;
     let target = a.target.map(|[x_m, y_m]| TargetContext { x_m, y_m });
     let reward = target.map(|t| world.reward.reward(&t, flight.impact_xy(), &commanded));
@@ -104,8 +110,16 @@ fn shoot(a: &ShootArgs) -> Result<ExitCode> {
         writeln!(out)?;
     } else {
         let f = &report.flight;
-        let seed = report.seed.map(|s| format!(" (seed {s})")).unwrap_or_default();
-        writeln!(out, "world {}{seed}, physics {}", report.world, a.physics.name())?;
+        let seed = report
+            .seed
+            .map(|s| format!(" (seed {s})"))
+            .unwrap_or_default();
+        writeln!(
+            out,
+            "world {}{seed}, physics {}",
+            report.world,
+            a.physics.name()
+        )?;
         writeln!(
             out,
             "commanded: elevation {:.6} rad, azimuth {:.6} rad, speed {:.6} m/s",
@@ -139,7 +153,12 @@ fn print_world(a: &WorldArgs) -> Result<ExitCode> {
 }
 
 fn parity(a: &ParityArgs) -> Result<ExitCode> {
-    let mut spec = WorldSpec::from_toml(&World::load(&a.world.world, a.world.seed)?.to_spec().to_toml(), &a.world.world)?;
+    let mut spec = WorldSpec::from_toml(
+        &World::load(&a.world.world, a.world.seed)?
+            .to_spec()
+            .to_toml(),
+        &a.world.world,
+    )?;
     if let Some(dt) = a.dt_secs {
         spec.rapier.dt_secs = dt;
     }
@@ -176,7 +195,10 @@ fn parity(a: &ParityArgs) -> Result<ExitCode> {
         );
         for (label, g) in [
             ("landed by both".to_string(), &stats.landed),
-            (format!("incidence >= {} rad", stats.steep_incidence_rad), &stats.steep),
+            (
+                format!("incidence >= {} rad", stats.steep_incidence_rad),
+                &stats.steep,
+            ),
         ] {
             println!(
                 "  {label} ({}): impact gap median {:.4} mm, p95 {:.4} mm, max {:.4} mm; max flight-time gap {:.2e} s",

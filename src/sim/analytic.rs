@@ -16,7 +16,10 @@
 //! that starts closing in and ends moving away brackets a local minimum of F, which is located by
 //! bisection on the sign of the approach speed and checked, so grazes of any depth are caught.
 
-use super::{Ballistics, Flight, Outcome, Record, SimError, TrajectorySample, check_flyable, exit_time, incidence};
+use super::{
+    Ballistics, Flight, Outcome, Record, SimError, TrajectorySample, check_flyable, exit_time,
+    incidence,
+};
 use crate::task::Launch;
 use crate::world::{Terrain, World};
 
@@ -268,16 +271,29 @@ impl Ballistics for AnalyticBallistics {
         let t_end = t_exit.min(self.max_secs);
         let landed = |t: f64| {
             let proj = self.terrain.project(p.at(t));
-            (Outcome::Landed, t, proj.foot_in_world, incidence(proj.normal, p.velocity(t)))
+            (
+                Outcome::Landed,
+                t,
+                proj.foot_in_world,
+                incidence(proj.normal, p.velocity(t)),
+            )
         };
         let (outcome, t, point, incidence_rad) = match self.clear_time(&p) {
             None => landed(0.0),
             Some(t_clear) => match self.first_contact(&p, t_clear, t_end) {
                 Some(t) => landed(t),
-                None if t_exit <= self.max_secs => {
-                    (Outcome::LeftTerrain, t_exit, self.ground_below(p.at(t_exit)), None)
-                }
-                None => (Outcome::TimedOut, self.max_secs, self.ground_below(p.at(self.max_secs)), None),
+                None if t_exit <= self.max_secs => (
+                    Outcome::LeftTerrain,
+                    t_exit,
+                    self.ground_below(p.at(t_exit)),
+                    None,
+                ),
+                None => (
+                    Outcome::TimedOut,
+                    self.max_secs,
+                    self.ground_below(p.at(self.max_secs)),
+                    None,
+                ),
             },
         };
         let trajectory = (record == Record::Trajectory).then(|| {

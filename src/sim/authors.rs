@@ -47,8 +47,19 @@ impl Ballistics for AuthorsBallistics {
         let curvature = -0.5 * self.gravity_mps2 / (horizontal_mps * horizontal_mps);
         let mut samples = Vec::new();
         let at = |d: f64| -> (f64, [f64; 3]) {
-            let t = if horizontal_mps > 0.0 { d / horizontal_mps } else { f64::INFINITY };
-            (t, [d * ca, d * sa, self.cannon_m + d * tan_e + d * d * curvature])
+            let t = if horizontal_mps > 0.0 {
+                d / horizontal_mps
+            } else {
+                f64::INFINITY
+            };
+            (
+                t,
+                [
+                    d * ca,
+                    d * sa,
+                    self.cannon_m + d * tan_e + d * d * curvature,
+                ],
+            )
         };
         if record == Record::Trajectory {
             samples.push(TrajectorySample {

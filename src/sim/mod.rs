@@ -135,7 +135,9 @@ pub enum Record {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
     /// A field is NaN or infinite.
-    #[error("launch is not finite: elevation {elevation_rad} rad, azimuth {azimuth_rad} rad, speed {speed_mps} m/s")]
+    #[error(
+        "launch is not finite: elevation {elevation_rad} rad, azimuth {azimuth_rad} rad, speed {speed_mps} m/s"
+    )]
     NonFinite {
         /// Elevation given.
         elevation_rad: f64,
@@ -231,7 +233,11 @@ impl Physics {
 /// The incidence angle of velocity `v` on a surface with unit normal `n`, radians.
 pub(crate) fn incidence(n: [f64; 3], v: [f64; 3]) -> Option<f64> {
     let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    (speed > 0.0).then(|| (-(n[0] * v[0] + n[1] * v[1] + n[2] * v[2]) / speed).clamp(-1.0, 1.0).asin())
+    (speed > 0.0).then(|| {
+        (-(n[0] * v[0] + n[1] * v[1] + n[2] * v[2]) / speed)
+            .clamp(-1.0, 1.0)
+            .asin()
+    })
 }
 
 /// Where a ball centre moving in a straight horizontal line from `(x, y)` with velocity `(vx, vy)`

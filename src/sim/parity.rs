@@ -70,7 +70,10 @@ impl GapStats {
             median_m: quantile(&gaps, 0.5),
             p95_m: quantile(&gaps, 0.95),
             max_m: gaps.last().copied().unwrap_or(f64::NAN),
-            max_flight_gap_secs: cases.iter().map(|c| c.flight_gap_secs.abs()).fold(0.0, f64::max),
+            max_flight_gap_secs: cases
+                .iter()
+                .map(|c| c.flight_gap_secs.abs())
+                .fold(0.0, f64::max),
         }
     }
 }
@@ -93,7 +96,11 @@ pub struct ParityStats {
 }
 
 /// Flies every launch through `a` and `b`.
-pub fn compare(a: &dyn Ballistics, b: &dyn Ballistics, launches: &[Launch]) -> Result<Vec<ParityCase>, SimError> {
+pub fn compare(
+    a: &dyn Ballistics,
+    b: &dyn Ballistics,
+    launches: &[Launch],
+) -> Result<Vec<ParityCase>, SimError> {
     launches
         .iter()
         .map(|l| {
@@ -107,7 +114,10 @@ pub fn compare(a: &dyn Ballistics, b: &dyn Ballistics, launches: &[Launch]) -> R
                 outcome_b: fb.outcome,
                 impact_gap_m: dx.hypot(dy),
                 flight_gap_secs: fb.flight_secs - fa.flight_secs,
-                incidence_rad: fa.incidence_rad.zip(fb.incidence_rad).map(|(x, y)| x.min(y)),
+                incidence_rad: fa
+                    .incidence_rad
+                    .zip(fb.incidence_rad)
+                    .map(|(x, y)| x.min(y)),
             })
         })
         .collect()

@@ -33,7 +33,9 @@ use rapier3d::prelude::{
 };
 use serde::{Deserialize, Serialize};
 
-use super::{Ballistics, Flight, Outcome, Record, SimError, TrajectorySample, check_flyable, incidence};
+use super::{
+    Ballistics, Flight, Outcome, Record, SimError, TrajectorySample, check_flyable, incidence,
+};
 use crate::task::Launch;
 use crate::world::{Terrain, World};
 
@@ -146,10 +148,11 @@ impl RapierBallistics {
 
 /// Distance from a point to the heightfield, metres (negative below it).
 fn signed_distance(pw: &PhysicsWorld, p: Vector, filter: QueryFilter<'_>) -> Option<(f64, Vector)> {
-    pw.project_point(p, f32::MAX, true, filter).map(|(_, proj)| {
-        let d = f64::from((p - proj.point).length());
-        (if proj.is_inside { -d } else { d }, proj.point)
-    })
+    pw.project_point(p, f32::MAX, true, filter)
+        .map(|(_, proj)| {
+            let d = f64::from((p - proj.point).length());
+            (if proj.is_inside { -d } else { d }, proj.point)
+        })
 }
 
 /// Polishes a shape cast's time of impact. parry's cast stops within its own tolerance of the touch
@@ -270,20 +273,33 @@ impl Ballistics for RapierBallistics {
                         } else if d < prev_distance - 1e-7 && prev_distance.is_finite() {
                             let start_foot = signed_distance(&pw, to_rapier(self.start), filter)
                                 .map_or(foot, |(_, f)| f);
-                            let normal = from_rapier((to_rapier(self.start) - start_foot).normalize_or_zero());
+                            let normal = from_rapier(
+                                (to_rapier(self.start) - start_foot).normalize_or_zero(),
+                            );
                             let incidence_rad = incidence(normal, realised.velocity_in_world());
-                            return Ok(finish(Outcome::Landed, 0.0, from_rapier(start_foot), incidence_rad, samples));
+                            return Ok(finish(
+                                Outcome::Landed,
+                                0.0,
+                                from_rapier(start_foot),
+                                incidence_rad,
+                                samples,
+                            ));
                         }
                         prev_distance = d;
                         continue;
                     }
-                    if let Some((_, hit)) =
-                        pw.cast_shape(&Pose::from_translation(a), b - a, &sweep, cast_options, filter)
-                    {
+                    if let Some((_, hit)) = pw.cast_shape(
+                        &Pose::from_translation(a),
+                        b - a,
+                        &sweep,
+                        cast_options,
+                        filter,
+                    ) {
                         let u0 = ta + hit.time_of_impact / n_chords as f32;
                         let (u, centre, foot) = refine_contact(&pw, filter, &arc, u0, r);
                         let du = 1e-3_f32;
-                        let velocity = from_rapier((arc(u + du) - arc(u - du)) / (2.0 * du * dt as f32));
+                        let velocity =
+                            from_rapier((arc(u + du) - arc(u - du)) / (2.0 * du * dt as f32));
                         let normal = from_rapier((centre - foot).normalize_or_zero());
                         let incidence_rad = incidence(normal, velocity);
                         // A touch while moving away from the ground is the muzzle contact the ball
@@ -293,7 +309,13 @@ impl Ballistics for RapierBallistics {
                         }
                         let t = t0 + f64::from(u) * dt;
                         push(t, from_rapier(centre));
-                        return Ok(finish(Outcome::Landed, t, from_rapier(foot), incidence_rad, samples));
+                        return Ok(finish(
+                            Outcome::Landed,
+                            t,
+                            from_rapier(foot),
+                            incidence_rad,
+                            samples,
+                        ));
                     }
                 }
             }
@@ -306,20 +328,38 @@ impl Ballistics for RapierBallistics {
                 let (x, y) = (p[0] + frac * (c[0] - p[0]), p[1] + frac * (c[1] - p[1]));
                 let t = t0 + frac * dt;
                 push(t, [x, y, p[2] + frac * (c[2] - p[2])]);
-                return Ok(finish(Outcome::LeftTerrain, t, self.ground_below(x, y), None, samples));
+                return Ok(finish(
+                    Outcome::LeftTerrain,
+                    t,
+                    self.ground_below(x, y),
+                    None,
+                    samples,
+                ));
             }
             if t1 >= self.max_secs {
                 let p = from_rapier(prev);
                 let frac = ((self.max_secs - t0) / dt).clamp(0.0, 1.0);
                 let (x, y) = (p[0] + frac * (c[0] - p[0]), p[1] + frac * (c[1] - p[1]));
                 push(self.max_secs, [x, y, p[2] + frac * (c[2] - p[2])]);
-                return Ok(finish(Outcome::TimedOut, self.max_secs, self.ground_below(x, y), None, samples));
+                return Ok(finish(
+                    Outcome::TimedOut,
+                    self.max_secs,
+                    self.ground_below(x, y),
+                    None,
+                    samples,
+                ));
             }
             push(t1, c);
             prev = cur;
         }
         // Unreachable in practice: the time limit ends the loop above.
         let c = from_rapier(prev);
-        Ok(finish(Outcome::TimedOut, self.max_secs, self.ground_below(c[0], c[1]), None, samples))
+        Ok(finish(
+            Outcome::TimedOut,
+            self.max_secs,
+            self.ground_below(c[0], c[1]),
+            None,
+            samples,
+        ))
     }
 }

@@ -8,11 +8,11 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::World;
 use super::error::WorldError;
 use super::terrain::{Hill, Terrain};
-use super::World;
-use crate::sim::rapier::RapierParams;
 use crate::sim::LaunchNoise;
+use crate::sim::rapier::RapierParams;
 use crate::task::{Interval, LaunchBounds, RewardWeights};
 
 /// A world file, as written.
@@ -245,7 +245,13 @@ impl Checker<'_> {
         Ok(iv)
     }
 
-    fn interval_within(&self, field: &str, iv: Interval, lo: f64, hi: f64) -> Result<Interval, WorldError> {
+    fn interval_within(
+        &self,
+        field: &str,
+        iv: Interval,
+        lo: f64,
+        hi: f64,
+    ) -> Result<Interval, WorldError> {
         let iv = self.interval(field, iv)?;
         if iv.min < lo || iv.max > hi {
             return Err(self.fail(
@@ -289,8 +295,18 @@ impl WorldSpec {
         let half_pi = std::f64::consts::FRAC_PI_2;
         let tau = std::f64::consts::TAU;
         let launch = LaunchBounds {
-            elevation_rad: c.interval_within("launch.elevation_rad", self.launch.elevation_rad, -half_pi, half_pi)?,
-            azimuth_rad: c.interval_within("launch.azimuth_rad", self.launch.azimuth_rad, -tau, tau)?,
+            elevation_rad: c.interval_within(
+                "launch.elevation_rad",
+                self.launch.elevation_rad,
+                -half_pi,
+                half_pi,
+            )?,
+            azimuth_rad: c.interval_within(
+                "launch.azimuth_rad",
+                self.launch.azimuth_rad,
+                -tau,
+                tau,
+            )?,
             speed_mps: c.interval_within("launch.speed_mps", self.launch.speed_mps, 0.0, 1e3)?,
         };
         if launch.azimuth_rad.width() > tau + 1e-9 {
@@ -305,7 +321,8 @@ impl WorldSpec {
             y_m: c.interval("targets.y_m", self.targets.y_m)?,
         };
         let noise = LaunchNoise {
-            elevation_sd_rad: c.non_negative("noise.elevation_sd_rad", self.noise.elevation_sd_rad)?,
+            elevation_sd_rad: c
+                .non_negative("noise.elevation_sd_rad", self.noise.elevation_sd_rad)?,
             azimuth_sd_rad: c.non_negative("noise.azimuth_sd_rad", self.noise.azimuth_sd_rad)?,
             speed_sd_mps: c.non_negative("noise.speed_sd_mps", self.noise.speed_sd_mps)?,
         };
@@ -316,7 +333,12 @@ impl WorldSpec {
             elevation_sq: c.non_negative("reward.elevation_sq", self.reward.elevation_sq)?,
         };
         let ball_radius_m = c.range("ball.radius_m", self.ball.radius_m, 1e-4, 1.0)?;
-        let half_extent_m = c.range("terrain.half_extent_m", self.terrain.half_extent_m, 1.0, 1e4)?;
+        let half_extent_m = c.range(
+            "terrain.half_extent_m",
+            self.terrain.half_extent_m,
+            1.0,
+            1e4,
+        )?;
         let cell_m = c.range("terrain.cell_m", self.terrain.cell_m, 1e-3, half_extent_m)?;
         let cells_per_half = half_extent_m / cell_m;
         if (cells_per_half - cells_per_half.round()).abs() > 1e-6 * cells_per_half.max(1.0) {
@@ -337,8 +359,18 @@ impl WorldSpec {
                 ),
             ));
         }
-        if !targets.x_m.min.abs().max(targets.x_m.max.abs()).le(&half_extent_m)
-            || !targets.y_m.min.abs().max(targets.y_m.max.abs()).le(&half_extent_m)
+        if !targets
+            .x_m
+            .min
+            .abs()
+            .max(targets.x_m.max.abs())
+            .le(&half_extent_m)
+            || !targets
+                .y_m
+                .min
+                .abs()
+                .max(targets.y_m.max.abs())
+                .le(&half_extent_m)
         {
             return Err(c.fail(
                 "targets",
@@ -352,7 +384,11 @@ impl WorldSpec {
             substeps: if (1..=64).contains(&self.rapier.substeps) {
                 self.rapier.substeps
             } else {
-                return Err(c.fail("rapier.substeps", self.rapier.substeps, "an integer in [1, 64]"));
+                return Err(c.fail(
+                    "rapier.substeps",
+                    self.rapier.substeps,
+                    "an integer in [1, 64]",
+                ));
             },
         };
         let (hills, drawn_from) = match &self.hills {
@@ -368,8 +404,18 @@ impl WorldSpec {
                 for (k, h) in hill.iter().enumerate() {
                     c.finite(&format!("hills.hill[{k}].x_m"), h.x_m)?;
                     c.finite(&format!("hills.hill[{k}].y_m"), h.y_m)?;
-                    c.range(&format!("hills.hill[{k}].height_m"), h.height_m, -100.0, 100.0)?;
-                    c.range(&format!("hills.hill[{k}].spread_m2"), h.spread_m2, 1e-3, 1e6)?;
+                    c.range(
+                        &format!("hills.hill[{k}].height_m"),
+                        h.height_m,
+                        -100.0,
+                        100.0,
+                    )?;
+                    c.range(
+                        &format!("hills.hill[{k}].spread_m2"),
+                        h.spread_m2,
+                        1e-3,
+                        1e6,
+                    )?;
                 }
                 if hill.len() > 10_000 {
                     return Err(c.fail("hills.hill", hill.len(), "at most 10000 hills"));

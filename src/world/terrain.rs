@@ -275,8 +275,18 @@ mod tests {
     use super::*;
 
     fn fixed_hills() -> Terrain {
-        let hills = [(-9.0, 0.0, 0.3, 4.0), (-4.0, -5.0, 0.3, 4.0), (4.0, 0.0, 0.4, 8.0), (9.0, 5.0, 0.2, 16.0)]
-            .map(|(x_m, y_m, height_m, spread_m2)| Hill { x_m, y_m, height_m, spread_m2 });
+        let hills = [
+            (-9.0, 0.0, 0.3, 4.0),
+            (-4.0, -5.0, 0.3, 4.0),
+            (4.0, 0.0, 0.4, 8.0),
+            (9.0, 5.0, 0.2, 16.0),
+        ]
+        .map(|(x_m, y_m, height_m, spread_m2)| Hill {
+            x_m,
+            y_m,
+            height_m,
+            spread_m2,
+        });
         Terrain::new(hills.to_vec(), 30.0, 0.05)
     }
 
@@ -314,7 +324,8 @@ mod tests {
             for j in -200..=200 {
                 let (x, y) = (f[0] + i as f64 * 1e-4, f[1] + j as f64 * 1e-4);
                 let z = t.height(x, y);
-                best = best.min(((p[0] - x).powi(2) + (p[1] - y).powi(2) + (p[2] - z).powi(2)).sqrt());
+                best =
+                    best.min(((p[0] - x).powi(2) + (p[1] - y).powi(2) + (p[2] - z).powi(2)).sqrt());
             }
         }
         assert!(proj.signed_distance_m <= best + 1e-12 && proj.signed_distance_m > 0.0);
@@ -329,6 +340,11 @@ mod tests {
             assert!(z <= t.max_height_m() && z >= t.min_height_m());
         }
         let true_max = fine.heights_m.iter().copied().fold(f64::MIN, f64::max);
-        assert!(t.max_height_m() - true_max < 0.05, "bound {} vs {}", t.max_height_m(), true_max);
+        assert!(
+            t.max_height_m() - true_max < 0.05,
+            "bound {} vs {}",
+            t.max_height_m(),
+            true_max
+        );
     }
 }

@@ -1,0 +1,205 @@
+//! Contract: the authors' backend marches as their simulator does (0.1 m steps, the first step
+//! below ground, a stop past 24 m); a shot that leaves the terrain or outlasts the time limit ends
+//! as an explicit outcome carrying a point that scores like any other; the README's documented shot
+//! lands at v²/g.
+
+use fcps::sim::{Outcome, Physics, Record};
+use fcps::task::{Launch, TargetContext};
+
+use crate::common::{fcps, world};
+
+#[test]
+fn authors_marching_quantises_the_landing() {
+    let w = world("flat", 1);
+    let backend = Physics::Authors.backend(&w);
+    let l = Launch {
+        elevation_rad: 0.4,
+        azimuth_rad: 0.0,
+        speed_mps: 3.0,
+    };
+    let f = match backend.impact(&l) {
+        Ok(f) => f,
+        Err(e) => panic!("{e}"),
+    };
+    let range = 9.0 * 0.8_f64.sin() / w.gravity_mps2;
+    // First 0.1 m step strictly past the true range (the height there is below ground).
+    let expected = (range / 0.1).floor() * 0.1 + 0.1;
+    assert_eq!(f.outcome, Outcome::Landed);
+    assert!(
+        (f.impact_in_world[0] - expected).abs() < 1e-9,
+        "{} vs {expected}",
+        f.impact_in_world[0]
+    );
+    assert!(f.impact_in_world[1].abs() < 1e-12);
+}
+
+#[test]
+fn authors_stop_past_24_m() {
+    let w = world("flat", 1);
+    let l = Launch {
+        elevation_rad: std::f64::consts::FRAC_PI_4,
+        azimuth_rad: 0.0,
+        speed_mps: 5.0,
+    };
+    let f = match Physics::Authors.backend(&w).impact(&l) {
+        Ok(f) => f,
+        Err(e) => panic!("{e}"),
+    };
+    assert_eq!(f.outcome, Outcome::LeftTerrain);
+    assert!(
+        (f.impact_in_world[0] - 24.1).abs() < 1e-9,
+        "{:?}",
+        f.impact_in_world
+    );
+}
+
+#[test]
+fn leaving_the_terrain_is_an_outcome_with_a_point() {
+    // 45° at 5 m/s reaches 25.5 m: with the cannon looking along the diagonal it crosses x = 30?
+    // No — shrink the terrain instead, via a concrete world with a 20 m half extent.
+    let mut spec = world("flat", 1).to_spec();
+    spec.terrain.half_extent_m = 20.0;
+    let w = match spec.check("small", 1) {
+        Ok(w) => w,
+        Err(e) => panic!("{e}"),
+    };
+    let l = Launch {
+        elevation_rad: std::f64::consts::FRAC_PI_4,
+        azimuth_rad: 0.3,
+        speed_mps: 5.0,
+    };
+    for physics in [Physics::Rapier, Physics::Analytic] {
+        let f = match physics.backend(&w).fly(&l, Record::Trajectory) {
+            Ok(f) => f,
+            Err(e) => panic!("{e}"),
+        };
+        assert_eq!(f.outcome, Outcome::LeftTerrain, "{physics:?}");
+        let [x, y] = f.impact_xy();
+        assert!((x - 20.0).abs() < 1e-6, "{physics:?} leaves at x = {x}");
+        assert!(
+            (y - 20.0 * 0.3_f64.tan()).abs() < 1e-3,
+            "{physics:?} y = {y}"
+        );
+        let r = w
+            .reward
+            .reward(&TargetContext { x_m: 0.0, y_m: 0.0 }, f.impact_xy(), &l);
+        assert!(r.is_finite() && r < -20.0, "scored like any point: {r}");
+        let traj = f.trajectory.unwrap_or_default();
+        assert!(traj.len() > 10, "{physics:?} trajectory recorded");
+    }
+}
+
+#[test]
+fn outlasting_the_time_limit_is_an_outcome() {
+    let mut spec = world("flat", 1).to_spec();
+    spec.flight.max_secs = 2.0;
+    let w = match spec.check("short", 1) {
+        Ok(w) => w,
+        Err(e) => panic!("{e}"),
+    };
+    let l = Launch {
+        elevation_rad: 1.2,
+        azimuth_rad: 1.0,
+        speed_mps: 4.0,
+    };
+    for physics in [Physics::Rapier, Physics::Analytic] {
+        let f = match physics.backend(&w).impact(&l) {
+            Ok(f) => f,
+            Err(e) => panic!("{e}"),
+        };
+        assert_eq!(f.outcome, Outcome::TimedOut, "{physics:?}");
+        assert!((f.flight_secs - 2.0).abs() < 1e-9);
+        let horizontal = 4.0 * 1.2_f64.cos() * 2.0;
+        assert!((f.impact_xy()[0].hypot(f.impact_xy()[1]) - horizontal).abs() < 1e-3);
+    }
+}
+
+#[test]
+fn launch_into_the_ground_lands_at_the_muzzle() {
+    let w = world("flat", 1);
+    let l = Launch {
+        elevation_rad: -0.05,
+        azimuth_rad: 0.0,
+        speed_mps: 2.0,
+    };
+    for physics in [Physics::Rapier, Physics::Analytic] {
+        let f = match physics.backend(&w).impact(&l) {
+            Ok(f) => f,
+            Err(e) => panic!("{e}"),
+        };
+        assert_eq!(f.outcome, Outcome::Landed);
+        assert!(
+            f.flight_secs < 1e-9 && f.impact_xy()[0].abs() < 1e-6,
+            "{physics:?}: {f:?}"
+        );
+    }
+}
+
+#[test]
+fn documented_shot_lands_at_v_squared_over_g() {
+    let out = fcps(&[
+        "shoot",
+        "--world",
+        "flat",
+        "--elevation-rad",
+        "0.7854",
+        "--azimuth-rad",
+        "0",
+        "--speed-mps",
+        "5",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = match serde_json::from_slice(&out.stdout) {
+        Ok(v) => v,
+        Err(e) => panic!("{e}"),
+    };
+    let x = v["flight"]["impact_in_world"][0]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    let y = v["flight"]["impact_in_world"][1]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    assert!((x - 25.0 / 0.981).abs() < 1e-3, "x = {x}");
+    assert!(y.abs() < 1e-6);
+    assert_eq!(v["flight"]["outcome"], "landed");
+}
+
+#[test]
+fn target_gives_the_reward() {
+    let out = fcps(&[
+        "shoot",
+        "--world",
+        "fixed-hills",
+        "--elevation-rad",
+        "0.5",
+        "--azimuth-rad",
+        "1",
+        "--speed-mps",
+        "3",
+        "--target",
+        "2,-1",
+        "--physics",
+        "analytic",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_default();
+    let x = v["flight"]["impact_in_world"][0]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    let y = v["flight"]["impact_in_world"][1]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    let expected = -0.05 * ((x - 2.0).powi(2) + (y + 1.0).powi(2) + 0.1 * 3.0 + 3.0 * 0.25);
+    let r = v["reward"].as_f64().unwrap_or(f64::NAN);
+    assert!((r - expected).abs() < 1e-12, "{r} vs {expected}");
+}

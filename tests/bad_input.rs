@@ -1,0 +1,189 @@
+//! Contract: a malformed world file, a missing field, a negative spread, bounds with min > max, a
+//! NaN, a cell size that does not divide the terrain, an unknown world, and a launch outside the
+//! bounds (or NaN) on the command line each give an error — never a panic — that names the file or
+//! flag, the field, and what is allowed.
+
+use fcps::world::{World, WorldError};
+
+use crate::common::{fcps, scratch_file};
+
+const PAPER: &str = include_str!("../worlds/fixed-hills.toml");
+
+/// Loads `text` as a world file named `name`, expecting an error, and returns its message.
+fn load_error(name: &str, text: &str) -> (WorldError, String) {
+    let path = scratch_file(name, text);
+    match World::from_file(&path, 1) {
+        Ok(_) => panic!("{name} must not load"),
+        Err(e) => {
+            let msg = e.to_string();
+            assert!(msg.contains(name), "the message names the file: {msg}");
+            (e, msg)
+        }
+    }
+}
+
+fn replace(from: &str, to: &str) -> String {
+    assert!(PAPER.contains(from), "test fixture lost `{from}`");
+    PAPER.replacen(from, to, 1)
+}
+
+#[test]
+fn malformed_toml_names_the_line() {
+    let (e, msg) = load_error("malformed.toml", &replace("[launch]", "[launch"));
+    assert!(matches!(e, WorldError::Parse { .. }), "{msg}");
+    assert!(msg.contains("line"), "{msg}");
+}
+
+#[test]
+fn missing_field_is_named() {
+    let (e, msg) = load_error("missing.toml", &replace("gravity_mps2 = 0.981\n", ""));
+    assert!(matches!(e, WorldError::Parse { .. }), "{msg}");
+    assert!(msg.contains("gravity_mps2"), "{msg}");
+}
+
+#[test]
+fn misspelt_field_is_rejected() {
+    let (_, msg) = load_error("misspelt.toml", &replace("gravity_mps2", "gravity"));
+    assert!(msg.contains("gravity"), "{msg}");
+}
+
+#[test]
+fn negative_spread_names_the_hill_and_the_range() {
+    let (e, msg) = load_error(
+        "spread.toml",
+        &replace(
+            "height_m = 0.4, spread_m2 = 8.0",
+            "height_m = 0.4, spread_m2 = -8.0",
+        ),
+    );
+    match e {
+        WorldError::Invalid {
+            field,
+            value,
+            allowed,
+            ..
+        } => {
+            assert_eq!(field, "hills.hill[2].spread_m2");
+            assert_eq!(value, "-8");
+            assert!(allowed.contains("[0.001, 1000000]"), "{allowed}");
+        }
+        other => panic!("{other}"),
+    }
+    assert!(msg.contains("spread_m2"), "{msg}");
+}
+
+#[test]
+fn bounds_with_min_above_max_are_named() {
+    let (e, msg) = load_error(
+        "bounds.toml",
+        &replace("speed_mps = [0.1, 5.0]", "speed_mps = [5.0, 0.1]"),
+    );
+    match e {
+        WorldError::Invalid { field, allowed, .. } => {
+            assert_eq!(field, "launch.speed_mps");
+            assert!(allowed.contains("min <= max"), "{allowed}");
+        }
+        other => panic!("{other}"),
+    }
+    assert!(msg.contains("[5, 0.1]"), "{msg}");
+}
+
+#[test]
+fn nan_in_a_world_file_is_named() {
+    let (e, msg) = load_error(
+        "nan.toml",
+        &replace("gravity_mps2 = 0.981", "gravity_mps2 = nan"),
+    );
+    match e {
+        WorldError::Invalid { field, allowed, .. } => {
+            assert_eq!(field, "gravity_mps2");
+            assert!(allowed.contains("finite"), "{allowed}");
+        }
+        other => panic!("{other}"),
+    }
+    assert!(msg.contains("NaN"), "{msg}");
+}
+
+#[test]
+fn cell_that_does_not_divide_the_terrain_is_named() {
+    let (e, _) = load_error("cell.toml", &replace("cell_m = 0.05", "cell_m = 0.07"));
+    assert!(
+        matches!(e, WorldError::Invalid { ref field, .. } if field == "terrain.cell_m"),
+        "{e}"
+    );
+}
+
+#[test]
+fn unknown_world_lists_the_shipped_ones() {
+    let out = fcps(&["world", "--world", "no-such-world"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no-such-world") && err.contains("fixed-hills") && err.contains("random"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn launch_outside_bounds_names_the_flag_and_range() {
+    let out = fcps(&[
+        "shoot",
+        "--world",
+        "flat",
+        "--elevation-rad",
+        "1.5",
+        "--azimuth-rad",
+        "0",
+        "--speed-mps",
+        "3",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--elevation-rad") && err.contains("[0.01, 1.3707963267948966]"),
+        "{err}"
+    );
+    assert!(out.stdout.is_empty(), "nothing printed as a result");
+}
+
+#[test]
+fn nan_launch_is_rejected() {
+    let out = fcps(&[
+        "shoot",
+        "--world",
+        "flat",
+        "--elevation-rad",
+        "0.5",
+        "--azimuth-rad",
+        "0",
+        "--speed-mps",
+        "NaN",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--speed-mps") && err.contains("NaN") && err.contains("[0.1, 5]"),
+        "{err}"
+    );
+}
+
+#[test]
+fn malformed_target_is_rejected() {
+    let out = fcps(&[
+        "shoot",
+        "--world",
+        "flat",
+        "--elevation-rad",
+        "0.5",
+        "--azimuth-rad",
+        "0",
+        "--speed-mps",
+        "3",
+        "--target",
+        "1;2",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("X,Y"), "{err}");
+}

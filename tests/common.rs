@@ -1,0 +1,31 @@
+//! Helpers shared by the test modules.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use fcps::world::World;
+
+/// A shipped or random world, which must load.
+pub fn world(name: &str, seed: u64) -> World {
+    match World::load(name, seed) {
+        Ok(w) => w,
+        Err(e) => panic!("world {name} seed {seed} must load: {e}"),
+    }
+}
+
+/// Runs the `fcps` binary.
+pub fn fcps(args: &[&str]) -> Output {
+    match Command::new(env!("CARGO_BIN_EXE_fcps")).args(args).output() {
+        Ok(o) => o,
+        Err(e) => panic!("cannot run fcps: {e}"),
+    }
+}
+
+/// Writes `text` to a fresh file under cargo's test scratch directory.
+pub fn scratch_file(name: &str, text: &str) -> PathBuf {
+    let path = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    if let Err(e) = std::fs::write(&path, text) {
+        panic!("cannot write {}: {e}", path.display());
+    }
+    path
+}
