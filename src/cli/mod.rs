@@ -148,7 +148,11 @@ fn shoot(a: &ShootArgs) -> Result<ExitCode> {
 fn print_world(a: &WorldArgs) -> Result<ExitCode> {
     let world = load(a)?;
     let spec: WorldSpec = world.to_spec();
-    print!("{}", spec.to_toml());
+    let text = spec.to_toml();
+    print!("{text}");
+    if !text.ends_with('\n') {
+        println!();
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -73,8 +73,9 @@ pub fn from_rapier(v: Vector) -> [f64; 3] {
     [f64::from(v.x), -f64::from(v.z), f64::from(v.y)]
 }
 
-/// The rapier heightfield of `terrain`: its exact heights at every grid node, spanning the square.
-pub fn heightfield(terrain: &Terrain) -> SharedShape {
+/// The rapier heightfield of `terrain` (its exact heights at every grid node, spanning the square)
+/// and its highest vertex, metres.
+pub fn heightfield(terrain: &Terrain) -> (SharedShape, f64) {
     let grid = terrain.grid();
     let n = grid.nx;
     // rapier's heightfield: rows along its Z (= −y), columns along X, column-major; row i is at
@@ -85,8 +86,11 @@ pub fn heightfield(terrain: &Terrain) -> SharedShape {
             data[i + j * n] = grid.heights_m[(n - 1 - i) * n + j] as f32;
         }
     }
+    // Piecewise linear: the highest point is the highest vertex.
+    let top_m = data.iter().copied().fold(f32::MIN, f32::max);
     let side = (2.0 * terrain.half_extent_m()) as f32;
-    SharedShape::heightfield(Array2::new(n, n, data), Vector::new(side, 1.0, side))
+    let shape = SharedShape::heightfield(Array2::new(n, n, data), Vector::new(side, 1.0, side));
+    (shape, f64::from(top_m))
 }
 
 /// The rapier-backed simulator of one world; cheap to share across threads (the heightfield is
@@ -115,15 +119,7 @@ impl std::fmt::Debug for RapierBallistics {
 impl RapierBallistics {
     /// Builds the heightfield collider of `world` (the costly part, once per world).
     pub fn new(world: &World) -> Self {
-        let shape = heightfield(&world.terrain);
-        // The heightfield is piecewise linear: its highest point is its highest vertex.
-        let top_m = world
-            .terrain
-            .grid()
-            .heights_m
-            .iter()
-            .copied()
-            .fold(f64::MIN, f64::max);
+        let (shape, top_m) = heightfield(&world.terrain);
         Self {
             terrain: world.terrain.clone(),
             shape,

@@ -221,15 +221,39 @@ impl Terrain {
     }
 
     /// Exact heights on a grid of the given spacing over the whole square.
+    ///
+    /// Each hill is separable, exp(−(dx² + dy²)/s) = exp(−dx²/s)·exp(−dy²/s), so the grid costs one
+    /// multiply-add per hill and node after O(hills·n) exponentials (equal to [`Terrain::height`] to
+    /// a few ulps).
     pub fn grid_with_cell(&self, cell_m: f64) -> HeightGrid {
         let n = ((2.0 * self.half_extent_m / cell_m).round() as usize).max(1) + 1;
         let cell = 2.0 * self.half_extent_m / (n - 1) as f64;
         let x_min = -self.half_extent_m;
-        let mut heights_m = Vec::with_capacity(n * n);
-        for iy in 0..n {
-            let y = x_min + iy as f64 * cell;
-            for ix in 0..n {
-                heights_m.push(self.height(x_min + ix as f64 * cell, y));
+        let coord = |i: usize| x_min + i as f64 * cell;
+        let factors = |centre: f64, inv_s: f64| -> Vec<f64> {
+            (0..n)
+                .map(|i| {
+                    let d = coord(i) - centre;
+                    (-d * d * inv_s).exp()
+                })
+                .collect()
+        };
+        let per_hill: Vec<(f64, Vec<f64>, Vec<f64>)> = self
+            .hills
+            .iter()
+            .zip(&self.inv_spread)
+            .map(|(h, &inv_s)| (h.height_m, factors(h.x_m, inv_s), factors(h.y_m, inv_s)))
+            .collect();
+        let mut heights_m = vec![0.0; n * n];
+        for (iy, row) in heights_m.chunks_exact_mut(n).enumerate() {
+            for (height, fx, fy) in &per_hill {
+                let a = height * fy[iy];
+                if a == 0.0 {
+                    continue;
+                }
+                for (z, f) in row.iter_mut().zip(fx) {
+                    *z += a * f;
+                }
             }
         }
         HeightGrid {
@@ -330,6 +354,26 @@ mod tests {
         }
         assert!(proj.signed_distance_m <= best + 1e-12 && proj.signed_distance_m > 0.0);
         assert!(proj.signed_distance_m < 0.02);
+    }
+
+    #[test]
+    fn grid_equals_pointwise_heights() {
+        let t = fixed_hills();
+        let g = t.grid_with_cell(0.5);
+        for iy in (0..g.ny).step_by(7) {
+            for ix in (0..g.nx).step_by(5) {
+                let (x, y) = (
+                    g.x_min_m + ix as f64 * g.cell_m,
+                    g.y_min_m + iy as f64 * g.cell_m,
+                );
+                let z = g.heights_m[iy * g.nx + ix];
+                assert!(
+                    (z - t.height(x, y)).abs() < 1e-14,
+                    "({x}, {y}): {z} vs {}",
+                    t.height(x, y)
+                );
+            }
+        }
     }
 
     #[test]
