@@ -6,6 +6,7 @@
 #![warn(missing_docs)]
 
 pub mod cli;
+pub mod gp;
 pub mod sim;
 pub mod task;
 pub mod world;

@@ -17,3 +17,6 @@ mod bad_input;
 
 /// The authors' marching, the outcomes that are not landings, and the CLI's documented shot.
 mod backends;
+
+/// The Gaussian-process core against dense references.
+mod gp;

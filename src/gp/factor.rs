@@ -1,0 +1,174 @@
+//! The Cholesky factor L of K + σ²_n I and its inverse W = L⁻¹, kept together and grown in place.
+//!
+//! Keeping W makes every product the GP needs a matrix–matrix one (BLAS-3 through nalgebra's
+//! matrixmultiply path): K⁻¹B = Wᵀ(W B) for many right-hand sides, and W K*ᵀ for the predictive
+//! variance of many candidates. Appending one point updates both in O(n²) (the bordered Cholesky
+//! step): with l = W k and d = √(k** − lᵀl), L gains the row [lᵀ, d] and W the row [−(Wᵀl)ᵀ/d, 1/d].
+//! W is lower triangular, so products with it are computed block by block over its non-zero part.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::GpError;
+
+/// Rows per block in the triangular products.
+const BLOCK: usize = 64;
+
+/// Jitter ladder, relative to the mean diagonal: 0, then 1e-10 … 1e-4.
+const JITTER_STEPS: [f64; 8] = [0.0, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4];
+
+/// L and W = L⁻¹ for the first `n` rows of two square buffers with spare capacity.
+#[derive(Debug, Clone)]
+pub struct Factor {
+    l: DMatrix<f64>,
+    w: DMatrix<f64>,
+    n: usize,
+    jitter: f64,
+}
+
+impl Factor {
+    /// Factors `k` (n × n, symmetric), adding escalating jitter to the diagonal until it succeeds.
+    pub fn new(k: &DMatrix<f64>) -> Result<Self, GpError> {
+        let n = k.nrows();
+        let mean_diag = if n == 0 {
+            1.0
+        } else {
+            k.diagonal().mean().abs().max(1e-300)
+        };
+        let mut last = 0.0;
+        for step in JITTER_STEPS {
+            let jitter = step * mean_diag;
+            last = jitter;
+            let mut m = k.clone();
+            for i in 0..n {
+                m[(i, i)] += jitter;
+            }
+            if let Some(chol) = nalgebra::Cholesky::new(m) {
+                let l = chol.unpack();
+                let Some(w) = l.solve_lower_triangular(&DMatrix::identity(n, n)) else {
+                    continue;
+                };
+                if w.iter().all(|v| v.is_finite()) {
+                    let cap = (2 * n).max(16);
+                    let mut lb = DMatrix::zeros(cap, cap);
+                    let mut wb = DMatrix::zeros(cap, cap);
+                    lb.view_mut((0, 0), (n, n)).copy_from(&l);
+                    wb.view_mut((0, 0), (n, n)).copy_from(&w);
+                    return Ok(Self {
+                        l: lb,
+                        w: wb,
+                        n,
+                        jitter,
+                    });
+                }
+            }
+        }
+        Err(GpError::NotPositiveDefinite { n, jitter: last })
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Jitter added to the diagonal (absolute).
+    pub fn jitter(&self) -> f64 {
+        self.jitter
+    }
+
+    /// L (n × n, lower).
+    pub fn l(&self) -> DMatrix<f64> {
+        self.l.view((0, 0), (self.n, self.n)).into_owned()
+    }
+
+    /// W = L⁻¹ (n × n, lower).
+    pub fn w(&self) -> DMatrix<f64> {
+        self.w.view((0, 0), (self.n, self.n)).into_owned()
+    }
+
+    /// log det(K + jitter) = 2 Σ log L_ii.
+    pub fn log_det(&self) -> f64 {
+        2.0 * (0..self.n).map(|i| self.l[(i, i)].ln()).sum::<f64>()
+    }
+
+    /// Appends one point: `k_col` = k(X, x) (n), `k_self` = k(x, x) + noise (the jitter in use is
+    /// added here). Returns false, changing nothing, when the new pivot is not positive (the point
+    /// duplicates earlier ones beyond what the jitter absorbs): the caller refactors.
+    pub fn append(&mut self, k_col: &[f64], k_self: f64) -> bool {
+        let n = self.n;
+        let k = DVector::from_column_slice(k_col);
+        let l_vec = self.w.view((0, 0), (n, n)) * &k;
+        let d2 = k_self + self.jitter - l_vec.norm_squared();
+        if !d2.is_finite() || d2 <= 1e-12 * k_self.abs().max(1e-300) {
+            return false;
+        }
+        let d = d2.sqrt();
+        let w_row = self.w.view((0, 0), (n, n)).tr_mul(&l_vec) / (-d);
+        if n + 1 > self.l.nrows() {
+            let cap = 2 * (n + 1);
+            for m in [&mut self.l, &mut self.w] {
+                let mut bigger = DMatrix::zeros(cap, cap);
+                bigger
+                    .view_mut((0, 0), (n, n))
+                    .copy_from(&m.view((0, 0), (n, n)));
+                *m = bigger;
+            }
+        }
+        for j in 0..n {
+            self.l[(n, j)] = l_vec[j];
+            self.w[(n, j)] = w_row[j];
+        }
+        self.l[(n, n)] = d;
+        self.w[(n, n)] = 1.0 / d;
+        self.n += 1;
+        true
+    }
+
+    /// W·B for B (n × m), using W's triangle.
+    pub fn w_mul(&self, b: &DMatrix<f64>) -> DMatrix<f64> {
+        let (n, m) = (self.n, b.ncols());
+        let mut out = DMatrix::zeros(n, m);
+        let mut r0 = 0;
+        while r0 < n {
+            let r1 = (r0 + BLOCK).min(n);
+            // Rows r0..r1 of W are zero beyond column r1.
+            out.rows_mut(r0, r1 - r0).gemm(
+                1.0,
+                &self.w.view((r0, 0), (r1 - r0, r1)),
+                &b.rows(0, r1),
+                0.0,
+            );
+            r0 = r1;
+        }
+        out
+    }
+
+    /// Bᵀ-side product C·W for C (m × n), using W's triangle.
+    pub fn mul_w(&self, c: &DMatrix<f64>) -> DMatrix<f64> {
+        let (n, m) = (self.n, c.nrows());
+        let mut out = DMatrix::zeros(m, n);
+        let mut c0 = 0;
+        while c0 < n {
+            let c1 = (c0 + BLOCK).min(n);
+            // Columns c0..c1 of W are zero above row c0.
+            out.columns_mut(c0, c1 - c0).gemm(
+                1.0,
+                &c.columns(c0, n - c0),
+                &self.w.view((c0, c0), (n - c0, c1 - c0)),
+                0.0,
+            );
+            c0 = c1;
+        }
+        out
+    }
+
+    /// K⁻¹ B = Wᵀ (W B), returned transposed: (K⁻¹B)ᵀ (m × n), for B (n × m).
+    pub fn solve_transposed(&self, b: &DMatrix<f64>) -> DMatrix<f64> {
+        let wb = self.w_mul(b);
+        self.mul_w(&wb.transpose())
+    }
+}

@@ -1,0 +1,199 @@
+//! Covariance functions: squared-exponential ARD and Matérn-5/2 ARD, each with any input dimension
+//! made periodic by warping it onto a circle.
+//!
+//! k(a, b) = σ² f(r²), r² = Σ_i r_i², with r_i = (a_i − b_i)/ℓ_i, or for a periodic dimension of
+//! period p the chord of the circle the dimension is wrapped onto:
+//! r_i = (p / (π ℓ_i)) · sin(π (a_i − b_i) / p) (MacKay's warping u = (cos, sin)·p/2π; equal to
+//! (a_i − b_i)/ℓ_i for small differences, and positive definite because it is a Euclidean distance
+//! between warped points). The azimuth is periodic with p = 2π: 0 and 2π are the same direction.
+//!
+//! f(r²) = exp(−r²/2) (SE) or (1 + √5 r + 5r²/3)·exp(−√5 r) (Matérn-5/2, Rasmussen & Williams
+//! eq. 4.17). Parameters are kept in log space: [log ℓ_1 … log ℓ_d, log σ].
+
+use serde::{Deserialize, Serialize};
+
+/// A covariance function with gradients, over inputs of a fixed dimension.
+pub trait Kernel: Send + Sync {
+    /// Input dimension d.
+    fn dim(&self) -> usize;
+
+    /// Number of hyperparameters (log space).
+    fn n_params(&self) -> usize;
+
+    /// The hyperparameters in log space.
+    fn log_params(&self) -> Vec<f64>;
+
+    /// Sets the hyperparameters from log space (length `n_params`).
+    fn set_log_params(&mut self, p: &[f64]);
+
+    /// k(a, b).
+    fn eval(&self, a: &[f64], b: &[f64]) -> f64;
+
+    /// k(a, a) for any a (the kernels here are stationary: σ²).
+    fn diag(&self) -> f64;
+
+    /// k(a, b) and ∂k/∂a written into `grad` (length d).
+    fn eval_grad_a(&self, a: &[f64], b: &[f64], grad: &mut [f64]) -> f64;
+
+    /// k(a, b) and ∂k/∂(log params) written into `grad` (length `n_params`).
+    fn eval_grad_params(&self, a: &[f64], b: &[f64], grad: &mut [f64]) -> f64;
+}
+
+/// The radial profile f of a stationary kernel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Profile {
+    /// Squared exponential: exp(−r²/2).
+    SquaredExp,
+    /// Matérn ν = 5/2.
+    Matern52,
+}
+
+impl Profile {
+    /// f(r²) and df/d(r²).
+    #[inline]
+    fn value_and_slope(self, r2: f64) -> (f64, f64) {
+        match self {
+            Profile::SquaredExp => {
+                let e = (-0.5 * r2).exp();
+                (e, -0.5 * e)
+            }
+            Profile::Matern52 => {
+                let s = (5.0 * r2).sqrt();
+                let e = (-s).exp();
+                // d/d(r²) of (1 + s + s²/3) e^{−s} with s = √5 r is −(5/6)(1 + s) e^{−s}.
+                ((1.0 + s + s * s / 3.0) * e, -(5.0 / 6.0) * (1.0 + s) * e)
+            }
+        }
+    }
+}
+
+/// A stationary ARD kernel: a profile, one length scale per dimension, a signal sd, and optional
+/// periods.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stationary {
+    /// Radial profile.
+    pub profile: Profile,
+    /// Length scales ℓ_i, in the input's units (> 0).
+    pub length_scales: Vec<f64>,
+    /// Signal standard deviation σ (> 0).
+    pub signal_sd: f64,
+    /// Period p_i of each dimension, or None for an ordinary one.
+    pub periods: Vec<Option<f64>>,
+}
+
+impl Stationary {
+    /// A kernel with no periodic dimension.
+    pub fn new(profile: Profile, length_scales: Vec<f64>, signal_sd: f64) -> Self {
+        let d = length_scales.len();
+        Self {
+            profile,
+            length_scales,
+            signal_sd,
+            periods: vec![None; d],
+        }
+    }
+
+    /// Makes dimension `i` periodic with period `period`.
+    pub fn with_period(mut self, i: usize, period: f64) -> Self {
+        if let Some(p) = self.periods.get_mut(i) {
+            *p = Some(period);
+        }
+        self
+    }
+
+    /// r_i for one dimension and its derivative with respect to the difference d_i, both over ℓ_i
+    /// already: returns (r_i², ∂r_i²/∂d_i).
+    #[inline]
+    fn component(&self, i: usize, diff: f64) -> (f64, f64) {
+        let l = self.length_scales[i];
+        match self.periods[i] {
+            None => {
+                let inv = 1.0 / (l * l);
+                (diff * diff * inv, 2.0 * diff * inv)
+            }
+            Some(p) => {
+                let w = std::f64::consts::PI / p;
+                let (s, c) = (w * diff).sin_cos();
+                let scale = 1.0 / (w * l);
+                // r_i² = (s·scale)²; ∂/∂d = 2 s c w scale².
+                (s * s * scale * scale, 2.0 * s * c * w * scale * scale)
+            }
+        }
+    }
+
+    #[inline]
+    fn r2(&self, a: &[f64], b: &[f64]) -> f64 {
+        (0..a.len()).map(|i| self.component(i, a[i] - b[i]).0).sum()
+    }
+}
+
+impl Kernel for Stationary {
+    fn dim(&self) -> usize {
+        self.length_scales.len()
+    }
+
+    fn n_params(&self) -> usize {
+        self.length_scales.len() + 1
+    }
+
+    fn log_params(&self) -> Vec<f64> {
+        self.length_scales
+            .iter()
+            .map(|l| l.ln())
+            .chain(std::iter::once(self.signal_sd.ln()))
+            .collect()
+    }
+
+    fn set_log_params(&mut self, p: &[f64]) {
+        let d = self.length_scales.len();
+        for (l, lp) in self.length_scales.iter_mut().zip(&p[..d]) {
+            *l = lp.exp();
+        }
+        self.signal_sd = p[d].exp();
+    }
+
+    #[inline]
+    fn eval(&self, a: &[f64], b: &[f64]) -> f64 {
+        let (f, _) = self.profile.value_and_slope(self.r2(a, b));
+        self.signal_sd * self.signal_sd * f
+    }
+
+    fn diag(&self) -> f64 {
+        self.signal_sd * self.signal_sd
+    }
+
+    fn eval_grad_a(&self, a: &[f64], b: &[f64], grad: &mut [f64]) -> f64 {
+        let mut r2 = 0.0;
+        for i in 0..a.len() {
+            let (ri2, dri2) = self.component(i, a[i] - b[i]);
+            r2 += ri2;
+            grad[i] = dri2;
+        }
+        let s2 = self.signal_sd * self.signal_sd;
+        let (f, slope) = self.profile.value_and_slope(r2);
+        for g in grad.iter_mut() {
+            *g *= s2 * slope;
+        }
+        s2 * f
+    }
+
+    fn eval_grad_params(&self, a: &[f64], b: &[f64], grad: &mut [f64]) -> f64 {
+        let d = a.len();
+        let mut r2 = 0.0;
+        for i in 0..d {
+            let (ri2, _) = self.component(i, a[i] - b[i]);
+            r2 += ri2;
+            // r_i² ∝ ℓ_i⁻², so ∂r_i²/∂log ℓ_i = −2 r_i².
+            grad[i] = -2.0 * ri2;
+        }
+        let s2 = self.signal_sd * self.signal_sd;
+        let (f, slope) = self.profile.value_and_slope(r2);
+        for g in grad[..d].iter_mut() {
+            *g *= s2 * slope;
+        }
+        let k = s2 * f;
+        grad[d] = 2.0 * k;
+        k
+    }
+}

@@ -1,0 +1,19 @@
+//! Gaussian processes written for the speed FCPS needs.
+//!
+//! FCPS keeps the GP's inputs fixed and swaps the outputs (one reward vector per query target), so
+//! the model separates what depends on the inputs — the factor L of K + σ²I and its inverse
+//! W = L⁻¹ ([`factor`]) — from the outputs (any number of columns). Appending a shot is O(n²);
+//! every target's posterior is one more right-hand side; predicting many candidates is matrix–matrix
+//! work. Fed by the learners (inputs θ, outputs rewards or impact coordinates); feeds them
+//! posterior means, variances, their gradients, covariances and joint samples.
+
+mod error;
+pub mod factor;
+pub mod fit;
+pub mod kernel;
+pub mod model;
+
+pub use error::GpError;
+pub use fit::{FitOutcome, FitSpec, Hyperparameters, LogNormalPrior};
+pub use kernel::{Kernel, Profile, Stationary};
+pub use model::{Gp, GpSpec, InputScaling, PointPrediction, Prediction, PriorMean};

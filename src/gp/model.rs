@@ -1,0 +1,484 @@
+//! The GP model: inputs (scaled), outputs (one column per right-hand side), the shared factor, and
+//! prediction.
+//!
+//! Shapes: n training points of dimension d, t output columns (t = 1 for an ordinary GP; FCPS puts
+//! one column per query target: the inputs and the factor are shared, only the outputs differ),
+//! m candidates. Rasmussen & Williams Alg. 2.1 throughout, with the inverse factor W = L⁻¹:
+//! α = K⁻¹(y − m) = Wᵀ W (y − m); μ* = m + K*α; v = W k*; σ²* = k** − vᵀv.
+
+use nalgebra::DMatrix;
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use super::GpError;
+use super::factor::Factor;
+use super::kernel::{Kernel, Stationary};
+
+/// The prior mean of every output column.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PriorMean {
+    /// m(x) = 0 (the authors': optimistic for a cost, pessimistic for a reward).
+    Zero,
+    /// m(x) = c for every column.
+    Constant(f64),
+    /// m(x) = the column's mean of the training outputs (0 with no data).
+    OutputMean,
+}
+
+/// An affine map applied to raw inputs before the kernel: x_scaled = (x − offset) ⊙ scale.
+/// The kernel's length scales and periods are in scaled units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InputScaling {
+    /// Subtracted first, raw units.
+    pub offset: Vec<f64>,
+    /// Multiplied next.
+    pub scale: Vec<f64>,
+}
+
+impl InputScaling {
+    /// The identity on d dimensions.
+    pub fn identity(d: usize) -> Self {
+        Self {
+            offset: vec![0.0; d],
+            scale: vec![1.0; d],
+        }
+    }
+
+    fn apply_into(&self, x: &[f64], out: &mut Vec<f64>) {
+        out.extend(
+            x.iter()
+                .zip(&self.offset)
+                .zip(&self.scale)
+                .map(|((x, o), s)| (x - o) * s),
+        );
+    }
+}
+
+/// Everything but the data: kernel, noise, prior mean, input scaling.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GpSpec {
+    /// The covariance function (on scaled inputs).
+    pub kernel: Stationary,
+    /// Observation noise standard deviation (> 0 recommended; 0 relies on jitter).
+    pub noise_sd: f64,
+    /// Prior mean.
+    pub mean: PriorMean,
+    /// Input scaling.
+    pub scaling: InputScaling,
+}
+
+/// Predictions at m candidates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// Posterior means, t × m (row = output column, column = candidate).
+    pub mean: DMatrix<f64>,
+    /// Latent posterior variances, m (the same for every output column: it does not depend on y).
+    pub var_latent: Vec<f64>,
+    /// Noise variance, to add for the variance of a new observation.
+    pub noise_var: f64,
+}
+
+/// Prediction with input gradients at one point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointPrediction {
+    /// Posterior means, one per output column (t).
+    pub mean: Vec<f64>,
+    /// ∂mean/∂x, t × d, raw input units.
+    pub mean_grad: DMatrix<f64>,
+    /// Latent variance.
+    pub var_latent: f64,
+    /// ∂var/∂x, d, raw input units.
+    pub var_grad: Vec<f64>,
+}
+
+/// A GP conditioned on data. Built from a [`GpSpec`] and data, so an unconditioned model cannot be
+/// asked to predict.
+#[derive(Debug, Clone)]
+pub struct Gp {
+    spec: GpSpec,
+    dim: usize,
+    /// Scaled inputs, row-major n × d.
+    x: Vec<f64>,
+    /// Outputs, n × t.
+    y: DMatrix<f64>,
+    /// Prior mean per column.
+    means: Vec<f64>,
+    factor: Factor,
+    /// αᵀ, t × n.
+    alpha_t: DMatrix<f64>,
+}
+
+fn check_finite(what: &'static str, v: &[f64]) -> Result<(), GpError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(GpError::NonFinite { what })
+    }
+}
+
+impl Gp {
+    /// Conditions `spec` on inputs `x` (row-major n × d, raw units) and outputs `y` (n × t).
+    pub fn new(spec: GpSpec, x: &[f64], y: DMatrix<f64>) -> Result<Self, GpError> {
+        let dim = spec.kernel.dim();
+        if spec.scaling.offset.len() != dim || spec.scaling.scale.len() != dim {
+            return Err(GpError::Shape {
+                what: "input scaling",
+                expected: dim,
+                got: spec.scaling.scale.len(),
+            });
+        }
+        if !x.len().is_multiple_of(dim.max(1)) || x.len() / dim.max(1) != y.nrows() {
+            return Err(GpError::Shape {
+                what: "inputs (n × d values)",
+                expected: y.nrows() * dim,
+                got: x.len(),
+            });
+        }
+        check_finite("inputs", x)?;
+        check_finite("outputs", y.as_slice())?;
+        if !(spec.noise_sd.is_finite() && spec.noise_sd >= 0.0) {
+            return Err(GpError::NonFinite { what: "noise sd" });
+        }
+        let mut xs = Vec::with_capacity(x.len());
+        for row in x.chunks_exact(dim.max(1)) {
+            spec.scaling.apply_into(row, &mut xs);
+        }
+        let factor = Factor::new(&gram(&spec.kernel, &xs, dim, spec.noise_sd * spec.noise_sd))?;
+        let mut gp = Self {
+            dim,
+            x: xs,
+            means: Vec::new(),
+            alpha_t: DMatrix::zeros(y.ncols(), 0),
+            y,
+            factor,
+            spec,
+        };
+        gp.refresh_alpha();
+        Ok(gp)
+    }
+
+    /// The spec.
+    pub fn spec(&self) -> &GpSpec {
+        &self.spec
+    }
+
+    /// Number of training points.
+    pub fn len(&self) -> usize {
+        self.factor.len()
+    }
+
+    /// True with no data.
+    pub fn is_empty(&self) -> bool {
+        self.factor.is_empty()
+    }
+
+    /// Number of output columns.
+    pub fn n_outputs(&self) -> usize {
+        self.y.ncols()
+    }
+
+    /// Absolute jitter the factor needed on its diagonal (0 when none).
+    pub fn jitter(&self) -> f64 {
+        self.factor.jitter()
+    }
+
+    /// The shared factor.
+    pub fn factor(&self) -> &Factor {
+        &self.factor
+    }
+
+    /// The scaled training inputs, row-major n × d.
+    pub fn inputs_scaled(&self) -> &[f64] {
+        &self.x
+    }
+
+    /// The outputs, n × t.
+    pub fn outputs(&self) -> &DMatrix<f64> {
+        &self.y
+    }
+
+    /// Prior mean of each column.
+    pub fn prior_means(&self) -> &[f64] {
+        &self.means
+    }
+
+    /// αᵀ = ((K + σ²I)⁻¹ (Y − m))ᵀ, t × n.
+    pub fn alpha_t(&self) -> &DMatrix<f64> {
+        &self.alpha_t
+    }
+
+    fn column_means(&self, y: &DMatrix<f64>) -> Vec<f64> {
+        (0..y.ncols())
+            .map(|c| match self.spec.mean {
+                PriorMean::Zero => 0.0,
+                PriorMean::Constant(m) => m,
+                PriorMean::OutputMean if y.nrows() > 0 => y.column(c).mean(),
+                PriorMean::OutputMean => 0.0,
+            })
+            .collect()
+    }
+
+    /// αᵀ (t × n) for outputs `y` (n × t) against the current factor, without changing the model:
+    /// two triangular matrix–matrix products.
+    pub fn alpha_for(&self, y: &DMatrix<f64>) -> (Vec<f64>, DMatrix<f64>) {
+        let means = self.column_means(y);
+        let mut r = y.clone();
+        for (c, m) in means.iter().enumerate() {
+            r.column_mut(c).add_scalar_mut(-m);
+        }
+        let alpha_t = self.factor.solve_transposed(&r);
+        (means, alpha_t)
+    }
+
+    fn refresh_alpha(&mut self) {
+        let (means, alpha_t) = self.alpha_for(&self.y);
+        self.means = means;
+        self.alpha_t = alpha_t;
+    }
+
+    /// Replaces the outputs (n × t, any t) keeping the inputs and the factor: O(n² t).
+    pub fn set_outputs(&mut self, y: DMatrix<f64>) -> Result<(), GpError> {
+        if y.nrows() != self.len() {
+            return Err(GpError::Shape {
+                what: "outputs (rows)",
+                expected: self.len(),
+                got: y.nrows(),
+            });
+        }
+        check_finite("outputs", y.as_slice())?;
+        self.y = y;
+        self.refresh_alpha();
+        Ok(())
+    }
+
+    /// Adds one observation: raw input `x` (d) and one output per column (t). O(n² + n t); when the
+    /// new pivot is not positive (a duplicate beyond the jitter), refactors with more jitter.
+    pub fn append(&mut self, x: &[f64], y: &[f64]) -> Result<(), GpError> {
+        if x.len() != self.dim {
+            return Err(GpError::Shape {
+                what: "input",
+                expected: self.dim,
+                got: x.len(),
+            });
+        }
+        if y.len() != self.y.ncols() {
+            return Err(GpError::Shape {
+                what: "output row",
+                expected: self.y.ncols(),
+                got: y.len(),
+            });
+        }
+        check_finite("input", x)?;
+        check_finite("output row", y)?;
+        let mut xs = Vec::with_capacity(self.dim);
+        self.spec.scaling.apply_into(x, &mut xs);
+        let k_col = self.cross_column(&xs);
+        let noise_var = self.spec.noise_sd * self.spec.noise_sd;
+        let k_self = self.spec.kernel.diag() + noise_var;
+        let appended = self.factor.append(k_col.as_slice(), k_self);
+        self.x.extend_from_slice(&xs);
+        let n = self.y.nrows();
+        let y_old = std::mem::replace(&mut self.y, DMatrix::zeros(0, 0));
+        let mut y_new = y_old.insert_row(n, 0.0);
+        for (c, v) in y.iter().enumerate() {
+            y_new[(n, c)] = *v;
+        }
+        self.y = y_new;
+        if !appended {
+            self.factor = Factor::new(&gram(&self.spec.kernel, &self.x, self.dim, noise_var))?;
+        }
+        self.refresh_alpha();
+        Ok(())
+    }
+
+    /// k(X, x) for a scaled point, as a column (n).
+    fn cross_column(&self, xs: &[f64]) -> nalgebra::DVector<f64> {
+        let d = self.dim.max(1);
+        nalgebra::DVector::from_iterator(
+            self.len(),
+            self.x
+                .chunks_exact(d)
+                .map(|xi| self.spec.kernel.eval(xi, xs)),
+        )
+    }
+
+    fn scale_points(&self, xs_raw: &[f64]) -> Result<Vec<f64>, GpError> {
+        let d = self.dim.max(1);
+        if !xs_raw.len().is_multiple_of(d) {
+            return Err(GpError::Shape {
+                what: "candidates (m × d values)",
+                expected: (xs_raw.len() / d) * d,
+                got: xs_raw.len(),
+            });
+        }
+        check_finite("candidates", xs_raw)?;
+        let mut out = Vec::with_capacity(xs_raw.len());
+        for row in xs_raw.chunks_exact(d) {
+            self.spec.scaling.apply_into(row, &mut out);
+        }
+        Ok(out)
+    }
+
+    /// k(X, X*)  (n × m) for scaled candidates.
+    fn cross(&self, xs: &[f64]) -> DMatrix<f64> {
+        let d = self.dim.max(1);
+        let m = xs.len() / d;
+        let n = self.len();
+        let mut kt = DMatrix::zeros(n, m);
+        for (j, xj) in xs.chunks_exact(d).enumerate() {
+            let col = kt.column_mut(j);
+            for (v, xi) in col.into_iter().zip(self.x.chunks_exact(d)) {
+                *v = self.spec.kernel.eval(xi, xj);
+            }
+        }
+        kt
+    }
+
+    /// Means (t × m) and latent variances (m) at m raw candidates (row-major m × d): one kernel
+    /// matrix, one product with αᵀ, one triangular product with W.
+    pub fn predict(&self, xs_raw: &[f64]) -> Result<Prediction, GpError> {
+        let xs = self.scale_points(xs_raw)?;
+        let kt = self.cross(&xs);
+        let m = kt.ncols();
+        let mut mean = &self.alpha_t * &kt;
+        for (c, mu) in self.means.iter().enumerate() {
+            mean.row_mut(c).add_scalar_mut(*mu);
+        }
+        let v = self.factor.w_mul(&kt);
+        let kss = self.spec.kernel.diag();
+        let var_latent = (0..m)
+            .map(|j| (kss - v.column(j).norm_squared()).max(0.0))
+            .collect();
+        Ok(Prediction {
+            mean,
+            var_latent,
+            noise_var: self.spec.noise_sd * self.spec.noise_sd,
+        })
+    }
+
+    /// Means, latent variance and their gradients in the raw inputs at one point.
+    pub fn predict_with_grad(&self, x_raw: &[f64]) -> Result<PointPrediction, GpError> {
+        let xs = self.scale_points(x_raw)?;
+        if xs.len() != self.dim {
+            return Err(GpError::Shape {
+                what: "point",
+                expected: self.dim,
+                got: xs.len(),
+            });
+        }
+        let (n, d) = (self.len(), self.dim);
+        let mut k = DMatrix::zeros(n, 1);
+        let mut dk = DMatrix::zeros(n, d);
+        let mut g = vec![0.0; d];
+        for (i, xi) in self.x.chunks_exact(d.max(1)).enumerate() {
+            k[(i, 0)] = self.spec.kernel.eval_grad_a(&xs, xi, &mut g);
+            for (c, gc) in g.iter().enumerate() {
+                dk[(i, c)] = *gc;
+            }
+        }
+        let mean: Vec<f64> = (&self.alpha_t * &k)
+            .iter()
+            .zip(&self.means)
+            .map(|(a, m)| a + m)
+            .collect();
+        let mut mean_grad = &self.alpha_t * &dk;
+        // u = K⁻¹ k* (n); ∂σ²/∂x = −2 dkᵀ u, since k** does not depend on x.
+        let u = self.factor.solve_transposed(&k);
+        let v = self.factor.w_mul(&k);
+        let var_latent = (self.spec.kernel.diag() - v.norm_squared()).max(0.0);
+        let mut var_grad: Vec<f64> = (&u * &dk).iter().map(|x| -2.0 * x).collect();
+        for (c, s) in self.spec.scaling.scale.iter().enumerate() {
+            mean_grad.column_mut(c).scale_mut(*s);
+            var_grad[c] *= s;
+        }
+        Ok(PointPrediction {
+            mean,
+            mean_grad,
+            var_latent,
+            var_grad,
+        })
+    }
+
+    /// The latent posterior covariance over m raw points (m × m): K** − VᵀV, V = W K*.
+    pub fn posterior_cov(&self, xs_raw: &[f64]) -> Result<DMatrix<f64>, GpError> {
+        let xs = self.scale_points(xs_raw)?;
+        let d = self.dim.max(1);
+        let kt = self.cross(&xs);
+        let v = self.factor.w_mul(&kt);
+        let mut cov = gram(&self.spec.kernel, &xs, d, 0.0);
+        cov.gemm_tr(-1.0, &v, &v, 1.0);
+        Ok(cov)
+    }
+
+    /// `n_samples` joint draws of the latent function of output column `column` at m raw points
+    /// (m × n_samples), from an RNG the caller owns. The posterior covariance is factored with
+    /// escalating jitter (posterior covariances are often numerically singular).
+    pub fn sample_joint<R: Rng + ?Sized>(
+        &self,
+        xs_raw: &[f64],
+        column: usize,
+        n_samples: usize,
+        rng: &mut R,
+    ) -> Result<DMatrix<f64>, GpError> {
+        if column >= self.n_outputs().max(1) {
+            return Err(GpError::Shape {
+                what: "output column",
+                expected: self.n_outputs(),
+                got: column,
+            });
+        }
+        let pred = self.predict(xs_raw)?;
+        let cov = self.posterior_cov(xs_raw)?;
+        let mut cov = cov;
+        // Jitter relative to the prior variance: posterior variances can be ~0.
+        let m = cov.nrows();
+        let floor = 1e-10 * self.spec.kernel.diag();
+        for i in 0..m {
+            cov[(i, i)] += floor;
+        }
+        let l = Factor::new(&cov)?.l();
+        let z = DMatrix::from_fn(m, n_samples, |_, _| StandardNormal.sample(rng));
+        let mut s = l * z;
+        if self.n_outputs() > 0 {
+            for (i, mut row) in s.row_iter_mut().enumerate() {
+                row.add_scalar_mut(pred.mean[(column, i)]);
+            }
+        } else {
+            let prior = self.column_means(&DMatrix::zeros(0, 1))[0];
+            s.add_scalar_mut(prior);
+        }
+        Ok(s)
+    }
+
+    /// The log marginal likelihood summed over output columns (Rasmussen & Williams eq. 2.30).
+    pub fn log_marginal_likelihood(&self) -> f64 {
+        let n = self.len() as f64;
+        let t = self.n_outputs() as f64;
+        let mut fit = 0.0;
+        for c in 0..self.n_outputs() {
+            let r = self.y.column(c).add_scalar(-self.means[c]);
+            fit += r.dot(&self.alpha_t.row(c).transpose());
+        }
+        -0.5 * fit
+            - 0.5 * t * self.factor.log_det()
+            - 0.5 * t * n * (2.0 * std::f64::consts::PI).ln()
+    }
+}
+
+/// K(X, X) + noise_var·I for scaled row-major points.
+pub fn gram(kernel: &Stationary, x: &[f64], dim: usize, noise_var: f64) -> DMatrix<f64> {
+    let d = dim.max(1);
+    let n = x.len() / d;
+    let mut k = DMatrix::zeros(n, n);
+    for (i, xi) in x.chunks_exact(d).enumerate() {
+        for (j, xj) in x.chunks_exact(d).enumerate().take(i) {
+            let v = kernel.eval(xi, xj);
+            k[(i, j)] = v;
+            k[(j, i)] = v;
+        }
+        k[(i, i)] = kernel.diag() + noise_var;
+    }
+    k
+}
