@@ -48,7 +48,7 @@ impl Factor {
                     continue;
                 };
                 if w.iter().all(|v| v.is_finite()) {
-                    let cap = (2 * n).max(16);
+                    let cap = n + n / 2 + 16;
                     let mut lb = DMatrix::zeros(cap, cap);
                     let mut wb = DMatrix::zeros(cap, cap);
                     lb.view_mut((0, 0), (n, n)).copy_from(&l);
@@ -96,20 +96,21 @@ impl Factor {
     }
 
     /// Appends one point: `k_col` = k(X, x) (n), `k_self` = k(x, x) + noise (the jitter in use is
-    /// added here). Returns false, changing nothing, when the new pivot is not positive (the point
-    /// duplicates earlier ones beyond what the jitter absorbs): the caller refactors.
-    pub fn append(&mut self, k_col: &[f64], k_self: f64) -> bool {
+    /// added here). Returns W's new row (n + 1 values, the diagonal last), or None, changing
+    /// nothing, when the new pivot is not positive (the point duplicates earlier ones beyond what
+    /// the jitter absorbs): the caller refactors.
+    pub fn append(&mut self, k_col: &[f64], k_self: f64) -> Option<Vec<f64>> {
         let n = self.n;
         let k = DVector::from_column_slice(k_col);
         let l_vec = self.w.view((0, 0), (n, n)) * &k;
         let d2 = k_self + self.jitter - l_vec.norm_squared();
         if !d2.is_finite() || d2 <= 1e-12 * k_self.abs().max(1e-300) {
-            return false;
+            return None;
         }
         let d = d2.sqrt();
         let w_row = self.w.view((0, 0), (n, n)).tr_mul(&l_vec) / (-d);
         if n + 1 > self.l.nrows() {
-            let cap = 2 * (n + 1);
+            let cap = n + 1 + n / 2 + 16;
             for m in [&mut self.l, &mut self.w] {
                 let mut bigger = DMatrix::zeros(cap, cap);
                 bigger
@@ -125,7 +126,9 @@ impl Factor {
         self.l[(n, n)] = d;
         self.w[(n, n)] = 1.0 / d;
         self.n += 1;
-        true
+        let mut row: Vec<f64> = w_row.iter().copied().collect();
+        row.push(1.0 / d);
+        Some(row)
     }
 
     /// W·B for B (n × m), using W's triangle.

@@ -106,7 +106,11 @@ pub struct Gp {
     /// Prior mean per column.
     means: Vec<f64>,
     factor: Factor,
-    /// αᵀ, t × n.
+    /// (K⁻¹Y)ᵀ, t × n, kept up to date in O(n t) per append.
+    alpha_y_t: DMatrix<f64>,
+    /// K⁻¹·1 (n): with it a change of prior mean costs O(n t).
+    k_inv_ones: Vec<f64>,
+    /// αᵀ = (K⁻¹(Y − m))ᵀ = (K⁻¹Y)ᵀ − m (K⁻¹1)ᵀ, t × n.
     alpha_t: DMatrix<f64>,
 }
 
@@ -146,16 +150,19 @@ impl Gp {
             spec.scaling.apply_into(row, &mut xs);
         }
         let factor = Factor::new(&gram(&spec.kernel, &xs, dim, spec.noise_sd * spec.noise_sd))?;
+        let n = y.nrows();
         let mut gp = Self {
             dim,
             x: xs,
             means: Vec::new(),
+            alpha_y_t: DMatrix::zeros(y.ncols(), 0),
+            k_inv_ones: Vec::new(),
             alpha_t: DMatrix::zeros(y.ncols(), 0),
             y,
             factor,
             spec,
         };
-        gp.refresh_alpha();
+        gp.refactor_outputs(n);
         Ok(gp)
     }
 
@@ -232,10 +239,54 @@ impl Gp {
         (means, alpha_t)
     }
 
-    fn refresh_alpha(&mut self) {
-        let (means, alpha_t) = self.alpha_for(&self.y);
-        self.means = means;
-        self.alpha_t = alpha_t;
+    /// Recomputes K⁻¹Y and K⁻¹1 against the factor (O(n² t)), then α.
+    fn refactor_outputs(&mut self, n: usize) {
+        let ones = DMatrix::from_element(n, 1, 1.0);
+        self.k_inv_ones = self
+            .factor
+            .solve_transposed(&ones)
+            .iter()
+            .copied()
+            .collect();
+        self.alpha_y_t = self.factor.solve_transposed(&self.y);
+        self.combine_alpha();
+    }
+
+    /// α = K⁻¹Y − m K⁻¹1 with the current prior means: O(n t).
+    fn combine_alpha(&mut self) {
+        self.means = self.column_means(&self.y);
+        let mut a = self.alpha_y_t.clone();
+        for (c, m) in self.means.iter().enumerate() {
+            for (v, k1) in a.row_mut(c).iter_mut().zip(&self.k_inv_ones) {
+                *v -= m * k1;
+            }
+        }
+        self.alpha_t = a;
+    }
+
+    /// Extends K⁻¹Y and K⁻¹1 by the row the factor just gained: with W's new row w (its
+    /// diagonal w_nn last) and b = W·v for any v, b_n = w·v and K⁻¹v = WᵀW v gains
+    /// (K⁻¹v)_j += w_j b_n for j < n and (K⁻¹v)_n = w_nn b_n — O(n) per column.
+    fn extend_outputs(&mut self, w_row: &[f64]) {
+        let n = w_row.len() - 1;
+        let w_nn = w_row[n];
+        let t = self.y.ncols();
+        let old = std::mem::replace(&mut self.alpha_y_t, DMatrix::zeros(0, 0));
+        let mut a = old.insert_column(n, 0.0);
+        for c in 0..t {
+            let b_n: f64 = (0..=n).map(|j| w_row[j] * self.y[(j, c)]).sum();
+            for j in 0..n {
+                a[(c, j)] += w_row[j] * b_n;
+            }
+            a[(c, n)] = w_nn * b_n;
+        }
+        self.alpha_y_t = a;
+        let b1: f64 = w_row.iter().sum();
+        for (v, w) in self.k_inv_ones.iter_mut().zip(w_row) {
+            *v += w * b1;
+        }
+        self.k_inv_ones.push(w_nn * b1);
+        self.combine_alpha();
     }
 
     /// Replaces the outputs (n × t, any t) keeping the inputs and the factor: O(n² t).
@@ -249,7 +300,8 @@ impl Gp {
         }
         check_finite("outputs", y.as_slice())?;
         self.y = y;
-        self.refresh_alpha();
+        self.alpha_y_t = self.factor.solve_transposed(&self.y);
+        self.combine_alpha();
         Ok(())
     }
 
@@ -277,7 +329,7 @@ impl Gp {
         let k_col = self.cross_column(&xs);
         let noise_var = self.spec.noise_sd * self.spec.noise_sd;
         let k_self = self.spec.kernel.diag() + noise_var;
-        let appended = self.factor.append(k_col.as_slice(), k_self);
+        let w_row = self.factor.append(k_col.as_slice(), k_self);
         self.x.extend_from_slice(&xs);
         let n = self.y.nrows();
         let y_old = std::mem::replace(&mut self.y, DMatrix::zeros(0, 0));
@@ -286,10 +338,13 @@ impl Gp {
             y_new[(n, c)] = *v;
         }
         self.y = y_new;
-        if !appended {
-            self.factor = Factor::new(&gram(&self.spec.kernel, &self.x, self.dim, noise_var))?;
+        match w_row {
+            Some(w_row) => self.extend_outputs(&w_row),
+            None => {
+                self.factor = Factor::new(&gram(&self.spec.kernel, &self.x, self.dim, noise_var))?;
+                self.refactor_outputs(n + 1);
+            }
         }
-        self.refresh_alpha();
         Ok(())
     }
 
