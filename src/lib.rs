@@ -6,7 +6,9 @@
 #![warn(missing_docs)]
 
 pub mod cli;
+pub mod experiment;
 pub mod gp;
+pub mod learner;
 pub mod sim;
 pub mod task;
 pub mod world;

@@ -243,7 +243,7 @@ fn many_right_hand_sides_equal_one_at_a_time() {
     );
     let cands = random_points(&mut rng, 20, 3, -3.0, 3.0);
     let pa = all.predict(&cands).unwrap_or_else(|e| panic!("{e}"));
-    let (_, alpha_t) = all.alpha_for(&y);
+    let alpha_t = all.alpha_for(&y).alpha_t;
     for c in 0..t {
         let one = gp(
             spec(Profile::Matern52, PriorMean::Constant(-0.5)),
@@ -251,8 +251,12 @@ fn many_right_hand_sides_equal_one_at_a_time() {
             y.columns(c, 1).into_owned(),
         );
         let po = one.predict(&cands).unwrap_or_else(|e| panic!("{e}"));
+        let via_outputs = one
+            .predict_for(&all.alpha_for(&y.columns(c, 1).into_owned()), &cands)
+            .unwrap_or_else(|e| panic!("{e}"));
         for j in 0..20 {
             assert!(rel_close(pa.mean[(c, j)], po.mean[(0, j)], 1e-10));
+            assert!(rel_close(via_outputs.mean[(0, j)], po.mean[(0, j)], 1e-10));
         }
         for i in 0..n {
             assert!(rel_close(alpha_t[(c, i)], one.alpha_t()[(0, i)], 1e-9));

@@ -2,6 +2,8 @@
 
 use clap::{Args, Parser, Subcommand};
 
+use crate::experiment::Method;
+use crate::learner::Settings;
 use crate::sim::Physics;
 
 /// Factored Contextual Policy Search with Bayesian Optimization on a physics-grounded toy cannon.
@@ -14,6 +16,38 @@ pub struct Cli {
     /// The world of the main run.
     #[command(flatten)]
     pub world: WorldArgs,
+    /// The main run's settings.
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+/// The main learning run.
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    /// Learning method.
+    #[arg(long, value_enum, default_value_t = Method::Fcps)]
+    pub method: Method,
+    /// The authors' settings or this project's tuned ones.
+    #[arg(long, value_enum, default_value_t = Settings::Authors)]
+    pub settings: Settings,
+    /// Episodes in all, the 9 random initial ones included (1 to 100000).
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// Simulator of training and evaluation shots.
+    #[arg(long, value_enum, default_value_t = Physics::Rapier)]
+    pub physics: Physics,
+    /// Directory for results (created if missing).
+    #[arg(long, default_value = "runs")]
+    pub out: std::path::PathBuf,
+    /// Extra seed of the learner's own random choices.
+    #[arg(long, default_value_t = 0)]
+    pub learner_seed: u64,
+    /// Skip the oracle (no regret column).
+    #[arg(long)]
+    pub no_oracle: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 /// The subcommands.

@@ -17,7 +17,7 @@ use crate::sim::parity::{compare, random_launches, summarise};
 use crate::sim::{Flight, LaunchNoise, Physics, Record};
 use crate::task::{Launch, TargetContext};
 use crate::world::{World, WorldSpec};
-use args::{Cli, Command, ParityArgs, ShootArgs, WorldArgs};
+use args::{Cli, Command, ParityArgs, RunArgs, ShootArgs, WorldArgs};
 
 /// Runs the command line `argv` (program name first).
 pub fn run<I, T>(argv: I) -> Result<ExitCode>
@@ -38,16 +38,7 @@ where
         Some(Command::Shoot(a)) => shoot(&a),
         Some(Command::World(a)) => print_world(&a),
         Some(Command::Parity(a)) => parity(&a),
-        None => {
-            let world = load(&cli.world)?;
-            eprintln!(
-                "world `{}` loaded ({} hills). The learning run (FCPS-BO in this world) is not built yet; \
-                 use `fcps shoot`, `fcps world` or `fcps parity` meanwhile.",
-                world.name,
-                world.terrain.hills().len()
-            );
-            Ok(ExitCode::from(2))
-        }
+        None => main_run(&cli.world, &cli.run),
     }
 }
 
@@ -234,5 +225,128 @@ fn parity(a: &ParityArgs) -> Result<ExitCode> {
             secs * 1e6 / stats.launches as f64
         );
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Most episodes a run accepts.
+const MAX_EPISODES: usize = 100_000;
+
+/// The main job: one learning run in one world, with a progress bar, a table and result files.
+fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
+    use crate::experiment::{self, Observer, RunConfig, results};
+    if a.episodes == 0 || a.episodes > MAX_EPISODES {
+        bail!(
+            "--episodes {} is out of range: allowed 1 to {MAX_EPISODES}",
+            a.episodes
+        );
+    }
+    let world = load(w)?;
+    let seed = world.drawn_from.as_ref().map_or(w.seed, |d| d.seed);
+    let config = RunConfig {
+        method: a.method,
+        settings: a.settings,
+        episodes: a.episodes,
+        initial: 9,
+        eval_every: 10,
+        grid: 8,
+        physics: a.physics,
+        world_seed: seed,
+        learner_seed: a.learner_seed,
+    };
+    let oracle = if a.no_oracle {
+        None
+    } else {
+        let key = experiment::seeds::stream_seed(
+            0,
+            &format!(
+                "{}|{}|{}",
+                world.to_spec().to_toml(),
+                config.grid,
+                a.physics.name()
+            ),
+        );
+        let path = a.out.join("oracle").join(format!(
+            "{}-seed{seed}-{}-{key:016x}.json",
+            world.name,
+            a.physics.name()
+        ));
+        match results::read_oracle(&path) {
+            Some(o) => Some(o),
+            None => {
+                if !a.quiet {
+                    eprintln!(
+                        "computing the oracle for {} grid targets (cached in {})",
+                        config.grid * config.grid,
+                        path.display()
+                    );
+                }
+                let o = experiment::oracle_for(&world, a.physics, config.grid, seed);
+                results::write_oracle(&path, &o)
+                    .with_context(|| format!("writing {}", path.display()))?;
+                Some(o)
+            }
+        }
+    };
+    struct Progress(indicatif::ProgressBar);
+    impl Observer for Progress {
+        fn on_shot(&mut self, _: &experiment::EpisodeRecord, _: &dyn crate::learner::Learner) {
+            self.0.inc(1);
+        }
+        fn on_checkpoint(&mut self, cp: &experiment::Checkpoint, _: &dyn crate::learner::Learner) {
+            self.0
+                .set_message(format!("grid reward {:.3}", cp.mean_reward));
+        }
+    }
+    let bar = if a.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(a.episodes as u64);
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} episodes, {elapsed} (eta {eta}) {msg}",
+        ) {
+            b.set_style(style.progress_chars("=> "));
+        }
+        b.set_prefix(format!(
+            "{} {} in {} seed {seed}",
+            a.method.name(),
+            a.settings.name(),
+            world.name
+        ));
+        b
+    };
+    let mut progress = Progress(bar);
+    let result = experiment::run(&world, &config, oracle, &mut progress)?;
+    progress.0.finish_and_clear();
+    let dir = results::write_run(&a.out, &result)
+        .with_context(|| format!("writing results under {}", a.out.display()))?;
+    let mut out = std::io::stdout().lock();
+    writeln!(
+        out,
+        "{} ({} settings) in world {} seed {seed}, {} physics, {} episodes in {:.1} s",
+        a.method.name(),
+        a.settings.name(),
+        world.name,
+        a.physics.name(),
+        a.episodes,
+        result.wall_secs
+    )?;
+    writeln!(
+        out,
+        "{:>8}  {:>16}  {:>12}",
+        "episode", "mean grid reward", "mean regret"
+    )?;
+    for c in &result.checkpoints {
+        let regret = c.mean_regret.map_or("-".to_string(), |r| format!("{r:.4}"));
+        writeln!(
+            out,
+            "{:>8}  {:>16.4}  {:>12}",
+            c.episode, c.mean_reward, regret
+        )?;
+    }
+    if let Some(o) = &result.oracle {
+        let mean = o.iter().map(|t| t.reward).sum::<f64>() / o.len().max(1) as f64;
+        writeln!(out, "oracle mean grid reward {mean:.4}")?;
+    }
+    writeln!(out, "results: {}", dir.display())?;
     Ok(ExitCode::SUCCESS)
 }

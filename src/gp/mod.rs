@@ -16,4 +16,4 @@ pub mod model;
 pub use error::GpError;
 pub use fit::{FitOutcome, FitSpec, Hyperparameters, LogNormalPrior};
 pub use kernel::{Kernel, Profile, Stationary};
-pub use model::{Gp, GpSpec, InputScaling, PointPrediction, Prediction, PriorMean};
+pub use model::{Gp, GpSpec, InputScaling, Outputs, PointPrediction, Prediction, PriorMean};

@@ -93,6 +93,16 @@ pub struct PointPrediction {
     pub var_grad: Vec<f64>,
 }
 
+/// The output-dependent part of a posterior: prior mean and αᵀ per column. Many of these can be
+/// computed against one factor ([`Gp::alpha_for`]) and predicted with ([`Gp::predict_for`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outputs {
+    /// Prior mean per column (t).
+    pub means: Vec<f64>,
+    /// αᵀ = ((K + σ²I)⁻¹(Y − m))ᵀ, t × n.
+    pub alpha_t: DMatrix<f64>,
+}
+
 /// A GP conditioned on data. Built from a [`GpSpec`] and data, so an unconditioned model cannot be
 /// asked to predict.
 #[derive(Debug, Clone)]
@@ -229,14 +239,14 @@ impl Gp {
 
     /// αᵀ (t × n) for outputs `y` (n × t) against the current factor, without changing the model:
     /// two triangular matrix–matrix products.
-    pub fn alpha_for(&self, y: &DMatrix<f64>) -> (Vec<f64>, DMatrix<f64>) {
+    pub fn alpha_for(&self, y: &DMatrix<f64>) -> Outputs {
         let means = self.column_means(y);
         let mut r = y.clone();
         for (c, m) in means.iter().enumerate() {
             r.column_mut(c).add_scalar_mut(-m);
         }
         let alpha_t = self.factor.solve_transposed(&r);
-        (means, alpha_t)
+        Outputs { means, alpha_t }
     }
 
     /// Recomputes K⁻¹Y and K⁻¹1 against the factor (O(n² t)), then α.
@@ -394,11 +404,32 @@ impl Gp {
     /// Means (t × m) and latent variances (m) at m raw candidates (row-major m × d): one kernel
     /// matrix, one product with αᵀ, one triangular product with W.
     pub fn predict(&self, xs_raw: &[f64]) -> Result<Prediction, GpError> {
+        self.predict_parts(xs_raw, &self.means, &self.alpha_t)
+    }
+
+    /// [`Gp::predict`] for other outputs computed against this factor.
+    pub fn predict_for(&self, outputs: &Outputs, xs_raw: &[f64]) -> Result<Prediction, GpError> {
+        self.predict_parts(xs_raw, &outputs.means, &outputs.alpha_t)
+    }
+
+    fn predict_parts(
+        &self,
+        xs_raw: &[f64],
+        means: &[f64],
+        alpha_t: &DMatrix<f64>,
+    ) -> Result<Prediction, GpError> {
+        if alpha_t.ncols() != self.len() {
+            return Err(GpError::Shape {
+                what: "αᵀ columns",
+                expected: self.len(),
+                got: alpha_t.ncols(),
+            });
+        }
         let xs = self.scale_points(xs_raw)?;
         let kt = self.cross(&xs);
         let m = kt.ncols();
-        let mut mean = &self.alpha_t * &kt;
-        for (c, mu) in self.means.iter().enumerate() {
+        let mut mean = alpha_t * &kt;
+        for (c, mu) in means.iter().enumerate() {
             mean.row_mut(c).add_scalar_mut(*mu);
         }
         let v = self.factor.w_mul(&kt);
@@ -415,6 +446,31 @@ impl Gp {
 
     /// Means, latent variance and their gradients in the raw inputs at one point.
     pub fn predict_with_grad(&self, x_raw: &[f64]) -> Result<PointPrediction, GpError> {
+        self.predict_with_grad_parts(x_raw, &self.means, &self.alpha_t)
+    }
+
+    /// [`Gp::predict_with_grad`] for other outputs computed against this factor.
+    pub fn predict_with_grad_for(
+        &self,
+        outputs: &Outputs,
+        x_raw: &[f64],
+    ) -> Result<PointPrediction, GpError> {
+        self.predict_with_grad_parts(x_raw, &outputs.means, &outputs.alpha_t)
+    }
+
+    fn predict_with_grad_parts(
+        &self,
+        x_raw: &[f64],
+        means: &[f64],
+        alpha_t: &DMatrix<f64>,
+    ) -> Result<PointPrediction, GpError> {
+        if alpha_t.ncols() != self.len() {
+            return Err(GpError::Shape {
+                what: "αᵀ columns",
+                expected: self.len(),
+                got: alpha_t.ncols(),
+            });
+        }
         let xs = self.scale_points(x_raw)?;
         if xs.len() != self.dim {
             return Err(GpError::Shape {
@@ -433,12 +489,12 @@ impl Gp {
                 dk[(i, c)] = *gc;
             }
         }
-        let mean: Vec<f64> = (&self.alpha_t * &k)
+        let mean: Vec<f64> = (alpha_t * &k)
             .iter()
-            .zip(&self.means)
+            .zip(means)
             .map(|(a, m)| a + m)
             .collect();
-        let mut mean_grad = &self.alpha_t * &dk;
+        let mut mean_grad = alpha_t * &dk;
         // u = K⁻¹ k* (n); ∂σ²/∂x = −2 dkᵀ u, since k** does not depend on x.
         let u = self.factor.solve_transposed(&k);
         let v = self.factor.w_mul(&k);

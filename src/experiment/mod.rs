@@ -1,0 +1,318 @@
+//! The episode loop, the paper's evaluation protocol and the run's results.
+//!
+//! One run = one method in one world: episodes 1–9 are uniform random launches (as the authors
+//! count them), every later one asks the learner; each episode draws a target, realises the launch
+//! noise, flies the shot in the chosen physics and tells the learner. Every `eval_every` episodes
+//! the protocol of the paper's Figure 1b runs: for each target of the 8 × 8 grid, the greedy launch
+//! (argmax of the posterior mean), one noise-free shot, its reward. An [`Observer`] sees each shot
+//! and each checkpoint (the viewer and the experiment runner plug in there).
+
+pub mod oracle;
+pub mod results;
+pub mod seeds;
+
+use std::time::Instant;
+
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+use crate::learner::bocps::{Bocps, BocpsConfig};
+use crate::learner::fcps::{Fcps, FcpsConfig};
+use crate::learner::optimise::to_launch;
+use crate::learner::{Context, Learner, LearnerError, Settings};
+use crate::sim::{Ballistics, Outcome, Physics, Record, SimError};
+use crate::task::{EnvContext, Launch, TargetContext};
+use crate::world::World;
+use oracle::OracleTarget;
+use seeds::stream;
+
+/// The methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// BO-CPS: GP of reward over (target, θ).
+    Bocps,
+    /// FCPS-BO: impact points re-scored per target, GP over θ.
+    Fcps,
+}
+
+impl Method {
+    /// Name in flags and files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Bocps => "bocps",
+            Method::Fcps => "fcps",
+        }
+    }
+
+    /// A fresh learner.
+    pub fn learner(
+        self,
+        settings: Settings,
+        world: &World,
+    ) -> Result<Box<dyn Learner>, LearnerError> {
+        Ok(match self {
+            Method::Bocps => Box::new(Bocps::new(BocpsConfig::new(settings), world.launch)?),
+            Method::Fcps => Box::new(Fcps::new(
+                FcpsConfig::new(settings),
+                world.launch,
+                world.reward,
+            )?),
+        })
+    }
+}
+
+/// What defines a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunConfig {
+    /// Method.
+    pub method: Method,
+    /// Settings.
+    pub settings: Settings,
+    /// Episodes in all (initial ones included).
+    pub episodes: usize,
+    /// Random initial launches (authors: 9).
+    pub initial: usize,
+    /// Evaluate every this many episodes (paper: 10).
+    pub eval_every: usize,
+    /// Evaluation grid side (paper: 8).
+    pub grid: usize,
+    /// Physics of training and evaluation shots.
+    pub physics: Physics,
+    /// Seed of the world's hills (also the root of every stream).
+    pub world_seed: u64,
+    /// Extra seed mixed into the learner's own stream.
+    pub learner_seed: u64,
+}
+
+/// One training episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    /// 1-based episode number.
+    pub episode: usize,
+    /// True for the random initial launches.
+    pub initial: bool,
+    /// The episode's target.
+    pub target: TargetContext,
+    /// Commanded launch.
+    pub commanded: Launch,
+    /// Realised launch.
+    pub realised: Launch,
+    /// Outcome.
+    pub outcome: Outcome,
+    /// Impact point, world frame.
+    pub impact_in_world: [f64; 3],
+    /// Flight time, s.
+    pub flight_secs: f64,
+    /// Reward for the episode's target.
+    pub reward: f64,
+}
+
+/// One evaluation checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// After this many episodes.
+    pub episode: usize,
+    /// Mean reward over the grid.
+    pub mean_reward: f64,
+    /// Mean regret over the grid, if an oracle is known.
+    pub mean_regret: Option<f64>,
+    /// Each grid target's reward (row-major by y).
+    pub rewards: Vec<f64>,
+    /// Each grid target's greedy launch.
+    pub greedy: Vec<Launch>,
+}
+
+/// Hooks into the loop; every method has a no-op default.
+pub trait Observer {
+    /// After each training shot.
+    fn on_shot(&mut self, _record: &EpisodeRecord, _learner: &dyn Learner) {}
+    /// After each checkpoint.
+    fn on_checkpoint(&mut self, _checkpoint: &Checkpoint, _learner: &dyn Learner) {}
+}
+
+/// An observer that does nothing.
+pub struct NoObserver;
+impl Observer for NoObserver {}
+
+/// A failed run.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The simulator refused a launch.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// The learner failed.
+    #[error(transparent)]
+    Learner(#[from] LearnerError),
+}
+
+/// A finished run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunResult {
+    /// Its configuration.
+    pub config: RunConfig,
+    /// World name.
+    pub world: String,
+    /// Every training episode.
+    pub episodes: Vec<EpisodeRecord>,
+    /// Every checkpoint.
+    pub checkpoints: Vec<Checkpoint>,
+    /// Oracle per grid target, if computed.
+    pub oracle: Option<Vec<OracleTarget>>,
+    /// Wall time of the episodes and checkpoints, seconds.
+    pub wall_secs: f64,
+}
+
+/// The paper's evaluation: greedy launches for all grid targets, one noise-free shot each.
+pub fn evaluate(
+    learner: &dyn Learner,
+    sim: &dyn Ballistics,
+    world: &World,
+    grid: &[TargetContext],
+    oracle: Option<&[OracleTarget]>,
+    episode: usize,
+    rng: &mut dyn rand::Rng,
+) -> Result<Checkpoint, RunError> {
+    let ctxs: Vec<Context> = grid
+        .iter()
+        .map(|t| Context {
+            target: *t,
+            env: EnvContext::default(),
+        })
+        .collect();
+    let greedy = learner.greedy_many(&ctxs, rng);
+    let mut rewards = Vec::with_capacity(grid.len());
+    for (t, l) in grid.iter().zip(&greedy) {
+        let f = sim.impact(l)?;
+        rewards.push(world.reward.reward(t, f.impact_xy(), l));
+    }
+    let mean_reward = rewards.iter().sum::<f64>() / rewards.len().max(1) as f64;
+    let mean_regret = oracle.map(|o| {
+        o.iter()
+            .zip(&rewards)
+            .map(|(o, r)| o.reward - r)
+            .sum::<f64>()
+            / rewards.len().max(1) as f64
+    });
+    Ok(Checkpoint {
+        episode,
+        mean_reward,
+        mean_regret,
+        rewards,
+        greedy,
+    })
+}
+
+/// Runs one method in one world.
+pub fn run(
+    world: &World,
+    config: &RunConfig,
+    oracle: Option<Vec<OracleTarget>>,
+    observer: &mut dyn Observer,
+) -> Result<RunResult, RunError> {
+    let started = Instant::now();
+    let sim = config.physics.backend(world);
+    let mut learner = config.method.learner(config.settings, world)?;
+    let seed = config.world_seed;
+    let (mut targets_rng, mut initial_rng, mut noise_rng) = (
+        stream(seed, "targets"),
+        stream(seed, "initial"),
+        stream(seed, "noise"),
+    );
+    let mut learner_rng = stream(
+        seed ^ seeds::stream_seed(config.learner_seed, "learner-seed"),
+        "learner",
+    );
+    let mut eval_rng = stream(seed, "eval");
+    let grid = world.target_grid(config.grid);
+    let mut episodes = Vec::with_capacity(config.episodes);
+    let mut checkpoints = Vec::new();
+    let b = world.launch;
+    for episode in 1..=config.episodes {
+        let target = TargetContext {
+            x_m: targets_rng.random_range(world.targets.x_m.min..=world.targets.x_m.max),
+            y_m: targets_rng.random_range(world.targets.y_m.min..=world.targets.y_m.max),
+        };
+        let ctx = Context {
+            target,
+            env: EnvContext::default(),
+        };
+        // The initial stream is drawn every episode, so every method's initial shots coincide.
+        let random = to_launch(&[
+            initial_rng.random_range(b.elevation_rad.min..=b.elevation_rad.max),
+            initial_rng.random_range(b.azimuth_rad.min..b.azimuth_rad.max),
+            initial_rng.random_range(b.speed_mps.min..=b.speed_mps.max),
+        ]);
+        let initial = episode <= config.initial;
+        let commanded = if initial {
+            random
+        } else {
+            learner.propose(&ctx, &mut learner_rng)
+        };
+        let shot = sim.shoot(&commanded, &world.noise, &mut noise_rng, Record::ImpactOnly)?;
+        let reward = world
+            .reward
+            .reward(&target, shot.flight.impact_xy(), &commanded);
+        learner.observe(&ctx, &shot, reward)?;
+        let record = EpisodeRecord {
+            episode,
+            initial,
+            target,
+            commanded,
+            realised: shot.realised,
+            outcome: shot.flight.outcome,
+            impact_in_world: shot.flight.impact_in_world,
+            flight_secs: shot.flight.flight_secs,
+            reward,
+        };
+        observer.on_shot(&record, learner.as_ref());
+        episodes.push(record);
+        if config.eval_every > 0 && episode % config.eval_every == 0 {
+            let cp = evaluate(
+                learner.as_ref(),
+                sim.as_ref(),
+                world,
+                &grid,
+                oracle.as_deref(),
+                episode,
+                &mut eval_rng,
+            )?;
+            observer.on_checkpoint(&cp, learner.as_ref());
+            checkpoints.push(cp);
+        }
+    }
+    Ok(RunResult {
+        config: config.clone(),
+        world: world.name.clone(),
+        episodes,
+        checkpoints,
+        oracle,
+        wall_secs: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// The oracle for every grid target of `world` (analytic search, confirmed in `physics`).
+pub fn oracle_for(
+    world: &World,
+    physics: Physics,
+    grid: usize,
+    world_seed: u64,
+) -> Vec<OracleTarget> {
+    let analytic = Physics::Analytic.backend(world);
+    let phys = physics.backend(world);
+    let mut rng = stream(world_seed, "oracle");
+    world
+        .target_grid(grid)
+        .iter()
+        .map(|t| {
+            oracle::solve_target(
+                analytic.as_ref(),
+                phys.as_ref(),
+                &world.launch,
+                &world.reward,
+                t,
+                &mut rng,
+            )
+        })
+        .collect()
+}

@@ -1,0 +1,90 @@
+//! Result files of a run, written atomically (to a temporary name, then renamed), so a file that
+//! exists is complete: `result.json` (config, every episode, every checkpoint, the oracle),
+//! `episodes.csv` and `checkpoints.csv` (tidy, one row per episode / checkpoint). The oracle of a
+//! world is cached beside the runs, keyed by a hash of the world, the grid and the physics.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use super::RunResult;
+use super::oracle::OracleTarget;
+
+/// Writes `bytes` to `path` atomically.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    let tmp = path.with_extension(format!(
+        "{}.tmp-{}",
+        path.extension().and_then(|e| e.to_str()).unwrap_or(""),
+        std::process::id()
+    ));
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)
+}
+
+/// The directory of one run under `out`.
+pub fn run_dir(out: &Path, result: &RunResult) -> PathBuf {
+    let c = &result.config;
+    out.join(format!(
+        "{}-seed{}-{}-{}-{}",
+        result.world,
+        c.world_seed,
+        c.method.name(),
+        c.settings.name(),
+        c.physics.name()
+    ))
+}
+
+/// Writes the run's three files; returns the directory.
+pub fn write_run(out: &Path, result: &RunResult) -> std::io::Result<PathBuf> {
+    let dir = run_dir(out, result);
+    let json = serde_json::to_vec_pretty(result).map_err(std::io::Error::other)?;
+    write_atomic(&dir.join("result.json"), &json)?;
+    let mut ep = String::from(
+        "episode,initial,target_x_m,target_y_m,elevation_rad,azimuth_rad,speed_mps,realised_elevation_rad,outcome,impact_x_m,impact_y_m,impact_z_m,flight_secs,reward\n",
+    );
+    for e in &result.episodes {
+        ep.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{:?},{},{},{},{},{}\n",
+            e.episode,
+            e.initial,
+            e.target.x_m,
+            e.target.y_m,
+            e.commanded.elevation_rad,
+            e.commanded.azimuth_rad,
+            e.commanded.speed_mps,
+            e.realised.elevation_rad,
+            e.outcome,
+            e.impact_in_world[0],
+            e.impact_in_world[1],
+            e.impact_in_world[2],
+            e.flight_secs,
+            e.reward
+        ));
+    }
+    write_atomic(&dir.join("episodes.csv"), ep.as_bytes())?;
+    let mut cp = String::from("episode,mean_reward,mean_regret\n");
+    for c in &result.checkpoints {
+        let regret = c.mean_regret.map(|r| r.to_string()).unwrap_or_default();
+        cp.push_str(&format!("{},{},{}\n", c.episode, c.mean_reward, regret));
+    }
+    write_atomic(&dir.join("checkpoints.csv"), cp.as_bytes())?;
+    Ok(dir)
+}
+
+/// Reads a cached oracle, if present and readable.
+pub fn read_oracle(path: &Path) -> Option<Vec<OracleTarget>> {
+    let text = std::fs::read(path).ok()?;
+    serde_json::from_slice(&text).ok()
+}
+
+/// Caches an oracle.
+pub fn write_oracle(path: &Path, oracle: &[OracleTarget]) -> std::io::Result<()> {
+    let json = serde_json::to_vec_pretty(oracle).map_err(std::io::Error::other)?;
+    write_atomic(path, &json)
+}

@@ -1,0 +1,207 @@
+//! BO-CPS (Metzen, Fabisch & Hansen 2015): a GP of the reward over (target, θ), 5-D; propose is the
+//! argmax over θ of UCB μ + κσ with the target pinned. Each shot teaches the model only about its
+//! own target (and, through the kernel, nearby ones) — the baseline FCPS improves on.
+
+use nalgebra::DMatrix;
+use rand::Rng;
+
+use super::optimise::{Objective, Search, maximise, to_array, to_launch};
+use super::{Context, Inspection, Learner, LearnerError, Settings};
+use crate::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
+use crate::sim::Shot;
+use crate::task::{Launch, LaunchBounds, TargetContext};
+
+/// BO-CPS's configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BocpsConfig {
+    /// The GP over (s₁, s₂, elevation, azimuth, speed).
+    pub gp: GpSpec,
+    /// UCB κ.
+    pub kappa: f64,
+    /// Whether σ includes the observation noise.
+    pub sigma_with_noise: bool,
+    /// Training search.
+    pub propose_search: Search,
+    /// Greedy search.
+    pub greedy_search: Search,
+}
+
+impl BocpsConfig {
+    /// The authors' or the tuned settings.
+    pub fn new(settings: Settings) -> Self {
+        // The authors' constants: targets divided by 10, then (s1, s2, elev, azim, speed).
+        let kernel = Stationary::new(
+            Profile::SquaredExp,
+            vec![0.9469, 0.9375, 1.1843, 1.7052, 1.7179],
+            1.9085,
+        );
+        let scaling = InputScaling {
+            offset: vec![0.0; 5],
+            scale: vec![0.1, 0.1, 1.0, 1.0, 1.0],
+        };
+        let (kernel, propose_search, greedy_search) = match settings {
+            Settings::Authors => (
+                kernel,
+                Search::Budget {
+                    first: 100,
+                    refine: 100,
+                },
+                Search::Polished {
+                    candidates: 200,
+                    polish: 1,
+                    iters: 20,
+                },
+            ),
+            Settings::Tuned => (
+                kernel.with_period(3, std::f64::consts::TAU),
+                Search::Polished {
+                    candidates: 512,
+                    polish: 3,
+                    iters: 20,
+                },
+                Search::Polished {
+                    candidates: 512,
+                    polish: 3,
+                    iters: 20,
+                },
+            ),
+        };
+        Self {
+            gp: GpSpec {
+                kernel,
+                noise_sd: 0.0548,
+                mean: PriorMean::Zero,
+                scaling,
+            },
+            kappa: 1.0,
+            sigma_with_noise: true,
+            propose_search,
+            greedy_search,
+        }
+    }
+}
+
+/// The BO-CPS learner.
+pub struct Bocps {
+    config: BocpsConfig,
+    bounds: LaunchBounds,
+    gp: Gp,
+}
+
+impl Bocps {
+    /// A learner with no shots.
+    pub fn new(config: BocpsConfig, bounds: LaunchBounds) -> Result<Self, LearnerError> {
+        let gp = Gp::new(config.gp.clone(), &[], DMatrix::zeros(0, 1))?;
+        Ok(Self { config, bounds, gp })
+    }
+
+    /// The GP.
+    pub fn gp(&self) -> &Gp {
+        &self.gp
+    }
+}
+
+fn input(target: &TargetContext, theta: &[f64]) -> [f64; 5] {
+    [target.x_m, target.y_m, theta[0], theta[1], theta[2]]
+}
+
+/// UCB (or the mean) over θ with the target pinned.
+struct Acq<'a> {
+    gp: &'a Gp,
+    target: TargetContext,
+    kappa: f64,
+    noise_var: f64,
+}
+
+impl Objective for Acq<'_> {
+    fn values(&self, thetas: &[f64]) -> Vec<f64> {
+        let xs: Vec<f64> = thetas
+            .chunks_exact(3)
+            .flat_map(|t| input(&self.target, t))
+            .collect();
+        match self.gp.predict(&xs) {
+            Ok(p) => (0..p.var_latent.len())
+                .map(|j| p.mean[(0, j)] + self.kappa * (p.var_latent[j] + self.noise_var).sqrt())
+                .collect(),
+            Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
+        }
+    }
+
+    fn value_grad(&self, theta: &[f64; 3]) -> (f64, [f64; 3]) {
+        match self.gp.predict_with_grad(&input(&self.target, theta)) {
+            Ok(p) => {
+                let sd = (p.var_latent + self.noise_var).sqrt();
+                let mut g = [0.0; 3];
+                for (k, gk) in g.iter_mut().enumerate() {
+                    *gk = p.mean_grad[(0, k + 2)];
+                    if self.kappa != 0.0 && sd > 0.0 {
+                        *gk += self.kappa * p.var_grad[k + 2] / (2.0 * sd);
+                    }
+                }
+                (p.mean[0] + self.kappa * sd, g)
+            }
+            Err(_) => (f64::NEG_INFINITY, [0.0; 3]),
+        }
+    }
+}
+
+impl Bocps {
+    fn acq(&self, target: TargetContext, kappa: f64) -> Acq<'_> {
+        let noise_var = if self.config.sigma_with_noise && kappa != 0.0 {
+            self.config.gp.noise_sd.powi(2)
+        } else {
+            0.0
+        };
+        Acq {
+            gp: &self.gp,
+            target,
+            kappa,
+            noise_var,
+        }
+    }
+}
+
+impl Learner for Bocps {
+    fn name(&self) -> &'static str {
+        "bocps"
+    }
+
+    fn propose(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch {
+        let acq = self.acq(ctx.target, self.config.kappa);
+        to_launch(&maximise(&acq, &self.bounds, &self.config.propose_search, &[], rng).0)
+    }
+
+    fn observe(&mut self, ctx: &Context, shot: &Shot, reward: f64) -> Result<(), LearnerError> {
+        self.gp
+            .append(&input(&ctx.target, &to_array(&shot.commanded)), &[reward])?;
+        Ok(())
+    }
+
+    fn greedy(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch {
+        let acq = self.acq(ctx.target, 0.0);
+        to_launch(&maximise(&acq, &self.bounds, &self.config.greedy_search, &[], rng).0)
+    }
+
+    fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Inspection {
+        let xs: Vec<f64> = thetas
+            .chunks_exact(3)
+            .flat_map(|t| input(&ctx.target, t))
+            .collect();
+        match self.gp.predict(&xs) {
+            Ok(p) => Inspection {
+                mean: p.mean.row(0).iter().copied().collect(),
+                sd: p.var_latent.iter().map(|v| v.sqrt()).collect(),
+                acquisition: self.acq(ctx.target, self.config.kappa).values(thetas),
+            },
+            Err(_) => Inspection {
+                mean: vec![],
+                sd: vec![],
+                acquisition: vec![],
+            },
+        }
+    }
+
+    fn n_observed(&self) -> usize {
+        self.gp.len()
+    }
+}

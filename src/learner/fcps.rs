@@ -1,0 +1,300 @@
+//! FCPS-BO (passive): stores each shot's environment context, commanded θ and impact point — the
+//! paper's f(τ) — and nothing else. For a query target it re-scores every stored shot with the
+//! reward function and conditions a GP over (s^e, θ) on those rewards. The GP's inputs never depend
+//! on the target, so one factor serves every target: each target is one more right-hand side
+//! (DESIGN.md "Where the speed is"), and the greedy launches of all 64 evaluation targets share one
+//! batched prediction.
+
+use nalgebra::DMatrix;
+use rand::Rng;
+
+use super::optimise::{
+    Objective, Search, best_of, maximise, polish_one, to_array, to_launch, uniform_points,
+};
+use super::{Context, Inspection, Learner, LearnerError, Settings};
+use crate::gp::{Gp, GpSpec, InputScaling, Outputs, PriorMean, Profile, Stationary};
+use crate::sim::Shot;
+use crate::task::{Launch, LaunchBounds, RewardWeights, TargetContext};
+
+/// One stored shot: all FCPS keeps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StoredShot {
+    /// Commanded θ.
+    pub commanded: Launch,
+    /// Impact point (x, y), metres.
+    pub impact_xy: [f64; 2],
+}
+
+/// FCPS-BO's configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FcpsConfig {
+    /// The GP over θ.
+    pub gp: GpSpec,
+    /// UCB exploration weight κ.
+    pub kappa: f64,
+    /// Whether σ in μ + κσ includes the observation noise (the authors': yes).
+    pub sigma_with_noise: bool,
+    /// Training acquisition search.
+    pub propose_search: Search,
+    /// Greedy search.
+    pub greedy_search: Search,
+}
+
+impl FcpsConfig {
+    /// The authors' or the tuned settings.
+    pub fn new(settings: Settings) -> Self {
+        // The authors' fixed hyperparameters, raw units (elevation rad, azimuth rad, speed m/s).
+        let kernel = Stationary::new(Profile::SquaredExp, vec![0.6453, 1.5913, 1.2515], 1.4872);
+        match settings {
+            Settings::Authors => Self {
+                gp: GpSpec {
+                    kernel,
+                    noise_sd: 0.0548,
+                    mean: PriorMean::Zero,
+                    scaling: InputScaling::identity(3),
+                },
+                kappa: 1.0,
+                sigma_with_noise: true,
+                propose_search: Search::Budget {
+                    first: 100,
+                    refine: 100,
+                },
+                greedy_search: Search::Polished {
+                    candidates: 200,
+                    polish: 1,
+                    iters: 20,
+                },
+            },
+            Settings::Tuned => Self {
+                gp: GpSpec {
+                    kernel: kernel.with_period(1, std::f64::consts::TAU),
+                    noise_sd: 0.0548,
+                    mean: PriorMean::Zero,
+                    scaling: InputScaling::identity(3),
+                },
+                kappa: 1.0,
+                sigma_with_noise: true,
+                propose_search: Search::Polished {
+                    candidates: 512,
+                    polish: 3,
+                    iters: 20,
+                },
+                greedy_search: Search::Polished {
+                    candidates: 512,
+                    polish: 3,
+                    iters: 20,
+                },
+            },
+        }
+    }
+}
+
+/// The FCPS-BO learner.
+pub struct Fcps {
+    config: FcpsConfig,
+    bounds: LaunchBounds,
+    reward: RewardWeights,
+    shots: Vec<StoredShot>,
+    /// GP over θ (its outputs are unused: every query brings its own).
+    gp: Gp,
+}
+
+impl Fcps {
+    /// A learner with no shots.
+    pub fn new(
+        config: FcpsConfig,
+        bounds: LaunchBounds,
+        reward: RewardWeights,
+    ) -> Result<Self, LearnerError> {
+        let gp = Gp::new(config.gp.clone(), &[], DMatrix::zeros(0, 0))?;
+        Ok(Self {
+            config,
+            bounds,
+            reward,
+            shots: Vec::new(),
+            gp,
+        })
+    }
+
+    /// The stored shots.
+    pub fn shots(&self) -> &[StoredShot] {
+        &self.shots
+    }
+
+    /// The shared GP (inputs θ).
+    pub fn gp(&self) -> &Gp {
+        &self.gp
+    }
+
+    /// Every stored shot re-scored for each target: n × t.
+    pub fn rescored(&self, targets: &[TargetContext]) -> DMatrix<f64> {
+        DMatrix::from_fn(self.shots.len(), targets.len(), |i, c| {
+            let s = &self.shots[i];
+            self.reward.reward(&targets[c], s.impact_xy, &s.commanded)
+        })
+    }
+
+    /// The posterior for `targets` against the shared factor.
+    pub fn outputs_for(&self, targets: &[TargetContext]) -> Outputs {
+        self.gp.alpha_for(&self.rescored(targets))
+    }
+}
+
+/// UCB or the mean of one output column.
+struct Acq<'a> {
+    gp: &'a Gp,
+    outputs: &'a Outputs,
+    column: usize,
+    /// κ, 0 for the posterior mean.
+    kappa: f64,
+    noise_var: f64,
+}
+
+impl Objective for Acq<'_> {
+    fn values(&self, thetas: &[f64]) -> Vec<f64> {
+        match self.gp.predict_for(self.outputs, thetas) {
+            Ok(p) => (0..p.var_latent.len())
+                .map(|j| {
+                    p.mean[(self.column, j)]
+                        + self.kappa * (p.var_latent[j] + self.noise_var).sqrt()
+                })
+                .collect(),
+            Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
+        }
+    }
+
+    fn value_grad(&self, theta: &[f64; 3]) -> (f64, [f64; 3]) {
+        match self.gp.predict_with_grad_for(self.outputs, theta) {
+            Ok(p) => {
+                let sd = (p.var_latent + self.noise_var).sqrt();
+                let mut g = [0.0; 3];
+                for (k, gk) in g.iter_mut().enumerate() {
+                    *gk = p.mean_grad[(self.column, k)];
+                    if self.kappa != 0.0 && sd > 0.0 {
+                        *gk += self.kappa * p.var_grad[k] / (2.0 * sd);
+                    }
+                }
+                (p.mean[self.column] + self.kappa * sd, g)
+            }
+            Err(_) => (f64::NEG_INFINITY, [0.0; 3]),
+        }
+    }
+}
+
+impl Fcps {
+    fn acq<'a>(&'a self, outputs: &'a Outputs, column: usize, kappa: f64) -> Acq<'a> {
+        let noise_var = if self.config.sigma_with_noise && kappa != 0.0 {
+            self.config.gp.noise_sd.powi(2)
+        } else {
+            0.0
+        };
+        Acq {
+            gp: &self.gp,
+            outputs,
+            column,
+            kappa,
+            noise_var,
+        }
+    }
+}
+
+impl Learner for Fcps {
+    fn name(&self) -> &'static str {
+        "fcps"
+    }
+
+    fn propose(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch {
+        let outputs = self.outputs_for(std::slice::from_ref(&ctx.target));
+        let acq = self.acq(&outputs, 0, self.config.kappa);
+        to_launch(&maximise(&acq, &self.bounds, &self.config.propose_search, &[], rng).0)
+    }
+
+    fn observe(&mut self, _ctx: &Context, shot: &Shot, _reward: f64) -> Result<(), LearnerError> {
+        let y = vec![0.0; self.gp.n_outputs()];
+        self.gp.append(&to_array(&shot.commanded), &y)?;
+        self.shots.push(StoredShot {
+            commanded: shot.commanded,
+            impact_xy: shot.flight.impact_xy(),
+        });
+        Ok(())
+    }
+
+    fn greedy(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch {
+        self.greedy_many(std::slice::from_ref(ctx), rng)[0]
+    }
+
+    fn greedy_many(&self, ctxs: &[Context], rng: &mut dyn Rng) -> Vec<Launch> {
+        let targets: Vec<TargetContext> = ctxs.iter().map(|c| c.target).collect();
+        let outputs = self.outputs_for(&targets);
+        let column = |c: usize| Outputs {
+            means: vec![outputs.means[c]],
+            alpha_t: outputs.alpha_t.rows(c, 1).into_owned(),
+        };
+        match self.config.greedy_search {
+            // One batched prediction scores the candidates for every target at once.
+            Search::Polished {
+                candidates,
+                polish,
+                iters,
+            } => {
+                let cands = uniform_points(&self.bounds, None, 1.0, candidates.max(1), rng);
+                let Ok(pred) = self.gp.predict_for(&outputs, &cands) else {
+                    return vec![to_launch(&[cands[0], cands[1], cands[2]]); ctxs.len()];
+                };
+                (0..targets.len())
+                    .map(|c| {
+                        let values: Vec<f64> = pred.mean.row(c).iter().copied().collect();
+                        let single = column(c);
+                        let acq = self.acq(&single, 0, 0.0);
+                        let mut best = best_of(&values, &cands, 1)[0];
+                        for (start, _) in best_of(&values, &cands, polish) {
+                            let (p, v) = polish_one(&acq, &self.bounds, start, iters);
+                            if v > best.1 {
+                                best = (p, v);
+                            }
+                        }
+                        to_launch(&best.0)
+                    })
+                    .collect()
+            }
+            search @ Search::Budget { .. } => (0..targets.len())
+                .map(|c| {
+                    let single = column(c);
+                    let acq = self.acq(&single, 0, 0.0);
+                    to_launch(&maximise(&acq, &self.bounds, &search, &[], rng).0)
+                })
+                .collect(),
+        }
+    }
+
+    fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Inspection {
+        let outputs = self.outputs_for(std::slice::from_ref(&ctx.target));
+        match self.gp.predict_for(&outputs, thetas) {
+            Ok(p) => {
+                let noise = if self.config.sigma_with_noise {
+                    p.noise_var
+                } else {
+                    0.0
+                };
+                Inspection {
+                    mean: p.mean.row(0).iter().copied().collect(),
+                    sd: p.var_latent.iter().map(|v| v.sqrt()).collect(),
+                    acquisition: (0..p.var_latent.len())
+                        .map(|j| {
+                            p.mean[(0, j)] + self.config.kappa * (p.var_latent[j] + noise).sqrt()
+                        })
+                        .collect(),
+                }
+            }
+            Err(_) => Inspection {
+                mean: vec![],
+                sd: vec![],
+                acquisition: vec![],
+            },
+        }
+    }
+
+    fn n_observed(&self) -> usize {
+        self.shots.len()
+    }
+}

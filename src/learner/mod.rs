@@ -1,0 +1,92 @@
+//! Learners: one ask/tell trait ([`Learner`]), BO-CPS ([`bocps`]) and FCPS-BO ([`fcps`]); the
+//! acquisition optimiser is apart from them ([`optimise`]).
+//!
+//! Fed by the episode loop (a context to act in, then the shot and its reward); feeds it launches.
+//! A learner never sees the hills: only contexts, launches, impact points and rewards.
+
+pub mod bocps;
+pub mod fcps;
+pub mod optimise;
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::gp::GpError;
+use crate::sim::Shot;
+use crate::task::{EnvContext, Launch, TargetContext};
+
+/// The full context of one episode: where to land (target-type) and what the world is like
+/// (environment-type; empty for the paper's cannon).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Context {
+    /// Target-type context.
+    pub target: TargetContext,
+    /// Environment-type context.
+    pub env: EnvContext,
+}
+
+/// What a learner shows of itself at a set of launches for a context (read-only).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Inspection {
+    /// Posterior mean of the reward at each θ.
+    pub mean: Vec<f64>,
+    /// Posterior sd of the reward at each θ (latent).
+    pub sd: Vec<f64>,
+    /// The training acquisition value at each θ.
+    pub acquisition: Vec<f64>,
+}
+
+/// A learner failed (its model could not absorb a shot).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LearnerError {
+    /// The GP refused the data.
+    #[error("learner's GP: {0}")]
+    Gp(#[from] GpError),
+}
+
+/// The two settings every method has.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Settings {
+    /// The authors' settings (DESIGN.md): fixed hyperparameters in their raw units, zero prior
+    /// mean, κ = 1 with σ including noise, SE kernel, non-periodic azimuth, DIRECT-sized budgets.
+    Authors,
+    /// This project's: periodic azimuth, gradient-polished acquisition (see each method).
+    Tuned,
+}
+
+impl Settings {
+    /// Name in flags and files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Settings::Authors => "authors",
+            Settings::Tuned => "tuned",
+        }
+    }
+}
+
+/// An ask/tell contextual policy-search learner.
+pub trait Learner: Send {
+    /// Short name, e.g. `fcps`.
+    fn name(&self) -> &'static str;
+
+    /// The launch to try next in `ctx` (training: exploration allowed).
+    fn propose(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch;
+
+    /// Absorbs the shot made in `ctx` and its reward.
+    fn observe(&mut self, ctx: &Context, shot: &Shot, reward: f64) -> Result<(), LearnerError>;
+
+    /// The launch believed best in `ctx` (argmax of the posterior mean).
+    fn greedy(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch;
+
+    /// Greedy launches for many contexts (learners that share work across targets override it).
+    fn greedy_many(&self, ctxs: &[Context], rng: &mut dyn Rng) -> Vec<Launch> {
+        ctxs.iter().map(|c| self.greedy(c, rng)).collect()
+    }
+
+    /// Posterior mean and sd of the reward and the acquisition at each θ (row-major m × 3).
+    fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Inspection;
+
+    /// Shots observed so far.
+    fn n_observed(&self) -> usize;
+}
