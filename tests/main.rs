@@ -20,3 +20,6 @@ mod backends;
 
 /// The Gaussian-process core against dense references.
 mod gp;
+
+/// BO-CPS and FCPS-BO: re-scoring, the shared factor, the optimiser, learning.
+mod learners;
