@@ -314,6 +314,20 @@ fn gradients_of_mean_and_variance_match_finite_differences() {
             let at = |q: &[f64]| model.predict(q).unwrap_or_else(|e| panic!("{e}"));
             let base = at(&p);
             assert!(rel_close(pp.var_latent, base.var_latent[0], 1e-12));
+            // The mean-only paths agree with the full ones.
+            let mean_only = model
+                .mean_for(model.outputs_ref(), &p)
+                .unwrap_or_else(|e| panic!("{e}"));
+            for c in 0..2 {
+                assert!(rel_close(mean_only[(c, 0)], base.mean[(c, 0)], 1e-12));
+                let (m, g) = model
+                    .mean_with_grad_for(model.outputs_ref(), c, &p)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                assert!(rel_close(m, base.mean[(c, 0)], 1e-12));
+                for i in 0..3 {
+                    assert!(rel_close(g[i], pp.mean_grad[(c, i)], 1e-12));
+                }
+            }
             for i in 0..3 {
                 let h = 1e-6;
                 let (mut a, mut b) = (p.clone(), p.clone());

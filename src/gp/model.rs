@@ -113,15 +113,13 @@ pub struct Gp {
     x: Vec<f64>,
     /// Outputs, n × t.
     y: DMatrix<f64>,
-    /// Prior mean per column.
-    means: Vec<f64>,
     factor: Factor,
     /// (K⁻¹Y)ᵀ, t × n, kept up to date in O(n t) per append.
     alpha_y_t: DMatrix<f64>,
     /// K⁻¹·1 (n): with it a change of prior mean costs O(n t).
     k_inv_ones: Vec<f64>,
-    /// αᵀ = (K⁻¹(Y − m))ᵀ = (K⁻¹Y)ᵀ − m (K⁻¹1)ᵀ, t × n.
-    alpha_t: DMatrix<f64>,
+    /// Prior means and αᵀ = (K⁻¹(Y − m))ᵀ = (K⁻¹Y)ᵀ − m (K⁻¹1)ᵀ (t × n) of the model's outputs.
+    current: Outputs,
 }
 
 fn check_finite(what: &'static str, v: &[f64]) -> Result<(), GpError> {
@@ -164,10 +162,12 @@ impl Gp {
         let mut gp = Self {
             dim,
             x: xs,
-            means: Vec::new(),
             alpha_y_t: DMatrix::zeros(y.ncols(), 0),
             k_inv_ones: Vec::new(),
-            alpha_t: DMatrix::zeros(y.ncols(), 0),
+            current: Outputs {
+                means: Vec::new(),
+                alpha_t: DMatrix::zeros(y.ncols(), 0),
+            },
             y,
             factor,
             spec,
@@ -218,12 +218,17 @@ impl Gp {
 
     /// Prior mean of each column.
     pub fn prior_means(&self) -> &[f64] {
-        &self.means
+        &self.current.means
+    }
+
+    /// The model's own outputs' posterior parts.
+    pub fn outputs_ref(&self) -> &Outputs {
+        &self.current
     }
 
     /// αᵀ = ((K + σ²I)⁻¹ (Y − m))ᵀ, t × n.
     pub fn alpha_t(&self) -> &DMatrix<f64> {
-        &self.alpha_t
+        &self.current.alpha_t
     }
 
     fn column_means(&self, y: &DMatrix<f64>) -> Vec<f64> {
@@ -264,14 +269,14 @@ impl Gp {
 
     /// α = K⁻¹Y − m K⁻¹1 with the current prior means: O(n t).
     fn combine_alpha(&mut self) {
-        self.means = self.column_means(&self.y);
+        self.current.means = self.column_means(&self.y);
         let mut a = self.alpha_y_t.clone();
-        for (c, m) in self.means.iter().enumerate() {
+        for (c, m) in self.current.means.iter().enumerate() {
             for (v, k1) in a.row_mut(c).iter_mut().zip(&self.k_inv_ones) {
                 *v -= m * k1;
             }
         }
-        self.alpha_t = a;
+        self.current.alpha_t = a;
     }
 
     /// Extends K⁻¹Y and K⁻¹1 by the row the factor just gained: with W's new row w (its
@@ -404,7 +409,7 @@ impl Gp {
     /// Means (t × m) and latent variances (m) at m raw candidates (row-major m × d): one kernel
     /// matrix, one product with αᵀ, one triangular product with W.
     pub fn predict(&self, xs_raw: &[f64]) -> Result<Prediction, GpError> {
-        self.predict_parts(xs_raw, &self.means, &self.alpha_t)
+        self.predict_parts(xs_raw, &self.current.means, &self.current.alpha_t)
     }
 
     /// [`Gp::predict`] for other outputs computed against this factor.
@@ -446,7 +451,7 @@ impl Gp {
 
     /// Means, latent variance and their gradients in the raw inputs at one point.
     pub fn predict_with_grad(&self, x_raw: &[f64]) -> Result<PointPrediction, GpError> {
-        self.predict_with_grad_parts(x_raw, &self.means, &self.alpha_t)
+        self.predict_with_grad_parts(x_raw, &self.current.means, &self.current.alpha_t)
     }
 
     /// [`Gp::predict_with_grad`] for other outputs computed against this factor.
@@ -512,6 +517,55 @@ impl Gp {
         })
     }
 
+    /// Posterior means only (t × m) for `outputs`: O(m n (d + t)), no variance work.
+    pub fn mean_for(&self, outputs: &Outputs, xs_raw: &[f64]) -> Result<DMatrix<f64>, GpError> {
+        if outputs.alpha_t.ncols() != self.len() {
+            return Err(GpError::Shape {
+                what: "αᵀ columns",
+                expected: self.len(),
+                got: outputs.alpha_t.ncols(),
+            });
+        }
+        let xs = self.scale_points(xs_raw)?;
+        let mut mean = &outputs.alpha_t * self.cross(&xs);
+        for (c, mu) in outputs.means.iter().enumerate() {
+            mean.row_mut(c).add_scalar_mut(*mu);
+        }
+        Ok(mean)
+    }
+
+    /// Mean of output column `column` and its gradient in the raw inputs at one point: O(n d).
+    pub fn mean_with_grad_for(
+        &self,
+        outputs: &Outputs,
+        column: usize,
+        x_raw: &[f64],
+    ) -> Result<(f64, Vec<f64>), GpError> {
+        if outputs.alpha_t.ncols() != self.len() || column >= outputs.alpha_t.nrows() {
+            return Err(GpError::Shape {
+                what: "αᵀ",
+                expected: self.len(),
+                got: outputs.alpha_t.ncols(),
+            });
+        }
+        let xs = self.scale_points(x_raw)?;
+        let d = self.dim;
+        let mut g = vec![0.0; d];
+        let mut grad = vec![0.0; d];
+        let mut mean = outputs.means[column];
+        for (i, xi) in self.x.chunks_exact(d.max(1)).enumerate() {
+            let a = outputs.alpha_t[(column, i)];
+            mean += a * self.spec.kernel.eval_grad_a(&xs, xi, &mut g);
+            for (gr, gk) in grad.iter_mut().zip(&g) {
+                *gr += a * gk;
+            }
+        }
+        for (gr, s) in grad.iter_mut().zip(&self.spec.scaling.scale) {
+            *gr *= s;
+        }
+        Ok((mean, grad))
+    }
+
     /// The latent posterior covariance over m raw points (m × m): K** − VᵀV, V = W K*.
     pub fn posterior_cov(&self, xs_raw: &[f64]) -> Result<DMatrix<f64>, GpError> {
         let xs = self.scale_points(xs_raw)?;
@@ -569,8 +623,8 @@ impl Gp {
         let t = self.n_outputs() as f64;
         let mut fit = 0.0;
         for c in 0..self.n_outputs() {
-            let r = self.y.column(c).add_scalar(-self.means[c]);
-            fit += r.dot(&self.alpha_t.row(c).transpose());
+            let r = self.y.column(c).add_scalar(-self.current.means[c]);
+            fit += r.dot(&self.current.alpha_t.row(c).transpose());
         }
         -0.5 * fit
             - 0.5 * t * self.factor.log_det()

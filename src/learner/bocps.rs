@@ -128,6 +128,16 @@ impl Objective for Acq<'_> {
     }
 
     fn value_grad(&self, theta: &[f64; 3]) -> (f64, [f64; 3]) {
+        if self.kappa == 0.0 {
+            return match self.gp.mean_with_grad_for(
+                self.gp.outputs_ref(),
+                0,
+                &input(&self.target, theta),
+            ) {
+                Ok((m, g)) => (m, [g[2], g[3], g[4]]),
+                Err(_) => (f64::NEG_INFINITY, [0.0; 3]),
+            };
+        }
         match self.gp.predict_with_grad(&input(&self.target, theta)) {
             Ok(p) => {
                 let sd = (p.var_latent + self.noise_var).sqrt();

@@ -152,6 +152,12 @@ struct Acq<'a> {
 
 impl Objective for Acq<'_> {
     fn values(&self, thetas: &[f64]) -> Vec<f64> {
+        if self.kappa == 0.0 {
+            return match self.gp.mean_for(self.outputs, thetas) {
+                Ok(m) => m.row(self.column).iter().copied().collect(),
+                Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
+            };
+        }
         match self.gp.predict_for(self.outputs, thetas) {
             Ok(p) => (0..p.var_latent.len())
                 .map(|j| {
@@ -164,6 +170,12 @@ impl Objective for Acq<'_> {
     }
 
     fn value_grad(&self, theta: &[f64; 3]) -> (f64, [f64; 3]) {
+        if self.kappa == 0.0 {
+            return match self.gp.mean_with_grad_for(self.outputs, self.column, theta) {
+                Ok((m, g)) => (m, [g[0], g[1], g[2]]),
+                Err(_) => (f64::NEG_INFINITY, [0.0; 3]),
+            };
+        }
         match self.gp.predict_with_grad_for(self.outputs, theta) {
             Ok(p) => {
                 let sd = (p.var_latent + self.noise_var).sqrt();
@@ -238,12 +250,12 @@ impl Learner for Fcps {
                 iters,
             } => {
                 let cands = uniform_points(&self.bounds, None, 1.0, candidates.max(1), rng);
-                let Ok(pred) = self.gp.predict_for(&outputs, &cands) else {
+                let Ok(mean) = self.gp.mean_for(&outputs, &cands) else {
                     return vec![to_launch(&[cands[0], cands[1], cands[2]]); ctxs.len()];
                 };
                 (0..targets.len())
                     .map(|c| {
-                        let values: Vec<f64> = pred.mean.row(c).iter().copied().collect();
+                        let values: Vec<f64> = mean.row(c).iter().copied().collect();
                         let single = column(c);
                         let acq = self.acq(&single, 0, 0.0);
                         let mut best = best_of(&values, &cands, 1)[0];
