@@ -324,8 +324,8 @@ fn gradients_of_mean_and_variance_match_finite_differences() {
                     .mean_with_grad_for(model.outputs_ref(), c, &p)
                     .unwrap_or_else(|e| panic!("{e}"));
                 assert!(rel_close(m, base.mean[(c, 0)], 1e-12));
-                for i in 0..3 {
-                    assert!(rel_close(g[i], pp.mean_grad[(c, i)], 1e-12));
+                for (i, gi) in g.iter().enumerate() {
+                    assert!(rel_close(*gi, pp.mean_grad[(c, i)], 1e-12));
                 }
             }
             for i in 0..3 {
