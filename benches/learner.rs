@@ -56,8 +56,13 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("fcps");
     g.sample_size(20);
     for n in [100, 400] {
-        let mut f = Fcps::new(FcpsConfig::new(Settings::Authors), w.launch, w.reward)
-            .unwrap_or_else(|e| panic!("{e}"));
+        let mut f = Fcps::new(
+            FcpsConfig::new(Settings::Authors),
+            w.launch,
+            w.targets,
+            w.reward,
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
         trained(&w, n, &mut f);
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         g.bench_with_input(BenchmarkId::new("propose", n), &n, |b, _| {

@@ -26,8 +26,13 @@ use crate::common::world;
 fn trained_fcps(shots: usize) -> (Fcps, fcps::world::World) {
     let w = world("random", 2);
     let sim = Physics::Analytic.backend(&w);
-    let mut learner = Fcps::new(FcpsConfig::new(Settings::Authors), w.launch, w.reward)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let mut learner = Fcps::new(
+        FcpsConfig::new(Settings::Authors),
+        w.launch,
+        w.targets,
+        w.reward,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let launches = fcps::sim::parity::random_launches(&w.launch, shots, 5);
     for l in &launches {

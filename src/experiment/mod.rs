@@ -56,6 +56,7 @@ impl Method {
             Method::Fcps => Box::new(Fcps::new(
                 FcpsConfig::new(settings),
                 world.launch,
+                world.targets,
                 world.reward,
             )?),
         })

@@ -149,14 +149,30 @@ impl Gp {
             });
         }
         check_finite("inputs", x)?;
-        check_finite("outputs", y.as_slice())?;
-        if !(spec.noise_sd.is_finite() && spec.noise_sd >= 0.0) {
-            return Err(GpError::NonFinite { what: "noise sd" });
-        }
         let mut xs = Vec::with_capacity(x.len());
         for row in x.chunks_exact(dim.max(1)) {
             spec.scaling.apply_into(row, &mut xs);
         }
+        Self::new_scaled(spec, &xs, y)
+    }
+
+    /// [`Gp::new`] from inputs already scaled by the spec's scaling (e.g. another model's
+    /// [`Gp::inputs_scaled`], when refitting).
+    pub fn new_scaled(spec: GpSpec, xs: &[f64], y: DMatrix<f64>) -> Result<Self, GpError> {
+        let dim = spec.kernel.dim();
+        if xs.len() != y.nrows() * dim {
+            return Err(GpError::Shape {
+                what: "inputs (n × d values)",
+                expected: y.nrows() * dim,
+                got: xs.len(),
+            });
+        }
+        check_finite("inputs", xs)?;
+        check_finite("outputs", y.as_slice())?;
+        if !(spec.noise_sd.is_finite() && spec.noise_sd >= 0.0) {
+            return Err(GpError::NonFinite { what: "noise sd" });
+        }
+        let xs = xs.to_vec();
         let factor = Factor::new(&gram(&spec.kernel, &xs, dim, spec.noise_sd * spec.noise_sd))?;
         let n = y.nrows();
         let mut gp = Self {

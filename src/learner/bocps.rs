@@ -6,8 +6,8 @@ use nalgebra::DMatrix;
 use rand::Rng;
 
 use super::optimise::{Objective, Search, maximise, to_array, to_launch};
-use super::{Context, Inspection, Learner, LearnerError, Settings};
-use crate::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
+use super::{Context, Inspection, Learner, LearnerError, RefitSchedule, Settings, tuned_fit};
+use crate::gp::{Gp, GpSpec, Hyperparameters, InputScaling, PriorMean, Profile, Stationary};
 use crate::sim::Shot;
 use crate::task::{Launch, LaunchBounds, TargetContext};
 
@@ -24,6 +24,10 @@ pub struct BocpsConfig {
     pub propose_search: Search,
     /// Greedy search.
     pub greedy_search: Search,
+    /// Fixed hyperparameters (the spec's) or fitted on `refit`'s schedule, warm-started.
+    pub hyper: Hyperparameters,
+    /// When to refit.
+    pub refit: RefitSchedule,
 }
 
 impl BocpsConfig {
@@ -38,6 +42,14 @@ impl BocpsConfig {
         let scaling = InputScaling {
             offset: vec![0.0; 5],
             scale: vec![0.1, 0.1, 1.0, 1.0, 1.0],
+        };
+        let authors_log: Vec<f64> = [0.9469_f64, 0.9375, 1.1843, 1.7052, 1.7179, 1.9085, 0.0548]
+            .iter()
+            .map(|v| v.ln())
+            .collect();
+        let hyper = match settings {
+            Settings::Authors => Hyperparameters::Fixed,
+            Settings::Tuned => Hyperparameters::Fit(tuned_fit(&authors_log, 23)),
         };
         let (kernel, propose_search, greedy_search) = match settings {
             Settings::Authors => (
@@ -77,6 +89,8 @@ impl BocpsConfig {
             sigma_with_noise: true,
             propose_search,
             greedy_search,
+            hyper,
+            refit: RefitSchedule { first: 10 },
         }
     }
 }
@@ -86,18 +100,31 @@ pub struct Bocps {
     config: BocpsConfig,
     bounds: LaunchBounds,
     gp: Gp,
+    warm: Option<Vec<f64>>,
+    fit_failures: usize,
 }
 
 impl Bocps {
     /// A learner with no shots.
     pub fn new(config: BocpsConfig, bounds: LaunchBounds) -> Result<Self, LearnerError> {
         let gp = Gp::new(config.gp.clone(), &[], DMatrix::zeros(0, 1))?;
-        Ok(Self { config, bounds, gp })
+        Ok(Self {
+            config,
+            bounds,
+            gp,
+            warm: None,
+            fit_failures: 0,
+        })
     }
 
     /// The GP.
     pub fn gp(&self) -> &Gp {
         &self.gp
+    }
+
+    /// Fits that failed so far (the previous hyperparameters were kept).
+    pub fn fit_failures(&self) -> usize {
+        self.fit_failures
     }
 }
 
@@ -184,6 +211,20 @@ impl Learner for Bocps {
     fn observe(&mut self, ctx: &Context, shot: &Shot, reward: f64) -> Result<(), LearnerError> {
         self.gp
             .append(&input(&ctx.target, &to_array(&shot.commanded)), &[reward])?;
+        if let Hyperparameters::Fit(fit) = &self.config.hyper
+            && self.config.refit.due(self.gp.len())
+        {
+            match crate::gp::fit::fit(&self.gp, fit, self.warm.as_deref()) {
+                Ok(out) => {
+                    self.warm = Some(out.log_params);
+                    let x = self.gp.inputs_scaled().to_vec();
+                    let y = self.gp.outputs().clone();
+                    self.gp = Gp::new_scaled(out.spec.clone(), &x, y)?;
+                    self.config.gp = out.spec;
+                }
+                Err(_) => self.fit_failures += 1,
+            }
+        }
         Ok(())
     }
 

@@ -11,10 +11,13 @@ use rand::Rng;
 use super::optimise::{
     Objective, Search, best_of, maximise, polish_one, to_array, to_launch, uniform_points,
 };
-use super::{Context, Inspection, Learner, LearnerError, Settings};
-use crate::gp::{Gp, GpSpec, InputScaling, Outputs, PriorMean, Profile, Stationary};
+use super::{Context, Inspection, Learner, LearnerError, RefitSchedule, Settings, tuned_fit};
+use crate::gp::{
+    Gp, GpSpec, Hyperparameters, InputScaling, Outputs, PriorMean, Profile, Stationary,
+};
 use crate::sim::Shot;
 use crate::task::{Launch, LaunchBounds, RewardWeights, TargetContext};
+use crate::world::TargetBox;
 
 /// One stored shot: all FCPS keeps.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -23,6 +26,15 @@ pub struct StoredShot {
     pub commanded: Launch,
     /// Impact point (x, y), metres.
     pub impact_xy: [f64; 2],
+}
+
+/// The authors' hyperparameters as log-parameters: log ℓ (elevation, azimuth, speed), log σ,
+/// log σ_noise.
+fn authors_log_params() -> Vec<f64> {
+    [0.6453_f64, 1.5913, 1.2515, 1.4872, 0.0548]
+        .iter()
+        .map(|v| v.ln())
+        .collect()
 }
 
 /// FCPS-BO's configuration.
@@ -38,6 +50,13 @@ pub struct FcpsConfig {
     pub propose_search: Search,
     /// Greedy search.
     pub greedy_search: Search,
+    /// Fixed hyperparameters (the spec's) or fitted on `refit`'s schedule, warm-started.
+    pub hyper: Hyperparameters,
+    /// When to refit.
+    pub refit: RefitSchedule,
+    /// Side of the fixed target grid whose re-scored rewards the fit's summed marginal likelihood
+    /// uses (target-independent, so one factor still serves every target).
+    pub fit_grid: usize,
 }
 
 impl FcpsConfig {
@@ -64,6 +83,9 @@ impl FcpsConfig {
                     polish: 1,
                     iters: 20,
                 },
+                hyper: Hyperparameters::Fixed,
+                refit: RefitSchedule { first: 10 },
+                fit_grid: 4,
             },
             Settings::Tuned => Self {
                 gp: GpSpec {
@@ -84,6 +106,9 @@ impl FcpsConfig {
                     polish: 3,
                     iters: 20,
                 },
+                hyper: Hyperparameters::Fit(tuned_fit(&authors_log_params(), 17)),
+                refit: RefitSchedule { first: 10 },
+                fit_grid: 4,
             },
         }
     }
@@ -93,10 +118,15 @@ impl FcpsConfig {
 pub struct Fcps {
     config: FcpsConfig,
     bounds: LaunchBounds,
+    targets: TargetBox,
     reward: RewardWeights,
     shots: Vec<StoredShot>,
     /// GP over θ (its outputs are unused: every query brings its own).
     gp: Gp,
+    /// Last fitted log-parameters (the warm start of the next fit).
+    warm: Option<Vec<f64>>,
+    /// Fits that failed (the previous hyperparameters were kept).
+    fit_failures: usize,
 }
 
 impl Fcps {
@@ -104,16 +134,48 @@ impl Fcps {
     pub fn new(
         config: FcpsConfig,
         bounds: LaunchBounds,
+        targets: TargetBox,
         reward: RewardWeights,
     ) -> Result<Self, LearnerError> {
         let gp = Gp::new(config.gp.clone(), &[], DMatrix::zeros(0, 0))?;
         Ok(Self {
             config,
             bounds,
+            targets,
             reward,
             shots: Vec::new(),
             gp,
+            warm: None,
+            fit_failures: 0,
         })
+    }
+
+    /// Fits that failed so far.
+    pub fn fit_failures(&self) -> usize {
+        self.fit_failures
+    }
+
+    /// Refits the hyperparameters on the summed marginal likelihood of a fixed target grid's
+    /// re-scored rewards, then refactors. A failed fit keeps the old ones.
+    fn refit(&mut self, fit: &crate::gp::FitSpec) -> Result<(), LearnerError> {
+        let grid = self.targets.grid(self.config.fit_grid);
+        let y = self.rescored(&grid);
+        match crate::gp::fit::fit_data(
+            self.gp.spec(),
+            self.gp.inputs_scaled(),
+            &y,
+            fit,
+            self.warm.as_deref(),
+        ) {
+            Ok(out) => {
+                self.warm = Some(out.log_params);
+                self.config.gp = out.spec.clone();
+                let x = self.gp.inputs_scaled().to_vec();
+                self.gp = Gp::new_scaled(out.spec, &x, DMatrix::zeros(self.shots.len(), 0))?;
+            }
+            Err(_) => self.fit_failures += 1,
+        }
+        Ok(())
     }
 
     /// The stored shots.
@@ -228,6 +290,12 @@ impl Learner for Fcps {
             commanded: shot.commanded,
             impact_xy: shot.flight.impact_xy(),
         });
+        if let Hyperparameters::Fit(fit) = &self.config.hyper
+            && self.config.refit.due(self.shots.len())
+        {
+            let fit = fit.clone();
+            self.refit(&fit)?;
+        }
         Ok(())
     }
 

@@ -90,3 +90,51 @@ pub trait Learner: Send {
     /// Shots observed so far.
     fn n_observed(&self) -> usize;
 }
+
+/// When a learner refits its hyperparameters: after the n-th shot for n = first, 2·first, 4·first, …
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RefitSchedule {
+    /// Shots before the first refit (> 0).
+    pub first: usize,
+}
+
+impl RefitSchedule {
+    /// True when a refit is due with `n` shots.
+    pub fn due(&self, n: usize) -> bool {
+        self.first > 0
+            && n >= self.first
+            && n.is_multiple_of(self.first)
+            && (n / self.first).is_power_of_two()
+    }
+}
+
+/// The fit used by the tuned settings: every log-parameter in a wide box, a log-normal prior of sd 1
+/// centred on the authors' value (MAP: sane with few shots), the warm start plus one seeded start,
+/// 30 L-BFGS iterations.
+pub fn tuned_fit(authors_log_params: &[f64], seed: u64) -> crate::gp::FitSpec {
+    let n = authors_log_params.len();
+    let mut log_bounds = vec![[-3.0, 2.5]; n];
+    log_bounds[n - 1] = [-7.0, -0.5];
+    crate::gp::FitSpec {
+        log_bounds,
+        priors: authors_log_params
+            .iter()
+            .map(|&mu| Some(crate::gp::LogNormalPrior { mu, sd: 1.0 }))
+            .collect(),
+        starts: 1,
+        max_iters: 30,
+        seed,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::RefitSchedule;
+
+    #[test]
+    fn refits_double() {
+        let s = RefitSchedule { first: 10 };
+        let due: Vec<usize> = (1..=400).filter(|n| s.due(*n)).collect();
+        assert_eq!(due, vec![10, 20, 40, 80, 160, 320]);
+    }
+}

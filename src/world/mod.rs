@@ -24,6 +24,27 @@ use crate::sim::LaunchNoise;
 use crate::sim::rapier::RapierParams;
 use crate::task::{LaunchBounds, RewardWeights, TargetContext};
 
+impl TargetBox {
+    /// `n × n` targets at linspace(min, max, n) in x and y, row-major by y (n = 1: the centre).
+    pub fn grid(&self, n: usize) -> Vec<TargetContext> {
+        let lin = |iv: crate::task::Interval, i: usize| {
+            if n <= 1 {
+                0.5 * (iv.min + iv.max)
+            } else {
+                iv.min + iv.width() * i as f64 / (n - 1) as f64
+            }
+        };
+        (0..n)
+            .flat_map(|iy| {
+                (0..n).map(move |ix| TargetContext {
+                    x_m: lin(self.x_m, ix),
+                    y_m: lin(self.y_m, iy),
+                })
+            })
+            .collect()
+    }
+}
+
 /// The worlds shipped inside the binary: (name, TOML text).
 pub const SHIPPED: [(&str, &str); 3] = [
     ("paper", include_str!("../../worlds/paper.toml")),
@@ -104,21 +125,7 @@ impl World {
     /// The paper's evaluation grid: `n × n` targets at linspace(min, max, n) in x and y (row-major by
     /// y), over the target square (paper: n = 8).
     pub fn target_grid(&self, n: usize) -> Vec<TargetContext> {
-        let lin = |iv: crate::task::Interval, i: usize| {
-            if n <= 1 {
-                0.5 * (iv.min + iv.max)
-            } else {
-                iv.min + iv.width() * i as f64 / (n - 1) as f64
-            }
-        };
-        (0..n)
-            .flat_map(|iy| {
-                (0..n).map(move |ix| TargetContext {
-                    x_m: lin(self.targets.x_m, ix),
-                    y_m: lin(self.targets.y_m, iy),
-                })
-            })
-            .collect()
+        self.targets.grid(n)
     }
 
     /// The concrete spec of this world: its hills listed one by one. Loads back to an identical
