@@ -52,12 +52,12 @@ fn benches(c: &mut Criterion) {
         env: EnvContext::default(),
     };
     let rapier = Physics::Rapier.backend(&w);
-    let grid = w.target_grid(8);
+    let grid = fcps::experiment::evaluation_contexts(&w, 8);
     let mut g = c.benchmark_group("fcps");
     g.sample_size(20);
     for n in [100, 400] {
         let mut f = Fcps::new(
-            FcpsConfig::new(Settings::Authors),
+            FcpsConfig::new(Settings::Authors, &[]),
             w.launch,
             w.targets,
             w.reward,
@@ -78,7 +78,7 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("bocps");
     g.sample_size(20);
     for n in [100, 400] {
-        let mut b0 = Bocps::new(BocpsConfig::new(Settings::Authors), w.launch)
+        let mut b0 = Bocps::new(BocpsConfig::new(Settings::Authors, &[]), w.launch)
             .unwrap_or_else(|e| panic!("{e}"));
         trained(&w, n, &mut b0);
         let mut rng = ChaCha8Rng::seed_from_u64(2);

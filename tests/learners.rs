@@ -8,6 +8,10 @@
 //!   BO-CPS's by more than 1.0 (measured here, analytic physics, authors' settings: FCPS −0.88 /
 //!   −1.05 / −0.53 against BO-CPS −4.49 / −4.51 / −3.77, gaps ≥ 3.2; with rapier −0.88 / −1.04 /
 //!   −0.53 against −4.49 / −4.54 / −3.74);
+//! - the environment path works: in `powder` (a 1-D environment context scaling the muzzle speed)
+//!   both learners take s^e as a GP input, evaluation covers three environments, FCPS-BO improves
+//!   (measured −4.84 → −3.03 over episodes 10–60) and commands more speed for weak powder than for
+//!   strong (measured 4.40 against 3.18 m/s for one far target);
 //! - the same seeds give the same run, bit for bit.
 
 use fcps::experiment::{Method, NoObserver, RunConfig, run};
@@ -27,7 +31,7 @@ fn trained_fcps(shots: usize) -> (Fcps, fcps::world::World) {
     let w = world("random", 2);
     let sim = Physics::Analytic.backend(&w);
     let mut learner = Fcps::new(
-        FcpsConfig::new(Settings::Authors),
+        FcpsConfig::new(Settings::Authors, &[]),
         w.launch,
         w.targets,
         w.reward,
@@ -255,4 +259,89 @@ fn same_seeds_same_run() {
         .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(a.episodes, b.episodes);
     assert_eq!(a.checkpoints, b.checkpoints);
+}
+
+#[test]
+fn environment_context_reaches_the_learners() {
+    // `powder`: the flown speed is the commanded one times s^e ~ U[0.8, 1.2], known to the learner.
+    let w = world("powder", 1);
+    assert!(w.environment.is_some());
+    for method in [Method::Fcps, Method::Bocps] {
+        let r = run(&w, &config(method, 60, 1), None, &mut NoObserver)
+            .unwrap_or_else(|e| panic!("{e}"));
+        for e in &r.episodes {
+            assert_eq!(e.env.0.len(), 1);
+            assert!((0.8..=1.2).contains(&e.env.0[0]));
+            assert!((e.realised.speed_mps - e.commanded.speed_mps * e.env.0[0]).abs() < 1e-12);
+        }
+        // Evaluation covers the grid in three environments.
+        assert_eq!(r.checkpoints[0].rewards.len(), 3 * 64);
+        if method == Method::Fcps {
+            let (first, last) = (r.checkpoints[0].mean_reward, r.checkpoints[5].mean_reward);
+            assert!(
+                last > first + 0.5,
+                "FCPS learns across environments: {first} -> {last}"
+            );
+        }
+    }
+    // A learner that knows the environment commands more speed when the powder is weak.
+    let mut learner = Fcps::new(
+        FcpsConfig::new(Settings::Authors, &w.env_length_scales()),
+        w.launch,
+        w.targets,
+        w.reward,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let sim = Physics::Analytic.backend(&w);
+    let env_model = w
+        .environment
+        .unwrap_or_else(|| panic!("powder has an environment"));
+    for (k, l) in fcps::sim::parity::random_launches(&w.launch, 150, 4)
+        .iter()
+        .enumerate()
+    {
+        let env = EnvContext(vec![0.8 + 0.4 * (k % 11) as f64 / 10.0]);
+        let flown = env_model.act(l, &env);
+        let flight = sim
+            .fly(&flown, Record::ImpactOnly)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let shot = fcps::sim::Shot {
+            commanded: *l,
+            realised: flown,
+            flight,
+        };
+        let ctx = Context {
+            target: TargetContext { x_m: 0.0, y_m: 0.0 },
+            env,
+        };
+        learner
+            .observe(&ctx, &shot, 0.0)
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+    let far = TargetContext { x_m: 9.0, y_m: 8.0 };
+    let at = |s: f64| {
+        let ctx = Context {
+            target: far,
+            env: EnvContext(vec![s]),
+        };
+        learner.greedy(&ctx, &mut ChaCha8Rng::seed_from_u64(1))
+    };
+    let (weak, strong) = (at(0.8), at(1.2));
+    assert!(
+        weak.speed_mps > strong.speed_mps + 0.3,
+        "weak {weak:?} strong {strong:?}"
+    );
+    // A context of the wrong dimension is an error, not a panic.
+    let bad = Context {
+        target: far,
+        env: EnvContext(vec![]),
+    };
+    let shot = fcps::sim::Shot {
+        commanded: weak,
+        realised: weak,
+        flight: sim
+            .fly(&weak, Record::ImpactOnly)
+            .unwrap_or_else(|e| panic!("{e}")),
+    };
+    assert!(learner.observe(&bad, &shot, 0.0).is_err());
 }

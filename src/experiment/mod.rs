@@ -52,9 +52,12 @@ impl Method {
         world: &World,
     ) -> Result<Box<dyn Learner>, LearnerError> {
         Ok(match self {
-            Method::Bocps => Box::new(Bocps::new(BocpsConfig::new(settings), world.launch)?),
+            Method::Bocps => Box::new(Bocps::new(
+                BocpsConfig::new(settings, &world.env_length_scales()),
+                world.launch,
+            )?),
             Method::Fcps => Box::new(Fcps::new(
-                FcpsConfig::new(settings),
+                FcpsConfig::new(settings, &world.env_length_scales()),
                 world.launch,
                 world.targets,
                 world.reward,
@@ -95,6 +98,8 @@ pub struct EpisodeRecord {
     pub initial: bool,
     /// The episode's target.
     pub target: TargetContext,
+    /// The episode's environment context (empty for the paper's cannon).
+    pub env: EnvContext,
     /// Commanded launch.
     pub commanded: Launch,
     /// Realised launch.
@@ -164,28 +169,42 @@ pub struct RunResult {
     pub wall_secs: f64,
 }
 
-/// The paper's evaluation: greedy launches for all grid targets, one noise-free shot each.
+/// The evaluation contexts of a world: every grid target in every evaluation environment
+/// (environment-major; just the grid for the paper's cannon).
+pub fn evaluation_contexts(world: &World, grid: usize) -> Vec<Context> {
+    let targets = world.target_grid(grid);
+    world
+        .evaluation_envs()
+        .into_iter()
+        .flat_map(|env| {
+            targets.iter().map(move |t| Context {
+                target: *t,
+                env: env.clone(),
+            })
+        })
+        .collect()
+}
+
+/// The launch a world flies for `launch` in `env` (its environment acts, if it has one).
+pub fn flown(world: &World, launch: &Launch, env: &EnvContext) -> Launch {
+    world.environment.map_or(*launch, |e| e.act(launch, env))
+}
+
+/// The paper's evaluation: greedy launches for all contexts, one noise-free shot each.
 pub fn evaluate(
     learner: &dyn Learner,
     sim: &dyn Ballistics,
     world: &World,
-    grid: &[TargetContext],
+    contexts: &[Context],
     oracle: Option<&[OracleTarget]>,
     episode: usize,
     rng: &mut dyn rand::Rng,
 ) -> Result<Checkpoint, RunError> {
-    let ctxs: Vec<Context> = grid
-        .iter()
-        .map(|t| Context {
-            target: *t,
-            env: EnvContext::default(),
-        })
-        .collect();
-    let greedy = learner.greedy_many(&ctxs, rng);
-    let mut rewards = Vec::with_capacity(grid.len());
-    for (t, l) in grid.iter().zip(&greedy) {
-        let f = sim.impact(l)?;
-        rewards.push(world.reward.reward(t, f.impact_xy(), l));
+    let greedy = learner.greedy_many(contexts, rng);
+    let mut rewards = Vec::with_capacity(contexts.len());
+    for (c, l) in contexts.iter().zip(&greedy) {
+        let f = sim.impact(&flown(world, l, &c.env))?;
+        rewards.push(world.reward.reward(&c.target, f.impact_xy(), l));
     }
     let mean_reward = rewards.iter().sum::<f64>() / rewards.len().max(1) as f64;
     let mean_regret = oracle.map(|o| {
@@ -225,7 +244,8 @@ pub fn run(
         "learner",
     );
     let mut eval_rng = stream(seed, "eval");
-    let grid = world.target_grid(config.grid);
+    let mut env_rng = stream(seed, "env");
+    let contexts = evaluation_contexts(world, config.grid);
     let mut episodes = Vec::with_capacity(config.episodes);
     let mut checkpoints = Vec::new();
     let b = world.launch;
@@ -234,10 +254,10 @@ pub fn run(
             x_m: targets_rng.random_range(world.targets.x_m.min..=world.targets.x_m.max),
             y_m: targets_rng.random_range(world.targets.y_m.min..=world.targets.y_m.max),
         };
-        let ctx = Context {
-            target,
-            env: EnvContext::default(),
-        };
+        let env = world
+            .environment
+            .map_or_else(EnvContext::default, |e| e.draw(&mut env_rng));
+        let ctx = Context { target, env };
         // The initial stream is drawn every episode, so every method's initial shots coincide.
         let random = to_launch(&[
             initial_rng.random_range(b.elevation_rad.min..=b.elevation_rad.max),
@@ -250,7 +270,17 @@ pub fn run(
         } else {
             learner.propose(&ctx, &mut learner_rng)
         };
-        let shot = sim.shoot(&commanded, &world.noise, &mut noise_rng, Record::ImpactOnly)?;
+        // Noise, then the environment, act on the commanded launch; the shot records the result.
+        let realised = flown(
+            world,
+            &world.noise.realise(&commanded, &mut noise_rng),
+            &ctx.env,
+        );
+        let shot = crate::sim::Shot {
+            commanded,
+            realised,
+            flight: sim.fly(&realised, Record::ImpactOnly)?,
+        };
         let reward = world
             .reward
             .reward(&target, shot.flight.impact_xy(), &commanded);
@@ -259,6 +289,7 @@ pub fn run(
             episode,
             initial,
             target,
+            env: ctx.env.clone(),
             commanded,
             realised: shot.realised,
             outcome: shot.flight.outcome,
@@ -273,7 +304,7 @@ pub fn run(
                 learner.as_ref(),
                 sim.as_ref(),
                 world,
-                &grid,
+                &contexts,
                 oracle.as_deref(),
                 episode,
                 &mut eval_rng,
@@ -292,26 +323,31 @@ pub fn run(
     })
 }
 
-/// The oracle for every grid target of `world` (analytic search, confirmed in `physics`).
+/// The oracle for every evaluation context of `world` (analytic search, decided in `physics`).
+/// Contexts are solved in parallel, each from its own stream (`oracle-K`), so the result does not
+/// depend on the thread count.
 pub fn oracle_for(
     world: &World,
     physics: Physics,
     grid: usize,
     world_seed: u64,
 ) -> Vec<OracleTarget> {
+    use rayon::prelude::*;
     let analytic = Physics::Analytic.backend(world);
     let phys = physics.backend(world);
-    let mut rng = stream(world_seed, "oracle");
-    world
-        .target_grid(grid)
-        .iter()
-        .map(|t| {
+    evaluation_contexts(world, grid)
+        .par_iter()
+        .enumerate()
+        .map(|(k, c)| {
+            let mut rng = stream(world_seed, &format!("oracle-{k}"));
+            let act = |l: &Launch| flown(world, l, &c.env);
             oracle::solve_target(
                 analytic.as_ref(),
                 phys.as_ref(),
                 &world.launch,
                 &world.reward,
-                t,
+                &c.target,
+                &act,
                 &mut rng,
             )
         })

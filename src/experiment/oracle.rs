@@ -34,6 +34,7 @@ pub const POLISHED: usize = 4;
 pub const FINALISTS: usize = 16;
 
 struct Neg<'a> {
+    act: &'a (dyn Fn(&Launch) -> Launch + Sync),
     sim: &'a dyn Ballistics,
     reward: &'a RewardWeights,
     target: &'a TargetContext,
@@ -48,7 +49,7 @@ impl Neg<'_> {
             azimuth_rad: wrap(t[1], b.azimuth_rad.min, b.azimuth_rad.width()),
             speed_mps: t[2].clamp(b.speed_mps.min, b.speed_mps.max),
         };
-        match self.sim.impact(&l) {
+        match self.sim.impact(&(self.act)(&l)) {
             Ok(f) => self.reward.reward(self.target, f.impact_xy(), &l),
             Err(_) => f64::NEG_INFINITY,
         }
@@ -112,22 +113,25 @@ pub fn solve_target(
     bounds: &LaunchBounds,
     reward: &RewardWeights,
     target: &TargetContext,
+    act: &(dyn Fn(&Launch) -> Launch + Sync),
     rng: &mut dyn Rng,
 ) -> OracleTarget {
     fn on<'a>(
+        act: &'a (dyn Fn(&Launch) -> Launch + Sync),
         sim: &'a dyn Ballistics,
         reward: &'a RewardWeights,
         target: &'a TargetContext,
         bounds: &'a LaunchBounds,
     ) -> Neg<'a> {
         Neg {
+            act,
             sim,
             reward,
             target,
             bounds,
         }
     }
-    let on = |sim| on(sim, reward, target, bounds);
+    let on = |sim| on(act, sim, reward, target, bounds);
     let cands = uniform_points(bounds, None, 1.0, CANDIDATES, rng);
     let values: Vec<f64> = cands
         .chunks_exact(3)

@@ -46,15 +46,21 @@ pub fn write_run(out: &Path, result: &RunResult) -> std::io::Result<PathBuf> {
     let json = serde_json::to_vec_pretty(result).map_err(std::io::Error::other)?;
     write_atomic(&dir.join("result.json"), &json)?;
     let mut ep = String::from(
-        "episode,initial,target_x_m,target_y_m,elevation_rad,azimuth_rad,speed_mps,realised_elevation_rad,outcome,impact_x_m,impact_y_m,impact_z_m,flight_secs,reward\n",
+        "episode,initial,target_x_m,target_y_m,env,elevation_rad,azimuth_rad,speed_mps,realised_elevation_rad,outcome,impact_x_m,impact_y_m,impact_z_m,flight_secs,reward\n",
     );
     for e in &result.episodes {
         ep.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{:?},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{:?},{},{},{},{},{}\n",
             e.episode,
             e.initial,
             e.target.x_m,
             e.target.y_m,
+            e.env
+                .0
+                .iter()
+                .map(f64::to_string)
+                .collect::<Vec<_>>()
+                .join(";"),
             e.commanded.elevation_rad,
             e.commanded.azimuth_rad,
             e.commanded.speed_mps,

@@ -6,7 +6,9 @@ use nalgebra::DMatrix;
 use rand::Rng;
 
 use super::optimise::{Objective, Search, maximise, to_array, to_launch};
-use super::{Context, Inspection, Learner, LearnerError, RefitSchedule, Settings, tuned_fit};
+use super::{
+    Context, Inspection, Learner, LearnerError, RefitSchedule, Settings, check_env, tuned_fit,
+};
 use crate::gp::{Gp, GpSpec, Hyperparameters, InputScaling, PriorMean, Profile, Stationary};
 use crate::sim::Shot;
 use crate::task::{Launch, LaunchBounds, TargetContext};
@@ -14,8 +16,10 @@ use crate::task::{Launch, LaunchBounds, TargetContext};
 /// BO-CPS's configuration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BocpsConfig {
-    /// The GP over (s₁, s₂, elevation, azimuth, speed).
+    /// The GP over (s₁, s₂, s^e…, elevation, azimuth, speed).
     pub gp: GpSpec,
+    /// Dimension of the environment context.
+    pub env_dim: usize,
     /// UCB κ.
     pub kappa: f64,
     /// Whether σ includes the observation noise.
@@ -31,27 +35,35 @@ pub struct BocpsConfig {
 }
 
 impl BocpsConfig {
-    /// The authors' or the tuned settings.
-    pub fn new(settings: Settings) -> Self {
+    /// The authors' or the tuned settings, for environment contexts with these length scales
+    /// (empty: none). Inputs are (s₁, s₂, s^e…, elevation, azimuth, speed).
+    pub fn new(settings: Settings, env_length_scales: &[f64]) -> Self {
         // The authors' constants: targets divided by 10, then (s1, s2, elev, azim, speed).
-        let kernel = Stationary::new(
-            Profile::SquaredExp,
-            vec![0.9469, 0.9375, 1.1843, 1.7052, 1.7179],
-            1.9085,
-        );
-        let scaling = InputScaling {
-            offset: vec![0.0; 5],
-            scale: vec![0.1, 0.1, 1.0, 1.0, 1.0],
-        };
-        let authors_log: Vec<f64> = [0.9469_f64, 0.9375, 1.1843, 1.7052, 1.7179, 1.9085, 0.0548]
+        let env_dim = env_length_scales.len();
+        let length_scales: Vec<f64> = [0.9469, 0.9375]
+            .into_iter()
+            .chain(env_length_scales.iter().copied())
+            .chain([1.1843, 1.7052, 1.7179])
+            .collect();
+        let authors_log: Vec<f64> = length_scales
             .iter()
+            .chain(&[1.9085, 0.0548])
             .map(|v| v.ln())
             .collect();
-        let hyper = match settings {
-            Settings::Authors => Hyperparameters::Fixed,
-            Settings::Tuned => Hyperparameters::Fit(tuned_fit(&authors_log, 23)),
+        let kernel = Stationary::new(Profile::SquaredExp, length_scales, 1.9085);
+        let mut scale = vec![1.0; 5 + env_dim];
+        scale[0] = 0.1;
+        scale[1] = 0.1;
+        let scaling = InputScaling {
+            offset: vec![0.0; 5 + env_dim],
+            scale,
         };
-        let (kernel, propose_search, greedy_search) = match settings {
+        let polished = Search::Polished {
+            candidates: 512,
+            polish: 3,
+            iters: 20,
+        };
+        let (kernel, propose_search, greedy_search, hyper) = match settings {
             Settings::Authors => (
                 kernel,
                 Search::Budget {
@@ -63,19 +75,13 @@ impl BocpsConfig {
                     polish: 1,
                     iters: 20,
                 },
+                Hyperparameters::Fixed,
             ),
             Settings::Tuned => (
-                kernel.with_period(3, std::f64::consts::TAU),
-                Search::Polished {
-                    candidates: 512,
-                    polish: 3,
-                    iters: 20,
-                },
-                Search::Polished {
-                    candidates: 512,
-                    polish: 3,
-                    iters: 20,
-                },
+                kernel.with_period(3 + env_dim, std::f64::consts::TAU),
+                polished,
+                polished,
+                Hyperparameters::Fit(tuned_fit(&authors_log, 23)),
             ),
         };
         Self {
@@ -85,6 +91,7 @@ impl BocpsConfig {
                 mean: PriorMean::Zero,
                 scaling,
             },
+            env_dim,
             kappa: 1.0,
             sigma_with_noise: true,
             propose_search,
@@ -128,14 +135,20 @@ impl Bocps {
     }
 }
 
-fn input(target: &TargetContext, theta: &[f64]) -> [f64; 5] {
-    [target.x_m, target.y_m, theta[0], theta[1], theta[2]]
+/// The GP input of (target, environment, θ).
+fn input(target: &TargetContext, env: &[f64], theta: &[f64]) -> Vec<f64> {
+    let mut v = Vec::with_capacity(5 + env.len());
+    v.extend([target.x_m, target.y_m]);
+    v.extend_from_slice(env);
+    v.extend_from_slice(&theta[..3]);
+    v
 }
 
 /// UCB (or the mean) over θ with the target pinned.
 struct Acq<'a> {
     gp: &'a Gp,
     target: TargetContext,
+    env: &'a [f64],
     kappa: f64,
     noise_var: f64,
 }
@@ -144,7 +157,7 @@ impl Objective for Acq<'_> {
     fn values(&self, thetas: &[f64]) -> Vec<f64> {
         let xs: Vec<f64> = thetas
             .chunks_exact(3)
-            .flat_map(|t| input(&self.target, t))
+            .flat_map(|t| input(&self.target, self.env, t))
             .collect();
         match self.gp.predict(&xs) {
             Ok(p) => (0..p.var_latent.len())
@@ -159,20 +172,26 @@ impl Objective for Acq<'_> {
             return match self.gp.mean_with_grad_for(
                 self.gp.outputs_ref(),
                 0,
-                &input(&self.target, theta),
+                &input(&self.target, self.env, theta),
             ) {
-                Ok((m, g)) => (m, [g[2], g[3], g[4]]),
+                Ok((m, g)) => {
+                    let o = 2 + self.env.len();
+                    (m, [g[o], g[o + 1], g[o + 2]])
+                }
                 Err(_) => (f64::NEG_INFINITY, [0.0; 3]),
             };
         }
-        match self.gp.predict_with_grad(&input(&self.target, theta)) {
+        match self
+            .gp
+            .predict_with_grad(&input(&self.target, self.env, theta))
+        {
             Ok(p) => {
                 let sd = (p.var_latent + self.noise_var).sqrt();
                 let mut g = [0.0; 3];
                 for (k, gk) in g.iter_mut().enumerate() {
-                    *gk = p.mean_grad[(0, k + 2)];
+                    *gk = p.mean_grad[(0, k + 2 + self.env.len())];
                     if self.kappa != 0.0 && sd > 0.0 {
-                        *gk += self.kappa * p.var_grad[k + 2] / (2.0 * sd);
+                        *gk += self.kappa * p.var_grad[k + 2 + self.env.len()] / (2.0 * sd);
                     }
                 }
                 (p.mean[0] + self.kappa * sd, g)
@@ -183,7 +202,7 @@ impl Objective for Acq<'_> {
 }
 
 impl Bocps {
-    fn acq(&self, target: TargetContext, kappa: f64) -> Acq<'_> {
+    fn acq<'a>(&'a self, target: TargetContext, env: &'a [f64], kappa: f64) -> Acq<'a> {
         let noise_var = if self.config.sigma_with_noise && kappa != 0.0 {
             self.config.gp.noise_sd.powi(2)
         } else {
@@ -192,6 +211,7 @@ impl Bocps {
         Acq {
             gp: &self.gp,
             target,
+            env,
             kappa,
             noise_var,
         }
@@ -204,13 +224,16 @@ impl Learner for Bocps {
     }
 
     fn propose(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch {
-        let acq = self.acq(ctx.target, self.config.kappa);
+        let acq = self.acq(ctx.target, &ctx.env.0, self.config.kappa);
         to_launch(&maximise(&acq, &self.bounds, &self.config.propose_search, &[], rng).0)
     }
 
     fn observe(&mut self, ctx: &Context, shot: &Shot, reward: f64) -> Result<(), LearnerError> {
-        self.gp
-            .append(&input(&ctx.target, &to_array(&shot.commanded)), &[reward])?;
+        check_env(ctx, self.config.env_dim)?;
+        self.gp.append(
+            &input(&ctx.target, &ctx.env.0, &to_array(&shot.commanded)),
+            &[reward],
+        )?;
         if let Hyperparameters::Fit(fit) = &self.config.hyper
             && self.config.refit.due(self.gp.len())
         {
@@ -229,20 +252,22 @@ impl Learner for Bocps {
     }
 
     fn greedy(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch {
-        let acq = self.acq(ctx.target, 0.0);
+        let acq = self.acq(ctx.target, &ctx.env.0, 0.0);
         to_launch(&maximise(&acq, &self.bounds, &self.config.greedy_search, &[], rng).0)
     }
 
     fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Inspection {
         let xs: Vec<f64> = thetas
             .chunks_exact(3)
-            .flat_map(|t| input(&ctx.target, t))
+            .flat_map(|t| input(&ctx.target, &ctx.env.0, t))
             .collect();
         match self.gp.predict(&xs) {
             Ok(p) => Inspection {
                 mean: p.mean.row(0).iter().copied().collect(),
                 sd: p.var_latent.iter().map(|v| v.sqrt()).collect(),
-                acquisition: self.acq(ctx.target, self.config.kappa).values(thetas),
+                acquisition: self
+                    .acq(ctx.target, &ctx.env.0, self.config.kappa)
+                    .values(thetas),
             },
             Err(_) => Inspection {
                 mean: vec![],

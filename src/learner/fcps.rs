@@ -2,8 +2,8 @@
 //! paper's f(τ) — and nothing else. For a query target it re-scores every stored shot with the
 //! reward function and conditions a GP over (s^e, θ) on those rewards. The GP's inputs never depend
 //! on the target, so one factor serves every target: each target is one more right-hand side
-//! (DESIGN.md "Where the speed is"), and the greedy launches of all 64 evaluation targets share one
-//! batched prediction.
+//! (DESIGN.md "Where the speed is"), and the greedy launches of all evaluation targets in one
+//! environment share one batched prediction.
 
 use nalgebra::DMatrix;
 use rand::Rng;
@@ -11,7 +11,10 @@ use rand::Rng;
 use super::optimise::{
     Objective, Search, best_of, maximise, polish_one, to_array, to_launch, uniform_points,
 };
-use super::{Context, Inspection, Learner, LearnerError, RefitSchedule, Settings, tuned_fit};
+use super::{
+    Context, Inspection, Learner, LearnerError, RefitSchedule, Settings, check_env, prefixed,
+    tuned_fit,
+};
 use crate::gp::{
     Gp, GpSpec, Hyperparameters, InputScaling, Outputs, PriorMean, Profile, Stationary,
 };
@@ -20,28 +23,23 @@ use crate::task::{Launch, LaunchBounds, RewardWeights, TargetContext};
 use crate::world::TargetBox;
 
 /// One stored shot: all FCPS keeps.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct StoredShot {
+    /// Environment context of the shot.
+    pub env: Vec<f64>,
     /// Commanded θ.
     pub commanded: Launch,
     /// Impact point (x, y), metres.
     pub impact_xy: [f64; 2],
 }
 
-/// The authors' hyperparameters as log-parameters: log ℓ (elevation, azimuth, speed), log σ,
-/// log σ_noise.
-fn authors_log_params() -> Vec<f64> {
-    [0.6453_f64, 1.5913, 1.2515, 1.4872, 0.0548]
-        .iter()
-        .map(|v| v.ln())
-        .collect()
-}
-
 /// FCPS-BO's configuration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FcpsConfig {
-    /// The GP over θ.
+    /// The GP over (s^e, θ).
     pub gp: GpSpec,
+    /// Dimension of the environment context (0 for the paper's cannon).
+    pub env_dim: usize,
     /// UCB exploration weight κ.
     pub kappa: f64,
     /// Whether σ in μ + κσ includes the observation noise (the authors': yes).
@@ -60,18 +58,37 @@ pub struct FcpsConfig {
 }
 
 impl FcpsConfig {
-    /// The authors' or the tuned settings.
-    pub fn new(settings: Settings) -> Self {
+    /// The authors' or the tuned settings, for environment contexts with these length scales
+    /// (empty: none).
+    pub fn new(settings: Settings, env_length_scales: &[f64]) -> Self {
         // The authors' fixed hyperparameters, raw units (elevation rad, azimuth rad, speed m/s).
-        let kernel = Stationary::new(Profile::SquaredExp, vec![0.6453, 1.5913, 1.2515], 1.4872);
+        let env_dim = env_length_scales.len();
+        let length_scales: Vec<f64> = env_length_scales
+            .iter()
+            .copied()
+            .chain([0.6453, 1.5913, 1.2515])
+            .collect();
+        let authors_log: Vec<f64> = length_scales
+            .iter()
+            .chain(&[1.4872, 0.0548])
+            .map(|v| v.ln())
+            .collect();
+        let kernel = Stationary::new(Profile::SquaredExp, length_scales, 1.4872);
+        let spec = |kernel| GpSpec {
+            kernel,
+            noise_sd: 0.0548,
+            mean: PriorMean::Zero,
+            scaling: InputScaling::identity(env_dim + 3),
+        };
+        let polished = Search::Polished {
+            candidates: 512,
+            polish: 3,
+            iters: 20,
+        };
         match settings {
             Settings::Authors => Self {
-                gp: GpSpec {
-                    kernel,
-                    noise_sd: 0.0548,
-                    mean: PriorMean::Zero,
-                    scaling: InputScaling::identity(3),
-                },
+                gp: spec(kernel),
+                env_dim,
                 kappa: 1.0,
                 sigma_with_noise: true,
                 propose_search: Search::Budget {
@@ -88,25 +105,13 @@ impl FcpsConfig {
                 fit_grid: 4,
             },
             Settings::Tuned => Self {
-                gp: GpSpec {
-                    kernel: kernel.with_period(1, std::f64::consts::TAU),
-                    noise_sd: 0.0548,
-                    mean: PriorMean::Zero,
-                    scaling: InputScaling::identity(3),
-                },
+                gp: spec(kernel.with_period(env_dim + 1, std::f64::consts::TAU)),
+                env_dim,
                 kappa: 1.0,
                 sigma_with_noise: true,
-                propose_search: Search::Polished {
-                    candidates: 512,
-                    polish: 3,
-                    iters: 20,
-                },
-                greedy_search: Search::Polished {
-                    candidates: 512,
-                    polish: 3,
-                    iters: 20,
-                },
-                hyper: Hyperparameters::Fit(tuned_fit(&authors_log_params(), 17)),
+                propose_search: polished,
+                greedy_search: polished,
+                hyper: Hyperparameters::Fit(tuned_fit(&authors_log, 17)),
                 refit: RefitSchedule { first: 10 },
                 fit_grid: 4,
             },
@@ -121,7 +126,7 @@ pub struct Fcps {
     targets: TargetBox,
     reward: RewardWeights,
     shots: Vec<StoredShot>,
-    /// GP over θ (its outputs are unused: every query brings its own).
+    /// GP over (s^e, θ) (its own outputs are unused: every query brings its own).
     gp: Gp,
     /// Last fitted log-parameters (the warm start of the next fit).
     warm: Option<Vec<f64>>,
@@ -150,9 +155,32 @@ impl Fcps {
         })
     }
 
+    /// The stored shots.
+    pub fn shots(&self) -> &[StoredShot] {
+        &self.shots
+    }
+
+    /// The shared GP (inputs (s^e, θ)).
+    pub fn gp(&self) -> &Gp {
+        &self.gp
+    }
+
     /// Fits that failed so far.
     pub fn fit_failures(&self) -> usize {
         self.fit_failures
+    }
+
+    /// Every stored shot re-scored for each target: n × t.
+    pub fn rescored(&self, targets: &[TargetContext]) -> DMatrix<f64> {
+        DMatrix::from_fn(self.shots.len(), targets.len(), |i, c| {
+            let s = &self.shots[i];
+            self.reward.reward(&targets[c], s.impact_xy, &s.commanded)
+        })
+    }
+
+    /// The posterior for `targets` against the shared factor.
+    pub fn outputs_for(&self, targets: &[TargetContext]) -> Outputs {
+        self.gp.alpha_for(&self.rescored(targets))
     }
 
     /// Refits the hyperparameters on the summed marginal likelihood of a fixed target grid's
@@ -178,35 +206,84 @@ impl Fcps {
         Ok(())
     }
 
-    /// The stored shots.
-    pub fn shots(&self) -> &[StoredShot] {
-        &self.shots
+    fn acq<'a>(
+        &'a self,
+        outputs: &'a Outputs,
+        column: usize,
+        env: &'a [f64],
+        kappa: f64,
+    ) -> Acq<'a> {
+        let noise_var = if self.config.sigma_with_noise && kappa != 0.0 {
+            self.config.gp.noise_sd.powi(2)
+        } else {
+            0.0
+        };
+        Acq {
+            gp: &self.gp,
+            outputs,
+            column,
+            env,
+            kappa,
+            noise_var,
+        }
     }
 
-    /// The shared GP (inputs θ).
-    pub fn gp(&self) -> &Gp {
-        &self.gp
-    }
-
-    /// Every stored shot re-scored for each target: n × t.
-    pub fn rescored(&self, targets: &[TargetContext]) -> DMatrix<f64> {
-        DMatrix::from_fn(self.shots.len(), targets.len(), |i, c| {
-            let s = &self.shots[i];
-            self.reward.reward(&targets[c], s.impact_xy, &s.commanded)
-        })
-    }
-
-    /// The posterior for `targets` against the shared factor.
-    pub fn outputs_for(&self, targets: &[TargetContext]) -> Outputs {
-        self.gp.alpha_for(&self.rescored(targets))
+    /// Greedy launches for targets sharing one environment context.
+    fn greedy_in_env(
+        &self,
+        env: &[f64],
+        targets: &[TargetContext],
+        rng: &mut dyn Rng,
+    ) -> Vec<Launch> {
+        let outputs = self.outputs_for(targets);
+        let column = |c: usize| Outputs {
+            means: vec![outputs.means[c]],
+            alpha_t: outputs.alpha_t.rows(c, 1).into_owned(),
+        };
+        match self.config.greedy_search {
+            // One batched prediction scores the candidates for every target at once.
+            Search::Polished {
+                candidates,
+                polish,
+                iters,
+            } => {
+                let cands = uniform_points(&self.bounds, None, 1.0, candidates.max(1), rng);
+                let Ok(mean) = self.gp.mean_for(&outputs, &prefixed(env, &cands, 3)) else {
+                    return vec![to_launch(&[cands[0], cands[1], cands[2]]); targets.len()];
+                };
+                (0..targets.len())
+                    .map(|c| {
+                        let values: Vec<f64> = mean.row(c).iter().copied().collect();
+                        let single = column(c);
+                        let acq = self.acq(&single, 0, env, 0.0);
+                        let mut best = best_of(&values, &cands, 1)[0];
+                        for (start, _) in best_of(&values, &cands, polish) {
+                            let (p, v) = polish_one(&acq, &self.bounds, start, iters);
+                            if v > best.1 {
+                                best = (p, v);
+                            }
+                        }
+                        to_launch(&best.0)
+                    })
+                    .collect()
+            }
+            search @ Search::Budget { .. } => (0..targets.len())
+                .map(|c| {
+                    let single = column(c);
+                    let acq = self.acq(&single, 0, env, 0.0);
+                    to_launch(&maximise(&acq, &self.bounds, &search, &[], rng).0)
+                })
+                .collect(),
+        }
     }
 }
 
-/// UCB or the mean of one output column.
+/// UCB or the mean of one output column over θ, the environment context pinned.
 struct Acq<'a> {
     gp: &'a Gp,
     outputs: &'a Outputs,
     column: usize,
+    env: &'a [f64],
     /// κ, 0 for the posterior mean.
     kappa: f64,
     noise_var: f64,
@@ -214,13 +291,14 @@ struct Acq<'a> {
 
 impl Objective for Acq<'_> {
     fn values(&self, thetas: &[f64]) -> Vec<f64> {
+        let xs = prefixed(self.env, thetas, 3);
         if self.kappa == 0.0 {
-            return match self.gp.mean_for(self.outputs, thetas) {
+            return match self.gp.mean_for(self.outputs, &xs) {
                 Ok(m) => m.row(self.column).iter().copied().collect(),
                 Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
             };
         }
-        match self.gp.predict_for(self.outputs, thetas) {
+        match self.gp.predict_for(self.outputs, &xs) {
             Ok(p) => (0..p.var_latent.len())
                 .map(|j| {
                     p.mean[(self.column, j)]
@@ -232,42 +310,27 @@ impl Objective for Acq<'_> {
     }
 
     fn value_grad(&self, theta: &[f64; 3]) -> (f64, [f64; 3]) {
+        let x = prefixed(self.env, theta, 3);
+        let e = self.env.len();
         if self.kappa == 0.0 {
-            return match self.gp.mean_with_grad_for(self.outputs, self.column, theta) {
-                Ok((m, g)) => (m, [g[0], g[1], g[2]]),
+            return match self.gp.mean_with_grad_for(self.outputs, self.column, &x) {
+                Ok((m, g)) => (m, [g[e], g[e + 1], g[e + 2]]),
                 Err(_) => (f64::NEG_INFINITY, [0.0; 3]),
             };
         }
-        match self.gp.predict_with_grad_for(self.outputs, theta) {
+        match self.gp.predict_with_grad_for(self.outputs, &x) {
             Ok(p) => {
                 let sd = (p.var_latent + self.noise_var).sqrt();
                 let mut g = [0.0; 3];
                 for (k, gk) in g.iter_mut().enumerate() {
-                    *gk = p.mean_grad[(self.column, k)];
-                    if self.kappa != 0.0 && sd > 0.0 {
-                        *gk += self.kappa * p.var_grad[k] / (2.0 * sd);
+                    *gk = p.mean_grad[(self.column, e + k)];
+                    if sd > 0.0 {
+                        *gk += self.kappa * p.var_grad[e + k] / (2.0 * sd);
                     }
                 }
                 (p.mean[self.column] + self.kappa * sd, g)
             }
             Err(_) => (f64::NEG_INFINITY, [0.0; 3]),
-        }
-    }
-}
-
-impl Fcps {
-    fn acq<'a>(&'a self, outputs: &'a Outputs, column: usize, kappa: f64) -> Acq<'a> {
-        let noise_var = if self.config.sigma_with_noise && kappa != 0.0 {
-            self.config.gp.noise_sd.powi(2)
-        } else {
-            0.0
-        };
-        Acq {
-            gp: &self.gp,
-            outputs,
-            column,
-            kappa,
-            noise_var,
         }
     }
 }
@@ -279,14 +342,17 @@ impl Learner for Fcps {
 
     fn propose(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch {
         let outputs = self.outputs_for(std::slice::from_ref(&ctx.target));
-        let acq = self.acq(&outputs, 0, self.config.kappa);
+        let acq = self.acq(&outputs, 0, &ctx.env.0, self.config.kappa);
         to_launch(&maximise(&acq, &self.bounds, &self.config.propose_search, &[], rng).0)
     }
 
-    fn observe(&mut self, _ctx: &Context, shot: &Shot, _reward: f64) -> Result<(), LearnerError> {
+    fn observe(&mut self, ctx: &Context, shot: &Shot, _reward: f64) -> Result<(), LearnerError> {
+        check_env(ctx, self.config.env_dim)?;
         let y = vec![0.0; self.gp.n_outputs()];
-        self.gp.append(&to_array(&shot.commanded), &y)?;
+        self.gp
+            .append(&prefixed(&ctx.env.0, &to_array(&shot.commanded), 3), &y)?;
         self.shots.push(StoredShot {
+            env: ctx.env.0.clone(),
             commanded: shot.commanded,
             impact_xy: shot.flight.impact_xy(),
         });
@@ -304,52 +370,34 @@ impl Learner for Fcps {
     }
 
     fn greedy_many(&self, ctxs: &[Context], rng: &mut dyn Rng) -> Vec<Launch> {
-        let targets: Vec<TargetContext> = ctxs.iter().map(|c| c.target).collect();
-        let outputs = self.outputs_for(&targets);
-        let column = |c: usize| Outputs {
-            means: vec![outputs.means[c]],
-            alpha_t: outputs.alpha_t.rows(c, 1).into_owned(),
-        };
-        match self.config.greedy_search {
-            // One batched prediction scores the candidates for every target at once.
-            Search::Polished {
-                candidates,
-                polish,
-                iters,
-            } => {
-                let cands = uniform_points(&self.bounds, None, 1.0, candidates.max(1), rng);
-                let Ok(mean) = self.gp.mean_for(&outputs, &cands) else {
-                    return vec![to_launch(&[cands[0], cands[1], cands[2]]); ctxs.len()];
-                };
-                (0..targets.len())
-                    .map(|c| {
-                        let values: Vec<f64> = mean.row(c).iter().copied().collect();
-                        let single = column(c);
-                        let acq = self.acq(&single, 0, 0.0);
-                        let mut best = best_of(&values, &cands, 1)[0];
-                        for (start, _) in best_of(&values, &cands, polish) {
-                            let (p, v) = polish_one(&acq, &self.bounds, start, iters);
-                            if v > best.1 {
-                                best = (p, v);
-                            }
-                        }
-                        to_launch(&best.0)
-                    })
-                    .collect()
+        // Group the contexts by environment (in order of first appearance); batch each group.
+        let mut out: Vec<Option<Launch>> = vec![None; ctxs.len()];
+        let mut done = vec![false; ctxs.len()];
+        for i in 0..ctxs.len() {
+            if done[i] {
+                continue;
             }
-            search @ Search::Budget { .. } => (0..targets.len())
-                .map(|c| {
-                    let single = column(c);
-                    let acq = self.acq(&single, 0, 0.0);
-                    to_launch(&maximise(&acq, &self.bounds, &search, &[], rng).0)
-                })
-                .collect(),
+            let members: Vec<usize> = (i..ctxs.len())
+                .filter(|&j| !done[j] && ctxs[j].env == ctxs[i].env)
+                .collect();
+            let targets: Vec<TargetContext> = members.iter().map(|&j| ctxs[j].target).collect();
+            for (&j, l) in members
+                .iter()
+                .zip(self.greedy_in_env(&ctxs[i].env.0, &targets, rng))
+            {
+                out[j] = Some(l);
+                done[j] = true;
+            }
         }
+        out.into_iter().flatten().collect()
     }
 
     fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Inspection {
         let outputs = self.outputs_for(std::slice::from_ref(&ctx.target));
-        match self.gp.predict_for(&outputs, thetas) {
+        match self
+            .gp
+            .predict_for(&outputs, &prefixed(&ctx.env.0, thetas, 3))
+        {
             Ok(p) => {
                 let noise = if self.config.sigma_with_noise {
                     p.noise_var

@@ -42,6 +42,36 @@ pub enum LearnerError {
     /// The GP refused the data.
     #[error("learner's GP: {0}")]
     Gp(#[from] GpError),
+    /// An environment context of the wrong dimension.
+    #[error("environment context has {got} values, the learner was built for {expected}")]
+    EnvDimension {
+        /// The learner's.
+        expected: usize,
+        /// Given.
+        got: usize,
+    },
+}
+
+/// Checks a context's environment dimension.
+pub(crate) fn check_env(ctx: &Context, expected: usize) -> Result<(), LearnerError> {
+    if ctx.env.0.len() == expected {
+        Ok(())
+    } else {
+        Err(LearnerError::EnvDimension {
+            expected,
+            got: ctx.env.0.len(),
+        })
+    }
+}
+
+/// Each `width`-value row of `rows` with `prefix` in front (row-major).
+pub(crate) fn prefixed(prefix: &[f64], rows: &[f64], width: usize) -> Vec<f64> {
+    let mut out = Vec::with_capacity(rows.len() / width * (prefix.len() + width));
+    for r in rows.chunks_exact(width) {
+        out.extend_from_slice(prefix);
+        out.extend_from_slice(r);
+    }
+    out
 }
 
 /// The two settings every method has.

@@ -7,10 +7,12 @@
 //! `--world` takes `random` (the paper's generator), a shipped name (embedded in the binary, so it
 //! works from any directory) or a path to a file.
 
+mod environment;
 mod error;
 mod spec;
 pub mod terrain;
 
+pub use environment::Environment;
 pub use error::WorldError;
 pub use spec::{
     BallSpec, DrawnFrom, FlightSpec, HillsSpec, MAX_GRID_SIDE, RandomHills, TargetBox, TerrainSpec,
@@ -46,10 +48,11 @@ impl TargetBox {
 }
 
 /// The worlds shipped inside the binary: (name, TOML text).
-pub const SHIPPED: [(&str, &str); 3] = [
+pub const SHIPPED: [(&str, &str); 4] = [
     ("paper", include_str!("../../worlds/paper.toml")),
     ("flat", include_str!("../../worlds/flat.toml")),
     ("fixed-hills", include_str!("../../worlds/fixed-hills.toml")),
+    ("powder", include_str!("../../worlds/powder.toml")),
 ];
 
 /// A checked world, ready to simulate.
@@ -79,6 +82,8 @@ pub struct World {
     pub terrain: Terrain,
     /// Generator and seed, when the hills were drawn.
     pub drawn_from: Option<DrawnFrom>,
+    /// The environment-type context, if the world has one.
+    pub environment: Option<Environment>,
 }
 
 impl World {
@@ -154,6 +159,22 @@ impl World {
                 hill: self.terrain.hills().to_vec(),
             },
             drawn_from: self.drawn_from.clone(),
+            environment: self.environment,
         }
+    }
+
+    /// The environment contexts of evaluation: one empty context without an environment.
+    pub fn evaluation_envs(&self) -> Vec<crate::task::EnvContext> {
+        self.environment.map_or_else(
+            || vec![crate::task::EnvContext::default()],
+            |e| e.evaluation_contexts(),
+        )
+    }
+
+    /// Length scales of the environment dimensions for the learners (empty without one).
+    pub fn env_length_scales(&self) -> Vec<f64> {
+        self.environment
+            .map(|e| e.length_scales())
+            .unwrap_or_default()
     }
 }

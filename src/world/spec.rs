@@ -52,6 +52,9 @@ pub struct WorldSpec {
     /// Where a concrete world came from, if it was drawn (written by `fcps world`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub drawn_from: Option<DrawnFrom>,
+    /// An environment-type context (none in the paper's cannon).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub environment: Option<super::Environment>,
 }
 
 /// The target square, metres.
@@ -423,7 +426,15 @@ impl WorldSpec {
                 (hill.clone(), self.drawn_from.clone())
             }
         };
+        let environment = match self.environment {
+            None => None,
+            Some(super::Environment::SpeedFactor { range }) => {
+                let range = c.interval_within("environment.range", range, 1e-3, 10.0)?;
+                Some(super::Environment::SpeedFactor { range })
+            }
+        };
         Ok(World {
+            environment,
             name: self.name.clone(),
             description: self.description.clone(),
             gravity_mps2,
