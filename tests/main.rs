@@ -23,3 +23,6 @@ mod gp;
 
 /// BO-CPS and FCPS-BO: re-scoring, the shared factor, the optimiser, learning.
 mod learners;
+
+/// The oracle against brute force and against every learner.
+mod oracle;

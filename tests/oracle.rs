@@ -1,0 +1,102 @@
+//! Contract of the oracle: on a few targets it matches a brute-force grid search (it is never
+//! worse than the grid's best and within 0.01 of it), and no learner's evaluation shot beats it by
+//! more than 1e-3. Analytic physics throughout (the oracle's rapier decision is the same code).
+
+use fcps::experiment::oracle::solve_target;
+use fcps::experiment::{Method, NoObserver, RunConfig, oracle_for, run};
+use fcps::learner::Settings;
+use fcps::sim::Physics;
+use fcps::task::{Launch, TargetContext};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::common::world;
+
+#[test]
+fn oracle_matches_a_brute_force_grid() {
+    let w = world("random", 1);
+    let sim = Physics::Analytic.backend(&w);
+    let b = w.launch;
+    let (ne, na, nv) = (40, 90, 40);
+    for target in [
+        TargetContext {
+            x_m: 7.0,
+            y_m: -3.0,
+        },
+        TargetContext {
+            x_m: -11.0,
+            y_m: 11.0,
+        },
+        TargetContext { x_m: 1.5, y_m: 4.0 },
+    ] {
+        let mut grid_best = f64::NEG_INFINITY;
+        for i in 0..ne {
+            for j in 0..na {
+                for k in 0..nv {
+                    let l = Launch {
+                        elevation_rad: b.elevation_rad.min
+                            + b.elevation_rad.width() * i as f64 / (ne - 1) as f64,
+                        azimuth_rad: b.azimuth_rad.min
+                            + b.azimuth_rad.width() * j as f64 / na as f64,
+                        speed_mps: b.speed_mps.min
+                            + b.speed_mps.width() * k as f64 / (nv - 1) as f64,
+                    };
+                    if let Ok(f) = sim.impact(&l) {
+                        grid_best = grid_best.max(w.reward.reward(&target, f.impact_xy(), &l));
+                    }
+                }
+            }
+        }
+        let o = solve_target(
+            sim.as_ref(),
+            sim.as_ref(),
+            &b,
+            &w.reward,
+            &target,
+            &|l: &Launch| *l,
+            &mut ChaCha8Rng::seed_from_u64(2),
+        );
+        assert!(
+            o.reward >= grid_best - 1e-9,
+            "{target:?}: oracle {} below grid {grid_best}",
+            o.reward
+        );
+        assert!(
+            o.reward - grid_best < 0.01,
+            "{target:?}: oracle {} far above grid {grid_best}?",
+            o.reward
+        );
+    }
+}
+
+#[test]
+fn no_evaluation_shot_beats_the_oracle() {
+    let w = world("random", 2);
+    let oracle = oracle_for(&w, Physics::Analytic, 8, 2);
+    for settings in [Settings::Authors, Settings::Tuned] {
+        let config = RunConfig {
+            method: Method::Fcps,
+            settings,
+            episodes: 100,
+            initial: 9,
+            eval_every: 10,
+            grid: 8,
+            physics: Physics::Analytic,
+            world_seed: 2,
+            learner_seed: 0,
+        };
+        let r = run(&w, &config, Some(oracle.clone()), &mut NoObserver)
+            .unwrap_or_else(|e| panic!("{e}"));
+        for cp in &r.checkpoints {
+            for (o, achieved) in oracle.iter().zip(&cp.rewards) {
+                assert!(
+                    *achieved <= o.reward + 1e-3,
+                    "{settings:?} episode {}: {achieved} beats oracle {}",
+                    cp.episode,
+                    o.reward
+                );
+            }
+            assert!(cp.mean_regret.is_some_and(|r| r >= -1e-3));
+        }
+    }
+}
