@@ -50,7 +50,7 @@ pub fn write_run(out: &Path, result: &RunResult) -> std::io::Result<PathBuf> {
     );
     for e in &result.episodes {
         ep.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{:?},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             e.episode,
             e.initial,
             e.target.x_m,
@@ -65,7 +65,7 @@ pub fn write_run(out: &Path, result: &RunResult) -> std::io::Result<PathBuf> {
             e.commanded.azimuth_rad,
             e.commanded.speed_mps,
             e.realised.elevation_rad,
-            e.outcome,
+            e.outcome.name(),
             e.impact_in_world[0],
             e.impact_in_world[1],
             e.impact_in_world[2],

@@ -76,6 +76,17 @@ pub enum Outcome {
     TimedOut,
 }
 
+impl Outcome {
+    /// The name used in files (as serialised).
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Landed => "landed",
+            Outcome::LeftTerrain => "left_terrain",
+            Outcome::TimedOut => "timed_out",
+        }
+    }
+}
+
 /// One sample of a flight: time and ball centre, world frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TrajectorySample {
