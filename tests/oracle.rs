@@ -54,6 +54,7 @@ fn oracle_matches_a_brute_force_grid() {
             &w.reward,
             &target,
             &|l: &Launch| *l,
+            &[],
             &mut ChaCha8Rng::seed_from_u64(2),
         );
         assert!(

@@ -323,6 +323,9 @@ pub fn run(
     })
 }
 
+/// Launches of the landing family seeded per oracle target.
+pub const ORACLE_FAMILY: usize = 60;
+
 /// The oracle for every evaluation context of `world` (analytic search, decided in `physics`).
 /// Contexts are solved in parallel, each from its own stream (`oracle-K`), so the result does not
 /// depend on the thread count.
@@ -341,6 +344,20 @@ pub fn oracle_for(
         .map(|(k, c)| {
             let mut rng = stream(world_seed, &format!("oracle-{k}"));
             let act = |l: &Launch| flown(world, l, &c.env);
+            let unit = Launch {
+                elevation_rad: 0.5,
+                azimuth_rad: 0.0,
+                speed_mps: 1.0,
+            };
+            let seeds = oracle::landing_family(
+                &world.launch,
+                &c.target,
+                world.gravity_mps2,
+                world.ball_start_in_world()[2],
+                world.terrain.height(c.target.x_m, c.target.y_m) + world.ball_radius_m,
+                flown(world, &unit, &c.env).speed_mps,
+                ORACLE_FAMILY,
+            );
             oracle::solve_target(
                 analytic.as_ref(),
                 phys.as_ref(),
@@ -348,6 +365,7 @@ pub fn oracle_for(
                 &world.reward,
                 &c.target,
                 &act,
+                &seeds,
                 &mut rng,
             )
         })

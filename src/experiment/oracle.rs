@@ -27,9 +27,13 @@ pub struct OracleTarget {
 }
 
 /// Candidates scored per target before polishing.
-pub const CANDIDATES: usize = 3000;
+pub const CANDIDATES: usize = 1500;
 /// Starts polished per target on the analytic model.
 pub const POLISHED: usize = 4;
+/// Of those, how many are polished a second time from a fresh simplex.
+pub const RESTARTS: usize = 1;
+/// Rewards this close in both models count as agreeing (no polish in the run's physics).
+pub const AGREE: f64 = 1e-4;
 /// Raw candidates re-scored in the run's physics beside the polished ones.
 pub const FINALISTS: usize = 16;
 
@@ -103,6 +107,41 @@ fn polish(neg: Neg<'_>, start: [f64; 3], start_value: f64, iters: u64) -> ([f64;
     (start, start_value)
 }
 
+/// Launches that would land on `target` if nothing were in the way: along the target's azimuth, for
+/// `n` elevations across the bounds, the speed of the parabola from the cannon at `cannon_z` through
+/// the target at `target_z` (v² = g D² / (2 cos²θ (D tan θ − Δz))), divided by `speed_factor` (the
+/// environment's, 1 without). The optimum usually lies on this family — which elevations clear the
+/// hills decides where — so these seed the random candidates.
+pub fn landing_family(
+    bounds: &LaunchBounds,
+    target: &TargetContext,
+    gravity_mps2: f64,
+    cannon_z: f64,
+    target_z: f64,
+    speed_factor: f64,
+    n: usize,
+) -> Vec<[f64; 3]> {
+    let d = target.x_m.hypot(target.y_m);
+    let az = wrap(
+        target.y_m.atan2(target.x_m),
+        bounds.azimuth_rad.min,
+        bounds.azimuth_rad.width(),
+    );
+    let dz = target_z - cannon_z;
+    (0..n)
+        .filter_map(|i| {
+            let e = bounds.elevation_rad.min
+                + bounds.elevation_rad.width() * i as f64 / (n.max(2) - 1) as f64;
+            let lift = d * e.tan() - dz;
+            if d <= 0.0 || lift <= 0.0 {
+                return None;
+            }
+            let v = (gravity_mps2 * d * d / (2.0 * e.cos().powi(2) * lift)).sqrt() / speed_factor;
+            bounds.speed_mps.contains(v).then_some([e, az, v])
+        })
+        .collect()
+}
+
 /// The best launch for `target`: searched on `analytic` (cheap), then decided and polished on
 /// `physics`. Near-optimal shots often just clear a hill, where the two surfaces' microscopic
 /// differences decide whether the ball grazes it (README, "Parity"), so the analytic optimum alone
@@ -114,6 +153,7 @@ pub fn solve_target(
     reward: &RewardWeights,
     target: &TargetContext,
     act: &(dyn Fn(&Launch) -> Launch + Sync),
+    seeds: &[[f64; 3]],
     rng: &mut dyn Rng,
 ) -> OracleTarget {
     fn on<'a>(
@@ -132,7 +172,8 @@ pub fn solve_target(
         }
     }
     let on = |sim| on(act, sim, reward, target, bounds);
-    let cands = uniform_points(bounds, None, 1.0, CANDIDATES, rng);
+    let mut cands = uniform_points(bounds, None, 1.0, CANDIDATES, rng);
+    cands.extend(seeds.iter().flatten());
     let values: Vec<f64> = cands
         .chunks_exact(3)
         .map(|t| on(analytic).value(t))
@@ -141,9 +182,17 @@ pub fn solve_target(
         .into_iter()
         .map(|(p, _)| p)
         .collect();
-    for (start, v) in best_of(&values, &cands, POLISHED) {
-        finalists.push(polish(on(analytic), start, v, 300).0);
+    // Polish the best starts, then restart Nelder–Mead from each end point (a fresh simplex
+    // escapes the collapsed one's stall); the analytic model is cheap, so this is thorough.
+    let mut polished: Vec<([f64; 3], f64)> = best_of(&values, &cands, POLISHED)
+        .into_iter()
+        .map(|(start, v)| polish(on(analytic), start, v, 250))
+        .collect();
+    polished.sort_by(|a, b| b.1.total_cmp(&a.1));
+    for (p, v) in polished.iter_mut().take(RESTARTS) {
+        (*p, *v) = polish(on(analytic), *p, *v, 250);
     }
+    finalists.extend(polished.iter().map(|(p, _)| *p));
     let mut best = ([0.0; 3], f64::NEG_INFINITY);
     for f in finalists {
         let v = on(physics).value(&f);
@@ -151,7 +200,14 @@ pub fn solve_target(
             best = (f, v);
         }
     }
-    let (p, v) = polish(on(physics), best.0, best.1, 120);
+    // Where the two models agree on the winner (the usual case: a steep, clean landing), the
+    // analytic polish already found the physics optimum to within the models' millimetre gap;
+    // polish in the physics only where they disagree.
+    let (p, v) = if (best.1 - on(analytic).value(&best.0)).abs() < AGREE {
+        best
+    } else {
+        polish(on(physics), best.0, best.1, 60)
+    };
     let launch = to_launch(&p);
     OracleTarget {
         target: *target,

@@ -192,10 +192,23 @@ impl AnalyticBallistics {
             // Newton in t, but at most MAX_NEWTON_RATIO conservative steps long, so that one step
             // never spans more than a graze.
             let safe = f / speed.max(1e-12);
-            let dt = if approach > 0.0 {
-                (f / approach).min(MAX_NEWTON_RATIO * safe)
+            // F'' is bounded by K = g + 2|v|²κ (the ball's acceleration plus the ground's
+            // curvature seen at speed), so F(t + s) ≥ F + F's − ½Ks², which stays positive up to
+            // s* = (F' + √(F'² + 2KF)) / K: moving away after a near-touch, that step is safe and
+            // far longer than F/|v| (which would crawl along a tangency).
+            let k = g + 2.0 * speed * speed * self.terrain.max_curvature();
+            let fp = -approach;
+            let curved = if k > 0.0 {
+                (fp + (fp * fp + 2.0 * k * f).sqrt()) / k
             } else {
-                safe
+                f64::INFINITY
+            };
+            let dt = if approach > 0.0 {
+                (f / approach)
+                    .min(MAX_NEWTON_RATIO * safe)
+                    .max(curved.min(f / approach))
+            } else {
+                curved.max(safe)
             };
             t += dt.max(1e-15);
         }

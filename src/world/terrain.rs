@@ -74,6 +74,7 @@ pub struct Terrain {
     max_height_m: f64,
     min_height_m: f64,
     max_slope: f64,
+    max_curvature: f64,
 }
 
 impl Terrain {
@@ -95,8 +96,14 @@ impl Terrain {
             max_height_m: 0.0,
             min_height_m: 0.0,
             max_slope,
+            max_curvature: 0.0,
         };
         (t.min_height_m, t.max_height_m) = t.height_bounds();
+        t.max_curvature = t
+            .hills
+            .iter()
+            .map(|h| 2.0 * h.height_m.abs() / h.spread_m2)
+            .sum();
         t
     }
 
@@ -123,6 +130,12 @@ impl Terrain {
     /// A lower bound on the surface height over the whole plane, metres.
     pub fn min_height_m(&self) -> f64 {
         self.min_height_m
+    }
+
+    /// An upper bound on the surface's second derivatives, Σ 2|h|/spread (1/m): bounds the
+    /// curvature of the ground.
+    pub fn max_curvature(&self) -> f64 {
+        self.max_curvature
     }
 
     /// An upper bound on the slope |∇z| anywhere.
