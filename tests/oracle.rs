@@ -2,7 +2,7 @@
 //! worse than the grid's best and within 0.01 of it), and no learner's evaluation shot beats it by
 //! more than 1e-3. Analytic physics throughout (the oracle's rapier decision is the same code).
 
-use fcps::experiment::oracle::solve_target;
+use fcps::experiment::oracle::{OracleProblem, solve_target};
 use fcps::experiment::{Method, NoObserver, RunConfig, oracle_for, run};
 use fcps::learner::Settings;
 use fcps::sim::Physics;
@@ -47,16 +47,16 @@ fn oracle_matches_a_brute_force_grid() {
                 }
             }
         }
-        let o = solve_target(
-            sim.as_ref(),
-            sim.as_ref(),
-            &b,
-            &w.reward,
-            &target,
-            &|l: &Launch| *l,
-            &[],
-            &mut ChaCha8Rng::seed_from_u64(2),
-        );
+        let problem = OracleProblem {
+            analytic: sim.as_ref(),
+            physics: sim.as_ref(),
+            bounds: &b,
+            reward: &w.reward,
+            target: &target,
+            act: &|l: &Launch| *l,
+            seeds: &[],
+        };
+        let o = solve_target(&problem, &mut ChaCha8Rng::seed_from_u64(2));
         assert!(
             o.reward >= grid_best - 1e-9,
             "{target:?}: oracle {} below grid {grid_best}",

@@ -358,16 +358,16 @@ pub fn oracle_for(
                 flown(world, &unit, &c.env).speed_mps,
                 ORACLE_FAMILY,
             );
-            oracle::solve_target(
-                analytic.as_ref(),
-                phys.as_ref(),
-                &world.launch,
-                &world.reward,
-                &c.target,
-                &act,
-                &seeds,
-                &mut rng,
-            )
+            let problem = oracle::OracleProblem {
+                analytic: analytic.as_ref(),
+                physics: phys.as_ref(),
+                bounds: &world.launch,
+                reward: &world.reward,
+                target: &c.target,
+                act: &act,
+                seeds: &seeds,
+            };
+            oracle::solve_target(&problem, &mut rng)
         })
         .collect()
 }

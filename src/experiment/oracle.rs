@@ -142,20 +142,40 @@ pub fn landing_family(
         .collect()
 }
 
+/// One oracle search: the target, the two simulators, the launch box, the reward, how the
+/// environment acts on a launch, and seed launches scored with the random candidates.
+#[derive(Clone, Copy)]
+pub struct OracleProblem<'a> {
+    /// The cheap model searched on.
+    pub analytic: &'a dyn Ballistics,
+    /// The run's physics, which decides.
+    pub physics: &'a dyn Ballistics,
+    /// Launch box.
+    pub bounds: &'a LaunchBounds,
+    /// Reward weights.
+    pub reward: &'a RewardWeights,
+    /// The target.
+    pub target: &'a TargetContext,
+    /// The launch flown for a commanded one (the environment's action; identity without one).
+    pub act: &'a (dyn Fn(&Launch) -> Launch + Sync),
+    /// Extra candidates, e.g. [`landing_family`].
+    pub seeds: &'a [[f64; 3]],
+}
+
 /// The best launch for `target`: searched on `analytic` (cheap), then decided and polished on
 /// `physics`. Near-optimal shots often just clear a hill, where the two surfaces' microscopic
 /// differences decide whether the ball grazes it (README, "Parity"), so the analytic optimum alone
 /// can be a graze in rapier: the finalists are re-scored in `physics` and the winner polished there.
-pub fn solve_target(
-    analytic: &dyn Ballistics,
-    physics: &dyn Ballistics,
-    bounds: &LaunchBounds,
-    reward: &RewardWeights,
-    target: &TargetContext,
-    act: &(dyn Fn(&Launch) -> Launch + Sync),
-    seeds: &[[f64; 3]],
-    rng: &mut dyn Rng,
-) -> OracleTarget {
+pub fn solve_target(problem: &OracleProblem<'_>, rng: &mut dyn Rng) -> OracleTarget {
+    let OracleProblem {
+        analytic,
+        physics,
+        bounds,
+        reward,
+        target,
+        act,
+        seeds,
+    } = *problem;
     fn on<'a>(
         act: &'a (dyn Fn(&Launch) -> Launch + Sync),
         sim: &'a dyn Ballistics,
