@@ -9,6 +9,7 @@ pub mod cli;
 pub mod experiment;
 pub mod gp;
 pub mod learner;
+pub mod report;
 pub mod sim;
 pub mod task;
 pub mod world;

@@ -3,6 +3,7 @@
 use clap::{Args, Parser, Subcommand};
 
 use crate::experiment::Method;
+use crate::experiment::runner::Preset;
 use crate::learner::Settings;
 use crate::sim::Physics;
 
@@ -60,6 +61,72 @@ pub enum Command {
     World(WorldArgs),
     /// Fly random launches through two backends and report how far apart they land.
     Parity(ParityArgs),
+    /// Run every arm on many worlds (resumable, shardable), then write the report.
+    Experiment(ExperimentArgs),
+    /// Write curves.csv, summary.md, curves.png/svg from result directories (shards are merged).
+    Report(ReportArgs),
+}
+
+/// `fcps experiment`.
+#[derive(Debug, Args)]
+pub struct ExperimentArgs {
+    /// Preset: `paper` (50 worlds × 400 episodes) or `quick` (4 × 100).
+    #[arg(long, value_enum, default_value_t = Preset::Quick)]
+    pub preset: Preset,
+    /// Number of worlds (seeds 1..=N), overriding the preset (1 to 10000).
+    #[arg(long)]
+    pub worlds: Option<u64>,
+    /// Episodes per run, overriding the preset (10 to 100000).
+    #[arg(long)]
+    pub episodes: Option<usize>,
+    /// Arms to run, e.g. `fcps:authors,bocps:tuned` (default: every registered arm).
+    #[arg(long, value_delimiter = ',')]
+    pub methods: Vec<String>,
+    /// Physics, overriding the preset.
+    #[arg(long, value_enum)]
+    pub physics: Option<Physics>,
+    /// Output directory.
+    #[arg(long, default_value = "runs/experiment")]
+    pub out: std::path::PathBuf,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Run only shard K of N (`K/N`, 1 ≤ K ≤ N): worlds whose index ≡ K − 1 (mod N).
+    #[arg(long, value_parser = parse_shard)]
+    pub shard: Option<(usize, usize)>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `fcps report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// Experiment directories (each with a `runs/` inside) to merge.
+    #[arg(required = true)]
+    pub dirs: Vec<std::path::PathBuf>,
+    /// Where to write the report (default: the first directory).
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
+}
+
+/// Parses `K/N`.
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (k, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("expected K/N, got `{s}`"))?;
+    let k: usize = k
+        .trim()
+        .parse()
+        .map_err(|_| format!("shard index `{k}` is not a whole number"))?;
+    let n: usize = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("shard count `{n}` is not a whole number"))?;
+    if n == 0 || k == 0 || k > n {
+        return Err(format!("shard {k}/{n} is out of range: allowed 1 ≤ K ≤ N"));
+    }
+    Ok((k, n))
 }
 
 /// Which world.

@@ -17,7 +17,7 @@ use crate::sim::parity::{compare, random_launches, summarise};
 use crate::sim::{Flight, LaunchNoise, Physics, Record};
 use crate::task::{Launch, TargetContext};
 use crate::world::{World, WorldSpec};
-use args::{Cli, Command, ParityArgs, RunArgs, ShootArgs, WorldArgs};
+use args::{Cli, Command, ExperimentArgs, ParityArgs, RunArgs, ShootArgs, WorldArgs};
 
 /// Runs the command line `argv` (program name first).
 pub fn run<I, T>(argv: I) -> Result<ExitCode>
@@ -38,6 +38,8 @@ where
         Some(Command::Shoot(a)) => shoot(&a),
         Some(Command::World(a)) => print_world(&a),
         Some(Command::Parity(a)) => parity(&a),
+        Some(Command::Experiment(a)) => experiment(&a),
+        Some(Command::Report(a)) => report(&a.dirs, a.out.as_deref().unwrap_or(&a.dirs[0])),
         None => main_run(&cli.world, &cli.run),
     }
 }
@@ -348,5 +350,126 @@ fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
         writeln!(out, "oracle mean grid reward {mean:.4}")?;
     }
     writeln!(out, "results: {}", dir.display())?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
+    use crate::experiment::runner::{ARMS, Arm, Progress, run_experiment};
+    let mut spec = a.preset.spec();
+    if let Some(n) = a.worlds {
+        if !(1..=10_000).contains(&n) {
+            bail!("--worlds {n} is out of range: allowed 1 to 10000");
+        }
+        spec.seeds = (1..=n).collect();
+    }
+    if let Some(e) = a.episodes {
+        if !(10..=MAX_EPISODES).contains(&e) {
+            bail!("--episodes {e} is out of range: allowed 10 to {MAX_EPISODES}");
+        }
+        spec.episodes = e;
+    }
+    if let Some(p) = a.physics {
+        spec.physics = p;
+    }
+    if !a.methods.is_empty() {
+        spec.arms = a
+            .methods
+            .iter()
+            .map(|m| {
+                ARMS.iter()
+                    .find(|arm| arm.label() == m.trim())
+                    .copied()
+                    .ok_or_else(|| {
+                        anyhow::anyhow!(
+                            "--methods: unknown arm `{m}`; allowed: {}",
+                            ARMS.iter().map(Arm::label).collect::<Vec<_>>().join(", ")
+                        )
+                    })
+            })
+            .collect::<Result<_>>()?;
+    }
+    if a.threads == Some(0) {
+        bail!("--threads must be at least 1");
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads.unwrap_or(0))
+        .build()
+        .context("starting the worker threads")?;
+    let total = crate::experiment::runner::work_list(&spec, a.shard).len();
+    struct Bar {
+        bar: indicatif::ProgressBar,
+        done: std::sync::Mutex<std::collections::BTreeMap<String, usize>>,
+    }
+    impl Progress for Bar {
+        fn run_done(&self, arm: &Arm, _skipped: bool) {
+            if let Ok(mut d) = self.done.lock() {
+                *d.entry(arm.label()).or_default() += 1;
+                self.bar.set_message(
+                    d.iter()
+                        .map(|(k, v)| format!("{k} {v}"))
+                        .collect::<Vec<_>>()
+                        .join("  "),
+                );
+            }
+            self.bar.inc(1);
+        }
+    }
+    let bar = if a.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(total as u64);
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "[{bar:30}] {pos}/{len} runs, {elapsed} (eta {eta})  {msg}",
+        ) {
+            b.set_style(style.progress_chars("=> "));
+        }
+        b
+    };
+    let progress = Bar {
+        bar,
+        done: std::sync::Mutex::new(Default::default()),
+    };
+    let started = Instant::now();
+    let outcome = pool.install(|| run_experiment(&spec, &a.out, a.shard, &progress))?;
+    progress.bar.finish_and_clear();
+    if !a.quiet {
+        eprintln!(
+            "{} runs done, {} already complete, in {:.1} s ({} worlds × {} arms × {} episodes, {} physics)",
+            outcome.ran,
+            outcome.skipped,
+            started.elapsed().as_secs_f64(),
+            spec.seeds.len(),
+            spec.arms.len(),
+            spec.episodes,
+            spec.physics.name()
+        );
+    }
+    for p in &outcome.problems {
+        eprintln!("warning: {p}");
+    }
+    report(std::slice::from_ref(&a.out), &a.out)
+}
+
+fn report(dirs: &[std::path::PathBuf], out: &std::path::Path) -> Result<ExitCode> {
+    let loaded = crate::report::load(dirs);
+    for p in &loaded.problems {
+        eprintln!("warning: not used: {p}");
+    }
+    if loaded.curves.is_empty() {
+        bail!(
+            "no usable results in {}",
+            dirs.iter()
+                .map(|d| d.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    let summary = crate::report::write_report(&loaded, out)
+        .with_context(|| format!("writing the report into {}", out.display()))?;
+    println!("{summary}");
+    println!(
+        "report: {}/{{curves.csv, summary.md, curves.png, curves.svg}}",
+        out.display()
+    );
     Ok(ExitCode::SUCCESS)
 }

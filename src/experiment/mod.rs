@@ -9,6 +9,7 @@
 
 pub mod oracle;
 pub mod results;
+pub mod runner;
 pub mod seeds;
 
 use std::time::Instant;

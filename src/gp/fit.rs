@@ -1,6 +1,7 @@
 //! Hyperparameters: fixed values, or fitted by maximising the log marginal likelihood (optionally
-//! with log-normal priors: MAP), summed over output columns so that one set serves every column
-//! (FCPS: a fixed set of targets, then one factor for all of them).
+//! with log-normal priors: MAP), averaged over output columns so that one set serves every column
+//! (FCPS: a fixed set of targets, then one factor for all of them) and the priors weigh the same
+//! whatever the number of columns.
 //!
 //! The optimiser is argmin's L-BFGS with a Moré–Thuente line search (a maintained crate rather than a
 //! hand-written quasi-Newton method; analytic gradients; no bounds of its own, so each log-parameter
@@ -67,7 +68,7 @@ pub struct FitOutcome {
     pub spec: GpSpec,
     /// Best log-parameters, in the [`FitSpec`] order.
     pub log_params: Vec<f64>,
-    /// Log marginal likelihood (+ log prior) there.
+    /// Mean log marginal likelihood per column (+ log prior) there.
     pub objective: f64,
     /// Objective evaluations over all starts.
     pub evaluations: usize,
@@ -178,7 +179,12 @@ impl Problem<'_> {
         let p = self.log_params(u);
         let spec = with_log_params(self.spec, &p);
         let (cost, grad_u) = match log_marginal_likelihood_with_grad(&spec, self.x, self.y) {
-            Ok((mut v, mut g)) => {
+            Ok((v, g)) => {
+                // The mean over columns, so that the priors keep their weight however many
+                // columns (FCPS targets) share the fit.
+                let t = self.y.ncols().max(1) as f64;
+                let mut v = v / t;
+                let mut g: Vec<f64> = g.iter().map(|x| x / t).collect();
                 for (k, prior) in self.fit.priors.iter().enumerate() {
                     if let Some(pr) = prior {
                         let z = (p[k] - pr.mu) / pr.sd;

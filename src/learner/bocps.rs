@@ -237,7 +237,11 @@ impl Learner for Bocps {
         if let Hyperparameters::Fit(fit) = &self.config.hyper
             && self.config.refit.due(self.gp.len())
         {
-            match crate::gp::fit::fit(&self.gp, fit, self.warm.as_deref()) {
+            let warm = self
+                .warm
+                .clone()
+                .unwrap_or_else(|| crate::gp::fit::spec_log_params(self.gp.spec()));
+            match crate::gp::fit::fit(&self.gp, fit, Some(&warm)) {
                 Ok(out) => {
                     self.warm = Some(out.log_params);
                     let x = self.gp.inputs_scaled().to_vec();

@@ -105,14 +105,19 @@ impl FcpsConfig {
                 fit_grid: 4,
             },
             Settings::Tuned => Self {
-                gp: spec(kernel.with_period(env_dim + 1, std::f64::consts::TAU)),
+                // The mean of the re-scored rewards as prior mean: fitted hyperparameters need it
+                // (with a zero mean the marginal likelihood explains rewards of −20 as pure noise).
+                gp: GpSpec {
+                    mean: PriorMean::OutputMean,
+                    ..spec(kernel.with_period(env_dim + 1, std::f64::consts::TAU))
+                },
                 env_dim,
                 kappa: 1.0,
                 sigma_with_noise: true,
                 propose_search: polished,
                 greedy_search: polished,
                 hyper: Hyperparameters::Fit(tuned_fit(&authors_log, 17)),
-                refit: RefitSchedule { first: 10 },
+                refit: RefitSchedule { first: 40 },
                 fit_grid: 4,
             },
         }
@@ -188,12 +193,17 @@ impl Fcps {
     fn refit(&mut self, fit: &crate::gp::FitSpec) -> Result<(), LearnerError> {
         let grid = self.targets.grid(self.config.fit_grid);
         let y = self.rescored(&grid);
+        // The first fit starts from the configured hyperparameters, later ones from the last fit.
+        let warm = self
+            .warm
+            .clone()
+            .unwrap_or_else(|| crate::gp::fit::spec_log_params(self.gp.spec()));
         match crate::gp::fit::fit_data(
             self.gp.spec(),
             self.gp.inputs_scaled(),
             &y,
             fit,
-            self.warm.as_deref(),
+            Some(&warm),
         ) {
             Ok(out) => {
                 self.warm = Some(out.log_params);

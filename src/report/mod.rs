@@ -1,0 +1,339 @@
+//! Learning-curve tables and plots from result files: `curves.csv`, `summary.md`, `curves.png` and
+//! `curves.svg` ([`plot`]). Fed by the `runs/` directories of one or more experiments (shards are
+//! merged); every file is validated, and one that cannot be used is reported, not mixed in.
+
+pub mod plot;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use crate::experiment::runner::{Provenance, SCHEMA_VERSION, StoredResult};
+
+/// One arm's curve: per checkpoint episode, the per-world mean grid rewards and regrets.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Curve {
+    /// `method:settings[@physics]`.
+    pub label: String,
+    /// Checkpoint episodes.
+    pub episodes: Vec<usize>,
+    /// rewards[k][w]: world w's mean grid reward at checkpoint k (worlds in seed order).
+    pub rewards: Vec<Vec<f64>>,
+    /// Same for the mean regret (NaN without an oracle).
+    pub regrets: Vec<Vec<f64>>,
+    /// World seeds, in order.
+    pub seeds: Vec<u64>,
+    /// Mean oracle grid reward per world.
+    pub oracle: Vec<f64>,
+    /// Σ −reward over training episodes, per world.
+    pub training_cost: Vec<f64>,
+    /// Wall time per world's run, seconds.
+    pub wall_secs: Vec<f64>,
+}
+
+/// The loaded results.
+#[derive(Debug, Clone, Default)]
+pub struct Loaded {
+    /// Curves by label.
+    pub curves: Vec<Curve>,
+    /// Files that could not be used, with why.
+    pub problems: Vec<String>,
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+fn sd(v: &[f64]) -> f64 {
+    if v.len() < 2 {
+        return 0.0;
+    }
+    let m = mean(v);
+    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+}
+
+/// Reads every `*.json` under `dir/runs/` of each dir (or `dir` itself if it has no `runs/`).
+pub fn load(dirs: &[PathBuf]) -> Loaded {
+    let provenance = Provenance::current();
+    let mut problems = Vec::new();
+    let mut by_id: BTreeMap<String, StoredResult> = BTreeMap::new();
+    for dir in dirs {
+        let runs = if dir.join("runs").is_dir() {
+            dir.join("runs")
+        } else {
+            dir.clone()
+        };
+        let Ok(entries) = std::fs::read_dir(&runs) else {
+            problems.push(format!("{}: not a directory of results", runs.display()));
+            continue;
+        };
+        let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        paths.sort();
+        for path in paths
+            .into_iter()
+            .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        {
+            match read_one(&path, &provenance) {
+                Ok(stored) => {
+                    let key = stored.identity.file_name();
+                    match by_id.get(&key) {
+                        Some(prev) if prev.result.checkpoints != stored.result.checkpoints => problems.push(format!(
+                            "{}: conflicts with another result of the same run; the first one read is kept",
+                            path.display()
+                        )),
+                        Some(_) => {}
+                        None => {
+                            by_id.insert(key, stored);
+                        }
+                    }
+                }
+                Err(p) => problems.push(p),
+            }
+        }
+    }
+    let mut groups: BTreeMap<String, Vec<StoredResult>> = BTreeMap::new();
+    for s in by_id.into_values() {
+        let id = &s.identity;
+        let label = format!(
+            "{}:{}@{}-e{}",
+            id.method.name(),
+            id.settings.name(),
+            id.physics.name(),
+            id.episodes
+        );
+        groups.entry(label).or_default().push(s);
+    }
+    let curves = groups
+        .into_iter()
+        .map(|(label, mut runs)| {
+            runs.sort_by_key(|s| s.identity.world_seed);
+            let episodes: Vec<usize> = runs[0]
+                .result
+                .checkpoints
+                .iter()
+                .map(|c| c.episode)
+                .collect();
+            let k = episodes.len();
+            Curve {
+                label,
+                rewards: (0..k)
+                    .map(|i| {
+                        runs.iter()
+                            .map(|r| r.result.checkpoints[i].mean_reward)
+                            .collect()
+                    })
+                    .collect(),
+                regrets: (0..k)
+                    .map(|i| {
+                        runs.iter()
+                            .map(|r| r.result.checkpoints[i].mean_regret.unwrap_or(f64::NAN))
+                            .collect()
+                    })
+                    .collect(),
+                seeds: runs.iter().map(|r| r.identity.world_seed).collect(),
+                oracle: runs
+                    .iter()
+                    .map(|r| {
+                        r.result.oracle.as_ref().map_or(f64::NAN, |o| {
+                            mean(&o.iter().map(|t| t.reward).collect::<Vec<_>>())
+                        })
+                    })
+                    .collect(),
+                training_cost: runs
+                    .iter()
+                    .map(|r| -r.result.episodes.iter().map(|e| e.reward).sum::<f64>())
+                    .collect(),
+                wall_secs: runs.iter().map(|r| r.result.wall_secs).collect(),
+                episodes,
+            }
+        })
+        .collect();
+    Loaded { curves, problems }
+}
+
+fn read_one(path: &Path, provenance: &Provenance) -> Result<StoredResult, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: unreadable: {e}", path.display()))?;
+    let s: StoredResult = serde_json::from_slice(&bytes)
+        .map_err(|e| format!("{}: corrupted: {e}", path.display()))?;
+    if s.schema_version != SCHEMA_VERSION {
+        return Err(format!(
+            "{}: schema version {}, this build reads {SCHEMA_VERSION}",
+            path.display(),
+            s.schema_version
+        ));
+    }
+    if path.file_name().and_then(|n| n.to_str()) != Some(s.identity.file_name().as_str()) {
+        return Err(format!(
+            "{}: foreign: its identity names {}",
+            path.display(),
+            s.identity.file_name()
+        ));
+    }
+    if &s.provenance != provenance {
+        return Err(format!(
+            "{}: from another build (commit {}, dirty {}); this report is built from commit {}, dirty {}",
+            path.display(),
+            s.provenance.git_commit,
+            s.provenance.git_dirty,
+            provenance.git_commit,
+            provenance.git_dirty
+        ));
+    }
+    let n = s.result.checkpoints.len();
+    if n == 0 {
+        return Err(format!("{}: no checkpoints", path.display()));
+    }
+    Ok(s)
+}
+
+/// Two-sided 97.5 % quantile of Student's t with `df` degrees of freedom.
+pub fn t975(df: usize) -> f64 {
+    const T: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
+    ];
+    match df {
+        0 => f64::NAN,
+        1..=30 => T[df - 1],
+        // Beyond 30: the normal quantile with the first Cornish–Fisher correction.
+        _ => 1.959_964 + (1.959_964_f64.powi(3) + 1.959_964) / (4.0 * df as f64),
+    }
+}
+
+/// `curves.csv`: one row per (arm, checkpoint).
+pub fn curves_csv(curves: &[Curve]) -> String {
+    let mut s = String::from("method,episode,mean,sd,n_worlds,mean_regret\n");
+    for c in curves {
+        for (k, ep) in c.episodes.iter().enumerate() {
+            let regret = mean(&c.regrets[k]);
+            s.push_str(&format!(
+                "{},{ep},{},{},{},{}\n",
+                c.label,
+                mean(&c.rewards[k]),
+                sd(&c.rewards[k]),
+                c.rewards[k].len(),
+                if regret.is_finite() {
+                    regret.to_string()
+                } else {
+                    String::new()
+                }
+            ));
+        }
+    }
+    s
+}
+
+fn first_below(c: &Curve, threshold: f64) -> String {
+    c.episodes
+        .iter()
+        .zip(&c.regrets)
+        .find(|(_, r)| mean(r) < threshold)
+        .map_or("not reached".into(), |(e, _)| e.to_string())
+}
+
+/// `summary.md`.
+pub fn summary_md(loaded: &Loaded) -> String {
+    let mut s = String::from("# Summary\n\n");
+    s.push_str("| method | worlds | final mean reward | ± sd | ± se | regret < 0.1 at | regret < 0.05 at | training cost Σ(−R) | wall s (sum) |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|\n");
+    for c in &loaded.curves {
+        let Some(last) = c.rewards.last() else {
+            continue;
+        };
+        let n = last.len();
+        s.push_str(&format!(
+            "| {} | {n} | {:.4} | {:.4} | {:.4} | {} | {} | {:.1} | {:.1} |\n",
+            c.label,
+            mean(last),
+            sd(last),
+            sd(last) / (n as f64).sqrt(),
+            first_below(c, 0.1),
+            first_below(c, 0.05),
+            mean(&c.training_cost),
+            c.wall_secs.iter().sum::<f64>()
+        ));
+    }
+    let oracle: Vec<f64> = loaded
+        .curves
+        .first()
+        .map(|c| c.oracle.clone())
+        .unwrap_or_default();
+    if oracle.iter().all(|o| o.is_finite()) && !oracle.is_empty() {
+        s.push_str(&format!(
+            "\nOracle mean grid reward: {:.4} over {} worlds.\n",
+            mean(&oracle),
+            oracle.len()
+        ));
+    }
+    s.push_str(
+        "\n## Paired per-world differences of the final mean reward (95 % CI, Student's t)\n\n",
+    );
+    s.push_str("| a − b | worlds | mean | 95 % CI |\n|---|---|---|---|\n");
+    for a in &loaded.curves {
+        for b in &loaded.curves {
+            let (la, lb) = (&a.label, &b.label);
+            let (ma, sa) = la.split_once(':').unwrap_or((la, ""));
+            let (mb, sb) = lb.split_once(':').unwrap_or((lb, ""));
+            let (seta, resta) = sa.split_once('@').unwrap_or((sa, ""));
+            let (setb, restb) = sb.split_once('@').unwrap_or((sb, ""));
+            let fcps_vs_bocps = ma == "fcps" && mb == "bocps" && seta == setb && resta == restb;
+            let tuned_vs_authors =
+                ma == mb && seta == "tuned" && setb == "authors" && resta == restb;
+            if !(fcps_vs_bocps || tuned_vs_authors) {
+                continue;
+            }
+            let (Some(ra), Some(rb)) = (a.rewards.last(), b.rewards.last()) else {
+                continue;
+            };
+            let d: Vec<f64> = a
+                .seeds
+                .iter()
+                .zip(ra)
+                .filter_map(|(seed, x)| b.seeds.iter().position(|s| s == seed).map(|j| x - rb[j]))
+                .collect();
+            if d.is_empty() {
+                continue;
+            }
+            let half = t975(d.len() - 1) * sd(&d) / (d.len() as f64).sqrt();
+            s.push_str(&format!(
+                "| {la} − {lb} | {} | {:.4} | [{:.4}, {:.4}] |\n",
+                d.len(),
+                mean(&d),
+                mean(&d) - half,
+                mean(&d) + half
+            ));
+        }
+    }
+    if !loaded.problems.is_empty() {
+        s.push_str("\n## Files not used\n\n");
+        for p in &loaded.problems {
+            s.push_str(&format!("- {p}\n"));
+        }
+    }
+    s
+}
+
+/// Writes `curves.csv`, `summary.md`, `curves.png`, `curves.svg` into `out`; returns the summary.
+pub fn write_report(loaded: &Loaded, out: &Path) -> std::io::Result<String> {
+    use crate::experiment::results::write_atomic;
+    write_atomic(
+        &out.join("curves.csv"),
+        curves_csv(&loaded.curves).as_bytes(),
+    )?;
+    let summary = summary_md(loaded);
+    write_atomic(&out.join("summary.md"), summary.as_bytes())?;
+    plot::write_plots(&loaded.curves, out).map_err(std::io::Error::other)?;
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::t975;
+
+    #[test]
+    fn t_quantiles() {
+        assert!((t975(1) - 12.706).abs() < 1e-9);
+        assert!((t975(49) - 2.0096).abs() < 2e-3);
+        assert!((t975(1000) - 1.962).abs() < 1e-3);
+    }
+}
