@@ -26,3 +26,6 @@ mod learners;
 
 /// The oracle against brute force and against every learner.
 mod oracle;
+
+/// The experiment runner: resume, shards, threads, bad files; the quick preset end to end.
+mod experiment;

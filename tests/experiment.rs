@@ -1,0 +1,201 @@
+//! Contract of the experiment runner and the report:
+//! - a resumed run (some results lost as if killed, a half-written temporary left behind) gives
+//!   exactly the curves of an uninterrupted one;
+//! - shards merged by the report equal the unsharded run; the thread count changes nothing;
+//! - a corrupted or foreign result file is reported and not used, by the report and by a rerun;
+//! - end to end, `fcps experiment --preset quick` writes the report files, and FCPS-BO's curve ends
+//!   above BO-CPS's under both settings.
+
+use std::path::{Path, PathBuf};
+
+use fcps::experiment::Method;
+use fcps::experiment::runner::{Arm, ExperimentSpec, Silent, run_experiment};
+use fcps::learner::Settings;
+use fcps::report::{Curve, load};
+use fcps::sim::Physics;
+
+use crate::common::fcps;
+
+fn spec() -> ExperimentSpec {
+    ExperimentSpec {
+        world: "paper".into(),
+        seeds: vec![1, 2, 3],
+        arms: vec![
+            Arm {
+                method: Method::Fcps,
+                settings: Settings::Authors,
+            },
+            Arm {
+                method: Method::Bocps,
+                settings: Settings::Authors,
+            },
+        ],
+        episodes: 20,
+        physics: Physics::Analytic,
+        initial: 9,
+        eval_every: 10,
+        grid: 3,
+    }
+}
+
+fn fresh(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn run_into(dir: &Path, shard: Option<(usize, usize)>, threads: usize) {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let out = pool
+        .install(|| run_experiment(&spec(), dir, shard, &Silent))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(out.problems.is_empty(), "{:?}", out.problems);
+}
+
+fn curves(dirs: &[PathBuf]) -> Vec<(String, Vec<usize>, Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<u64>)> {
+    let loaded = load(dirs);
+    assert!(loaded.problems.is_empty(), "{:?}", loaded.problems);
+    loaded
+        .curves
+        .into_iter()
+        .map(
+            |Curve {
+                 label,
+                 episodes,
+                 rewards,
+                 regrets,
+                 seeds,
+                 ..
+             }| (label, episodes, rewards, regrets, seeds),
+        )
+        .collect()
+}
+
+fn result_files(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir.join("runs"))
+        .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect())
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+#[test]
+fn resume_shards_and_threads_give_identical_curves() {
+    let whole = fresh("exp-whole");
+    run_into(&whole, None, 2);
+    let reference = curves(std::slice::from_ref(&whole));
+    assert_eq!(reference.len(), 2);
+    assert_eq!(reference[0].4, vec![1, 2, 3]);
+
+    // Interrupted: two results lost, a half-written temporary left; then the same command again.
+    let resumed = fresh("exp-resumed");
+    run_into(&resumed, None, 2);
+    let files = result_files(&resumed);
+    assert_eq!(files.len(), 6);
+    std::fs::remove_file(&files[0]).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::remove_file(&files[3]).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(files[3].with_extension("json.tmp-999"), b"{\"half")
+        .unwrap_or_else(|e| panic!("{e}"));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let out = pool
+        .install(|| run_experiment(&spec(), &resumed, None, &Silent))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        (out.ran, out.skipped),
+        (2, 4),
+        "only the lost runs are redone"
+    );
+    assert_eq!(curves(std::slice::from_ref(&resumed)), reference);
+
+    // Two shards merged by the report.
+    let (s1, s2) = (fresh("exp-shard1"), fresh("exp-shard2"));
+    run_into(&s1, Some((1, 2)), 2);
+    run_into(&s2, Some((2, 2)), 2);
+    assert_eq!(result_files(&s1).len() + result_files(&s2).len(), 6);
+    assert_eq!(curves(&[s1, s2]), reference);
+
+    // One thread.
+    let single = fresh("exp-single");
+    run_into(&single, None, 1);
+    assert_eq!(curves(std::slice::from_ref(&single)), reference);
+}
+
+#[test]
+fn corrupted_and_foreign_files_are_reported_not_used() {
+    let dir = fresh("exp-bad");
+    run_into(&dir, None, 2);
+    let files = result_files(&dir);
+    // Corrupt one; make another foreign (a valid result under another run's name).
+    std::fs::write(&files[0], b"{ not json").unwrap_or_else(|e| panic!("{e}"));
+    std::fs::copy(&files[2], &files[1]).unwrap_or_else(|e| panic!("{e}"));
+    let loaded = load(std::slice::from_ref(&dir));
+    assert_eq!(loaded.problems.len(), 2, "{:?}", loaded.problems);
+    assert!(loaded.problems.iter().any(|p| p.contains("corrupted")));
+    assert!(loaded.problems.iter().any(|p| p.contains("foreign")));
+    let used: usize = loaded.curves.iter().map(|c| c.seeds.len()).sum();
+    assert_eq!(used, 4, "the two bad files are left out");
+    // A rerun reports both, keeps them aside, and redoes those two runs.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let out = pool
+        .install(|| run_experiment(&spec(), &dir, None, &Silent))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.problems.len(), 2, "{:?}", out.problems);
+    assert_eq!((out.ran, out.skipped), (2, 4));
+    let rejected = std::fs::read_dir(dir.join("runs"))
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .filter(|e| e.path().to_string_lossy().ends_with(".rejected"))
+                .count()
+        })
+        .unwrap_or(0);
+    assert_eq!(rejected, 2, "nothing is deleted");
+    assert!(load(std::slice::from_ref(&dir)).problems.is_empty());
+}
+
+#[test]
+fn quick_preset_end_to_end() {
+    let dir = fresh("exp-quick");
+    let out = fcps(&[
+        "experiment",
+        "--preset",
+        "quick",
+        "--out",
+        &dir.to_string_lossy(),
+        "--quiet",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in ["curves.csv", "summary.md", "curves.png", "curves.svg"] {
+        let len = std::fs::metadata(dir.join(f)).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 100, "{f} missing or empty");
+    }
+    let csv = std::fs::read_to_string(dir.join("curves.csv")).unwrap_or_default();
+    let last = |label: &str| -> f64 {
+        csv.lines()
+            .filter(|l| l.starts_with(label))
+            .filter_map(|l| l.split(',').nth(2).and_then(|v| v.parse().ok()))
+            .last()
+            .unwrap_or(f64::NAN)
+    };
+    for settings in ["authors", "tuned"] {
+        let (f, b) = (
+            last(&format!("fcps:{settings}@")),
+            last(&format!("bocps:{settings}@")),
+        );
+        assert!(f > b, "{settings}: fcps {f} vs bocps {b}");
+    }
+    let png = std::fs::read(dir.join("curves.png")).unwrap_or_default();
+    assert_eq!(&png[..4], b"\x89PNG");
+}
