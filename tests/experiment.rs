@@ -55,7 +55,10 @@ fn run_into(dir: &Path, shard: Option<(usize, usize)>, threads: usize) {
     assert!(out.problems.is_empty(), "{:?}", out.problems);
 }
 
-fn curves(dirs: &[PathBuf]) -> Vec<(String, Vec<usize>, Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<u64>)> {
+/// What must agree between runs: label, episodes, per-world rewards and regrets, seeds.
+type CurveData = (String, Vec<usize>, Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<u64>);
+
+fn curves(dirs: &[PathBuf]) -> Vec<CurveData> {
     let loaded = load(dirs);
     assert!(loaded.problems.is_empty(), "{:?}", loaded.problems);
     loaded
@@ -186,7 +189,7 @@ fn quick_preset_end_to_end() {
         csv.lines()
             .filter(|l| l.starts_with(label))
             .filter_map(|l| l.split(',').nth(2).and_then(|v| v.parse().ok()))
-            .last()
+            .next_back()
             .unwrap_or(f64::NAN)
     };
     for settings in ["authors", "tuned"] {
