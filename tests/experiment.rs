@@ -134,16 +134,22 @@ fn corrupted_and_foreign_files_are_reported_not_used() {
     let dir = fresh("exp-bad");
     run_into(&dir, None, 2);
     let files = result_files(&dir);
-    // Corrupt one; make another foreign (a valid result under another run's name).
+    // Corrupt one; make another foreign (a valid result under another run's name); make a third
+    // come from another build.
     std::fs::write(&files[0], b"{ not json").unwrap_or_else(|e| panic!("{e}"));
     std::fs::copy(&files[2], &files[1]).unwrap_or_else(|e| panic!("{e}"));
+    let text = std::fs::read_to_string(&files[4]).unwrap_or_default();
+    let other = text.replacen("\"git_commit\":\"", "\"git_commit\":\"another-", 1);
+    assert_ne!(other, text);
+    std::fs::write(&files[4], other).unwrap_or_else(|e| panic!("{e}"));
     let loaded = load(std::slice::from_ref(&dir));
-    assert_eq!(loaded.problems.len(), 2, "{:?}", loaded.problems);
+    assert_eq!(loaded.problems.len(), 3, "{:?}", loaded.problems);
     assert!(loaded.problems.iter().any(|p| p.contains("corrupted")));
     assert!(loaded.problems.iter().any(|p| p.contains("foreign")));
+    assert!(loaded.problems.iter().any(|p| p.contains("another build")));
     let used: usize = loaded.curves.iter().map(|c| c.seeds.len()).sum();
-    assert_eq!(used, 4, "the two bad files are left out");
-    // A rerun reports both, keeps them aside, and redoes those two runs.
+    assert_eq!(used, 3, "the three bad files are left out");
+    // A rerun reports all three, keeps them aside, and redoes those runs.
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
         .build()
@@ -151,8 +157,8 @@ fn corrupted_and_foreign_files_are_reported_not_used() {
     let out = pool
         .install(|| run_experiment(&spec(), &dir, None, &Silent))
         .unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(out.problems.len(), 2, "{:?}", out.problems);
-    assert_eq!((out.ran, out.skipped), (2, 4));
+    assert_eq!(out.problems.len(), 3, "{:?}", out.problems);
+    assert_eq!((out.ran, out.skipped), (3, 3));
     let rejected = std::fs::read_dir(dir.join("runs"))
         .map(|d| {
             d.filter_map(|e| e.ok())
@@ -160,7 +166,7 @@ fn corrupted_and_foreign_files_are_reported_not_used() {
                 .count()
         })
         .unwrap_or(0);
-    assert_eq!(rejected, 2, "nothing is deleted");
+    assert_eq!(rejected, 3, "nothing is deleted");
     assert!(load(std::slice::from_ref(&dir)).problems.is_empty());
 }
 

@@ -52,10 +52,11 @@ fn sd(v: &[f64]) -> f64 {
 }
 
 /// Reads every `*.json` under `dir/runs/` of each dir (or `dir` itself if it has no `runs/`).
+/// Results from several builds are not mixed: the build that produced most of the files is used
+/// (ties: this binary's, else the first read), and files from any other build are reported.
 pub fn load(dirs: &[PathBuf]) -> Loaded {
-    let provenance = Provenance::current();
     let mut problems = Vec::new();
-    let mut by_id: BTreeMap<String, StoredResult> = BTreeMap::new();
+    let mut valid: Vec<(PathBuf, StoredResult)> = Vec::new();
     for dir in dirs {
         let runs = if dir.join("runs").is_dir() {
             dir.join("runs")
@@ -72,21 +73,58 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
             .into_iter()
             .filter(|p| p.extension().is_some_and(|e| e == "json"))
         {
-            match read_one(&path, &provenance) {
-                Ok(stored) => {
-                    let key = stored.identity.file_name();
-                    match by_id.get(&key) {
-                        Some(prev) if prev.result.checkpoints != stored.result.checkpoints => problems.push(format!(
-                            "{}: conflicts with another result of the same run; the first one read is kept",
-                            path.display()
-                        )),
-                        Some(_) => {}
-                        None => {
-                            by_id.insert(key, stored);
-                        }
-                    }
-                }
+            match read_one(&path) {
+                Ok(stored) => valid.push((path, stored)),
                 Err(p) => problems.push(p),
+            }
+        }
+    }
+    // The build most files come from (ties: this binary's, else the first seen).
+    let current = Provenance::current();
+    let mut counts: Vec<(Provenance, usize)> = Vec::new();
+    for (_, s) in &valid {
+        match counts.iter_mut().find(|(p, _)| *p == s.provenance) {
+            Some((_, n)) => *n += 1,
+            None => counts.push((s.provenance.clone(), 1)),
+        }
+    }
+    let top = counts.iter().map(|(_, n)| *n).max().unwrap_or(0);
+    let leaders: Vec<&Provenance> = counts
+        .iter()
+        .filter(|(_, n)| *n == top)
+        .map(|(p, _)| p)
+        .collect();
+    let chosen = leaders
+        .iter()
+        .find(|p| ***p == current)
+        .or(leaders.first())
+        .map(|p| (*p).clone());
+    let mut by_id: BTreeMap<String, StoredResult> = BTreeMap::new();
+    for (path, stored) in valid {
+        if let Some(c) = &chosen
+            && stored.provenance != *c
+        {
+            problems.push(format!(
+                "{}: from another build (commit {}, dirty {}) than the rest (commit {}, dirty {})",
+                path.display(),
+                stored.provenance.git_commit,
+                stored.provenance.git_dirty,
+                c.git_commit,
+                c.git_dirty
+            ));
+            continue;
+        }
+        let key = stored.identity.file_name();
+        match by_id.get(&key) {
+            Some(prev) if prev.result.checkpoints != stored.result.checkpoints => {
+                problems.push(format!(
+                    "{}: conflicts with another result of the same run; the first one read is kept",
+                    path.display()
+                ))
+            }
+            Some(_) => {}
+            None => {
+                by_id.insert(key, stored);
             }
         }
     }
@@ -150,7 +188,7 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
     Loaded { curves, problems }
 }
 
-fn read_one(path: &Path, provenance: &Provenance) -> Result<StoredResult, String> {
+fn read_one(path: &Path) -> Result<StoredResult, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: unreadable: {e}", path.display()))?;
     let s: StoredResult = serde_json::from_slice(&bytes)
         .map_err(|e| format!("{}: corrupted: {e}", path.display()))?;
@@ -166,16 +204,6 @@ fn read_one(path: &Path, provenance: &Provenance) -> Result<StoredResult, String
             "{}: foreign: its identity names {}",
             path.display(),
             s.identity.file_name()
-        ));
-    }
-    if &s.provenance != provenance {
-        return Err(format!(
-            "{}: from another build (commit {}, dirty {}); this report is built from commit {}, dirty {}",
-            path.display(),
-            s.provenance.git_commit,
-            s.provenance.git_dirty,
-            provenance.git_commit,
-            provenance.git_dirty
         ));
     }
     let n = s.result.checkpoints.len();

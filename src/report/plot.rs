@@ -60,6 +60,7 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, curves: &[Curve]) -> R
     chart
         .configure_mesh()
         .x_desc("episode")
+        .x_label_formatter(&|x| format!("{x:.0}"))
         .y_desc("reward")
         .label_style(("sans-serif", 14))
         .draw()
@@ -143,6 +144,7 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, curves: &[Curve]) -> R
     chart
         .configure_mesh()
         .x_desc("episode")
+        .x_label_formatter(&|x| format!("{x:.0}"))
         .y_desc("regret")
         .label_style(("sans-serif", 14))
         .draw()
