@@ -257,12 +257,9 @@ pub fn work_list(spec: &ExperimentSpec, shard: Option<(usize, usize)>) -> Vec<(A
         .collect()
 }
 
-/// Why an existing result file cannot be used, if it cannot.
-pub fn check_stored(
-    path: &Path,
-    expected: &RunIdentity,
-    provenance: &Provenance,
-) -> Result<StoredResult, String> {
+/// Reads a result file: it must parse, have this schema version, at least one checkpoint, and
+/// an identity that gives back its own file name (otherwise it is foreign).
+pub fn read_stored(path: &Path) -> Result<StoredResult, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: unreadable: {e}", path.display()))?;
     let stored: StoredResult = serde_json::from_slice(&bytes)
         .map_err(|e| format!("{}: corrupted (not a result file): {e}", path.display()))?;
@@ -273,9 +270,29 @@ pub fn check_stored(
             stored.schema_version
         ));
     }
+    if path.file_name().and_then(|n| n.to_str()) != Some(stored.identity.file_name().as_str()) {
+        return Err(format!(
+            "{}: foreign result: its identity names {}",
+            path.display(),
+            stored.identity.file_name()
+        ));
+    }
+    if stored.result.checkpoints.is_empty() {
+        return Err(format!("{}: no checkpoints", path.display()));
+    }
+    Ok(stored)
+}
+
+/// Why an existing result file cannot be used for `expected` by this build, if it cannot.
+pub fn check_stored(
+    path: &Path,
+    expected: &RunIdentity,
+    provenance: &Provenance,
+) -> Result<StoredResult, String> {
+    let stored = read_stored(path)?;
     if &stored.identity != expected {
         return Err(format!(
-            "{}: foreign result: identity {:?} does not match its name",
+            "{}: foreign result: identity {:?} is not the expected run",
             path.display(),
             stored.identity
         ));

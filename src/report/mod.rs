@@ -7,7 +7,7 @@ pub mod plot;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use crate::experiment::runner::{Provenance, SCHEMA_VERSION, StoredResult};
+use crate::experiment::runner::{Provenance, StoredResult, read_stored};
 
 /// One arm's curve: per checkpoint episode, the per-world mean grid rewards and regrets.
 #[derive(Debug, Clone, PartialEq)]
@@ -73,7 +73,7 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
             .into_iter()
             .filter(|p| p.extension().is_some_and(|e| e == "json"))
         {
-            match read_one(&path) {
+            match read_stored(&path) {
                 Ok(stored) => valid.push((path, stored)),
                 Err(p) => problems.push(p),
             }
@@ -186,31 +186,6 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
         })
         .collect();
     Loaded { curves, problems }
-}
-
-fn read_one(path: &Path) -> Result<StoredResult, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: unreadable: {e}", path.display()))?;
-    let s: StoredResult = serde_json::from_slice(&bytes)
-        .map_err(|e| format!("{}: corrupted: {e}", path.display()))?;
-    if s.schema_version != SCHEMA_VERSION {
-        return Err(format!(
-            "{}: schema version {}, this build reads {SCHEMA_VERSION}",
-            path.display(),
-            s.schema_version
-        ));
-    }
-    if path.file_name().and_then(|n| n.to_str()) != Some(s.identity.file_name().as_str()) {
-        return Err(format!(
-            "{}: foreign: its identity names {}",
-            path.display(),
-            s.identity.file_name()
-        ));
-    }
-    let n = s.result.checkpoints.len();
-    if n == 0 {
-        return Err(format!("{}: no checkpoints", path.display()));
-    }
-    Ok(s)
 }
 
 /// Two-sided 97.5 % quantile of Student's t with `df` degrees of freedom.
