@@ -1,0 +1,224 @@
+//! Prediction from a conditioned [`Gp`]: batched means and variances, their input gradients, the
+//! mean-only fast paths of greedy search, the posterior covariance over a set and joint samples.
+
+use nalgebra::DMatrix;
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use super::{Gp, Outputs, PointPrediction, Prediction, gram};
+use crate::gp::GpError;
+use crate::gp::factor::Factor;
+use crate::gp::kernel::Kernel;
+
+impl Gp {
+    /// Means (t × m) and latent variances (m) at m raw candidates (row-major m × d): one kernel
+    /// matrix, one product with αᵀ, one triangular product with W.
+    pub fn predict(&self, xs_raw: &[f64]) -> Result<Prediction, GpError> {
+        self.predict_parts(xs_raw, &self.current.means, &self.current.alpha_t)
+    }
+
+    /// [`Gp::predict`] for other outputs computed against this factor.
+    pub fn predict_for(&self, outputs: &Outputs, xs_raw: &[f64]) -> Result<Prediction, GpError> {
+        self.predict_parts(xs_raw, &outputs.means, &outputs.alpha_t)
+    }
+
+    fn predict_parts(
+        &self,
+        xs_raw: &[f64],
+        means: &[f64],
+        alpha_t: &DMatrix<f64>,
+    ) -> Result<Prediction, GpError> {
+        if alpha_t.ncols() != self.len() {
+            return Err(GpError::Shape {
+                what: "αᵀ columns",
+                expected: self.len(),
+                got: alpha_t.ncols(),
+            });
+        }
+        let xs = self.scale_points(xs_raw)?;
+        let kt = self.cross(&xs);
+        let m = kt.ncols();
+        let mut mean = alpha_t * &kt;
+        for (c, mu) in means.iter().enumerate() {
+            mean.row_mut(c).add_scalar_mut(*mu);
+        }
+        let v = self.factor.w_mul(&kt);
+        let kss = self.spec.kernel.diag();
+        let var_latent = (0..m)
+            .map(|j| (kss - v.column(j).norm_squared()).max(0.0))
+            .collect();
+        Ok(Prediction {
+            mean,
+            var_latent,
+            noise_var: self.spec.noise_sd * self.spec.noise_sd,
+        })
+    }
+
+    /// Means, latent variance and their gradients in the raw inputs at one point.
+    pub fn predict_with_grad(&self, x_raw: &[f64]) -> Result<PointPrediction, GpError> {
+        self.predict_with_grad_parts(x_raw, &self.current.means, &self.current.alpha_t)
+    }
+
+    /// [`Gp::predict_with_grad`] for other outputs computed against this factor.
+    pub fn predict_with_grad_for(
+        &self,
+        outputs: &Outputs,
+        x_raw: &[f64],
+    ) -> Result<PointPrediction, GpError> {
+        self.predict_with_grad_parts(x_raw, &outputs.means, &outputs.alpha_t)
+    }
+
+    fn predict_with_grad_parts(
+        &self,
+        x_raw: &[f64],
+        means: &[f64],
+        alpha_t: &DMatrix<f64>,
+    ) -> Result<PointPrediction, GpError> {
+        if alpha_t.ncols() != self.len() {
+            return Err(GpError::Shape {
+                what: "αᵀ columns",
+                expected: self.len(),
+                got: alpha_t.ncols(),
+            });
+        }
+        let xs = self.scale_points(x_raw)?;
+        if xs.len() != self.dim {
+            return Err(GpError::Shape {
+                what: "point",
+                expected: self.dim,
+                got: xs.len(),
+            });
+        }
+        let (n, d) = (self.len(), self.dim);
+        let mut k = DMatrix::zeros(n, 1);
+        let mut dk = DMatrix::zeros(n, d);
+        let mut g = vec![0.0; d];
+        for (i, xi) in self.x.chunks_exact(d.max(1)).enumerate() {
+            k[(i, 0)] = self.spec.kernel.eval_grad_a(&xs, xi, &mut g);
+            for (c, gc) in g.iter().enumerate() {
+                dk[(i, c)] = *gc;
+            }
+        }
+        let mean: Vec<f64> = (alpha_t * &k)
+            .iter()
+            .zip(means)
+            .map(|(a, m)| a + m)
+            .collect();
+        let mut mean_grad = alpha_t * &dk;
+        // u = K⁻¹ k* (n); ∂σ²/∂x = −2 dkᵀ u, since k** does not depend on x.
+        let u = self.factor.solve_transposed(&k);
+        let v = self.factor.w_mul(&k);
+        let var_latent = (self.spec.kernel.diag() - v.norm_squared()).max(0.0);
+        let mut var_grad: Vec<f64> = (&u * &dk).iter().map(|x| -2.0 * x).collect();
+        for (c, s) in self.spec.scaling.scale.iter().enumerate() {
+            mean_grad.column_mut(c).scale_mut(*s);
+            var_grad[c] *= s;
+        }
+        Ok(PointPrediction {
+            mean,
+            mean_grad,
+            var_latent,
+            var_grad,
+        })
+    }
+
+    /// Posterior means only (t × m) for `outputs`: O(m n (d + t)), no variance work.
+    pub fn mean_for(&self, outputs: &Outputs, xs_raw: &[f64]) -> Result<DMatrix<f64>, GpError> {
+        if outputs.alpha_t.ncols() != self.len() {
+            return Err(GpError::Shape {
+                what: "αᵀ columns",
+                expected: self.len(),
+                got: outputs.alpha_t.ncols(),
+            });
+        }
+        let xs = self.scale_points(xs_raw)?;
+        let mut mean = &outputs.alpha_t * self.cross(&xs);
+        for (c, mu) in outputs.means.iter().enumerate() {
+            mean.row_mut(c).add_scalar_mut(*mu);
+        }
+        Ok(mean)
+    }
+
+    /// Mean of output column `column` and its gradient in the raw inputs at one point: O(n d).
+    pub fn mean_with_grad_for(
+        &self,
+        outputs: &Outputs,
+        column: usize,
+        x_raw: &[f64],
+    ) -> Result<(f64, Vec<f64>), GpError> {
+        if outputs.alpha_t.ncols() != self.len() || column >= outputs.alpha_t.nrows() {
+            return Err(GpError::Shape {
+                what: "αᵀ",
+                expected: self.len(),
+                got: outputs.alpha_t.ncols(),
+            });
+        }
+        let xs = self.scale_points(x_raw)?;
+        let d = self.dim;
+        let mut g = vec![0.0; d];
+        let mut grad = vec![0.0; d];
+        let mut mean = outputs.means[column];
+        for (i, xi) in self.x.chunks_exact(d.max(1)).enumerate() {
+            let a = outputs.alpha_t[(column, i)];
+            mean += a * self.spec.kernel.eval_grad_a(&xs, xi, &mut g);
+            for (gr, gk) in grad.iter_mut().zip(&g) {
+                *gr += a * gk;
+            }
+        }
+        for (gr, s) in grad.iter_mut().zip(&self.spec.scaling.scale) {
+            *gr *= s;
+        }
+        Ok((mean, grad))
+    }
+
+    /// The latent posterior covariance over m raw points (m × m): K** − VᵀV, V = W K*.
+    pub fn posterior_cov(&self, xs_raw: &[f64]) -> Result<DMatrix<f64>, GpError> {
+        let xs = self.scale_points(xs_raw)?;
+        let d = self.dim.max(1);
+        let kt = self.cross(&xs);
+        let v = self.factor.w_mul(&kt);
+        let mut cov = gram(&self.spec.kernel, &xs, d, 0.0);
+        cov.gemm_tr(-1.0, &v, &v, 1.0);
+        Ok(cov)
+    }
+
+    /// `n_samples` joint draws of the latent function of output column `column` at m raw points
+    /// (m × n_samples), from an RNG the caller owns. The posterior covariance is factored with
+    /// escalating jitter (posterior covariances are often numerically singular).
+    pub fn sample_joint<R: Rng + ?Sized>(
+        &self,
+        xs_raw: &[f64],
+        column: usize,
+        n_samples: usize,
+        rng: &mut R,
+    ) -> Result<DMatrix<f64>, GpError> {
+        if column >= self.n_outputs().max(1) {
+            return Err(GpError::Shape {
+                what: "output column",
+                expected: self.n_outputs(),
+                got: column,
+            });
+        }
+        let pred = self.predict(xs_raw)?;
+        let cov = self.posterior_cov(xs_raw)?;
+        let mut cov = cov;
+        // Jitter relative to the prior variance: posterior variances can be ~0.
+        let m = cov.nrows();
+        let floor = 1e-10 * self.spec.kernel.diag();
+        for i in 0..m {
+            cov[(i, i)] += floor;
+        }
+        let l = Factor::new(&cov)?.l();
+        let z = DMatrix::from_fn(m, n_samples, |_, _| StandardNormal.sample(rng));
+        let mut s = l * z;
+        if self.n_outputs() > 0 {
+            for (i, mut row) in s.row_iter_mut().enumerate() {
+                row.add_scalar_mut(pred.mean[(column, i)]);
+            }
+        } else {
+            let prior = self.column_means(&DMatrix::zeros(0, 1))[0];
+            s.add_scalar_mut(prior);
+        }
+        Ok(s)
+    }
+}
