@@ -35,6 +35,7 @@ fn spec() -> ExperimentSpec {
         initial: 9,
         eval_every: 10,
         grid: 3,
+        points: vec![Default::default()],
     }
 }
 
@@ -207,4 +208,62 @@ fn quick_preset_end_to_end() {
     }
     let png = std::fs::read(dir.join("curves.png")).unwrap_or_default();
     assert_eq!(&png[..4], b"\x89PNG");
+}
+
+#[test]
+fn experiment_file_sweeps_parameters() {
+    let dir = fresh("exp-sweep");
+    let file = crate::common::scratch_file(
+        "sweep.toml",
+        "preset = \"quick\"\nworlds = 1\nepisodes = 20\nphysics = \"analytic\"\nmethods = [\"fcps:authors\"]\n[set]\n\"world.terrain.cell_m\" = 0.1\n[sweep]\n\"learner.kappa\" = [0.25, 4.0]\n",
+    );
+    let out = fcps(&[
+        "experiment",
+        "--file",
+        &file.to_string_lossy(),
+        "--out",
+        &dir.to_string_lossy(),
+        "--quiet",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let loaded = load(std::slice::from_ref(&dir));
+    assert!(loaded.problems.is_empty(), "{:?}", loaded.problems);
+    assert_eq!(loaded.curves.len(), 2, "one curve per sweep point");
+    assert!(
+        loaded.curves[0].label.contains("learner.kappa=0.25")
+            && loaded.curves[0].label.contains("world.terrain.cell_m=0.1")
+    );
+    assert!(loaded.curves[1].label.contains("learner.kappa=4.0"));
+    assert_ne!(
+        loaded.curves[0].rewards, loaded.curves[1].rewards,
+        "κ changes the run"
+    );
+
+    for (bad, needle) in [
+        ("[sweep]\n\"learner.bogus\" = [1.0]\n", "learner.bogus"),
+        ("[set]\n\"learner.kappa\" = -1.0\n", "learner.kappa"),
+        ("[set]\n\"world.terrain.nope\" = 1.0\n", "nope"),
+        ("[set]\n\"kappa\" = 1.0\n", "must start with"),
+        ("worlds = 0\n", "worlds = 0"),
+    ] {
+        let f = crate::common::scratch_file("bad-sweep.toml", bad);
+        let o = fcps(&[
+            "experiment",
+            "--file",
+            &f.to_string_lossy(),
+            "--out",
+            &dir.to_string_lossy(),
+            "--quiet",
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains(needle) && err.contains("bad-sweep.toml"),
+            "{bad}: {err}"
+        );
+    }
 }

@@ -85,6 +85,7 @@ fn no_evaluation_shot_beats_the_oracle() {
             physics: Physics::Analytic,
             world_seed: 2,
             learner_seed: 0,
+            overrides: Default::default(),
         };
         let r = run(&w, &config, Some(oracle.clone()), &mut NoObserver)
             .unwrap_or_else(|e| panic!("{e}"));

@@ -71,8 +71,12 @@ pub enum Command {
 #[derive(Debug, Args)]
 pub struct ExperimentArgs {
     /// Preset: `paper` (50 worlds × 400 episodes) or `quick` (4 × 100).
-    #[arg(long, value_enum, default_value_t = Preset::Quick)]
+    #[arg(long, value_enum, default_value_t = Preset::Quick, conflicts_with = "file")]
     pub preset: Preset,
+    /// An experiment file (TOML: a preset, overrides, `[set]` and `[sweep]` parameters); the
+    /// other flags still override it.
+    #[arg(long)]
+    pub file: Option<std::path::PathBuf>,
     /// Number of worlds (seeds 1..=N), overriding the preset (1 to 10000).
     #[arg(long)]
     pub worlds: Option<u64>,

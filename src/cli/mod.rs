@@ -254,6 +254,7 @@ fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
         physics: a.physics,
         world_seed: seed,
         learner_seed: a.learner_seed,
+        overrides: Default::default(),
     };
     let oracle = if a.no_oracle {
         None
@@ -354,8 +355,11 @@ fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
 }
 
 fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
-    use crate::experiment::runner::{ARMS, Arm, Progress, run_experiment};
-    let mut spec = a.preset.spec();
+    use crate::experiment::runner::{Arm, ExperimentSpec, Progress, arm_named, run_experiment};
+    let mut spec = match &a.file {
+        Some(path) => ExperimentSpec::from_file(path).map_err(anyhow::Error::msg)?,
+        None => a.preset.spec(),
+    };
     if let Some(n) = a.worlds {
         if !(1..=10_000).contains(&n) {
             bail!("--worlds {n} is out of range: allowed 1 to 10000");
@@ -375,17 +379,7 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
         spec.arms = a
             .methods
             .iter()
-            .map(|m| {
-                ARMS.iter()
-                    .find(|arm| arm.label() == m.trim())
-                    .copied()
-                    .ok_or_else(|| {
-                        anyhow::anyhow!(
-                            "--methods: unknown arm `{m}`; allowed: {}",
-                            ARMS.iter().map(Arm::label).collect::<Vec<_>>().join(", ")
-                        )
-                    })
-            })
+            .map(|m| arm_named(m).map_err(|e| anyhow::anyhow!("--methods: {e}")))
             .collect::<Result<_>>()?;
     }
     if a.threads == Some(0) {

@@ -52,19 +52,106 @@ impl Method {
         settings: Settings,
         world: &World,
     ) -> Result<Box<dyn Learner>, LearnerError> {
+        self.learner_with(settings, world, &LearnerOverrides::default())
+    }
+
+    /// A fresh learner with some settings replaced.
+    pub fn learner_with(
+        self,
+        settings: Settings,
+        world: &World,
+        o: &LearnerOverrides,
+    ) -> Result<Box<dyn Learner>, LearnerError> {
+        let env = world.env_length_scales();
         Ok(match self {
-            Method::Bocps => Box::new(Bocps::new(
-                BocpsConfig::new(settings, &world.env_length_scales()),
-                world.launch,
-            )?),
-            Method::Fcps => Box::new(Fcps::new(
-                FcpsConfig::new(settings, &world.env_length_scales()),
-                world.launch,
-                world.targets,
-                world.reward,
-            )?),
+            Method::Bocps => {
+                let mut c = BocpsConfig::new(settings, &env);
+                o.apply(&mut c.kappa, &mut c.gp);
+                Box::new(Bocps::new(c, world.launch)?)
+            }
+            Method::Fcps => {
+                let mut c = FcpsConfig::new(settings, &env);
+                o.apply(&mut c.kappa, &mut c.gp);
+                Box::new(Fcps::new(c, world.launch, world.targets, world.reward)?)
+            }
         })
     }
+}
+
+/// Learner settings a sweep may replace (`learner.kappa`, `learner.noise_sd`, `learner.signal_sd`,
+/// `learner.length_scale_scale` — a factor on every length scale).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LearnerOverrides {
+    /// UCB κ.
+    pub kappa: Option<f64>,
+    /// GP noise sd.
+    pub noise_sd: Option<f64>,
+    /// GP signal sd.
+    pub signal_sd: Option<f64>,
+    /// Factor on every length scale.
+    pub length_scale_scale: Option<f64>,
+}
+
+/// The learner parameters a sweep accepts.
+pub const LEARNER_PARAMS: [&str; 4] = ["kappa", "noise_sd", "signal_sd", "length_scale_scale"];
+
+impl LearnerOverrides {
+    /// From the `learner.*` entries of a sweep point; an unknown name or a value that is not a
+    /// finite positive number is an error naming it.
+    pub fn from_overrides(
+        o: &std::collections::BTreeMap<String, toml::Value>,
+    ) -> Result<Self, String> {
+        let mut out = Self::default();
+        for (k, v) in o {
+            let Some(name) = k.strip_prefix("learner.") else {
+                continue;
+            };
+            let x = v
+                .as_float()
+                .or_else(|| v.as_integer().map(|i| i as f64))
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .ok_or_else(|| format!("`{k}` = {v}: allowed a finite number > 0"))?;
+            match name {
+                "kappa" => out.kappa = Some(x),
+                "noise_sd" => out.noise_sd = Some(x),
+                "signal_sd" => out.signal_sd = Some(x),
+                "length_scale_scale" => out.length_scale_scale = Some(x),
+                _ => {
+                    return Err(format!(
+                        "unknown learner parameter `{k}`; allowed: learner.{}",
+                        LEARNER_PARAMS.join(", learner.")
+                    ));
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    fn apply(&self, kappa: &mut f64, gp: &mut crate::gp::GpSpec) {
+        if let Some(k) = self.kappa {
+            *kappa = k;
+        }
+        if let Some(n) = self.noise_sd {
+            gp.noise_sd = n;
+        }
+        if let Some(sd) = self.signal_sd {
+            gp.kernel.signal_sd = sd;
+        }
+        if let Some(f) = self.length_scale_scale {
+            for l in &mut gp.kernel.length_scales {
+                *l *= f;
+            }
+        }
+    }
+}
+
+/// The `world.*` entries of a sweep point as (path in the world file, value).
+pub fn world_overrides(
+    o: &std::collections::BTreeMap<String, toml::Value>,
+) -> Vec<(String, toml::Value)> {
+    o.iter()
+        .filter_map(|(k, v)| k.strip_prefix("world.").map(|p| (p.to_string(), v.clone())))
+        .collect()
 }
 
 /// What defines a run.
@@ -88,6 +175,9 @@ pub struct RunConfig {
     pub world_seed: u64,
     /// Extra seed mixed into the learner's own stream.
     pub learner_seed: u64,
+    /// Sweep-point parameters (`world.<path>` and `learner.<name>`), empty for a plain run.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub overrides: std::collections::BTreeMap<String, toml::Value>,
 }
 
 /// One training episode.
@@ -151,6 +241,9 @@ pub enum RunError {
     /// The learner failed.
     #[error(transparent)]
     Learner(#[from] LearnerError),
+    /// A sweep parameter is not allowed.
+    #[error("sweep parameter: {0}")]
+    Config(String),
 }
 
 /// A finished run.
@@ -233,7 +326,11 @@ pub fn run(
 ) -> Result<RunResult, RunError> {
     let started = Instant::now();
     let sim = config.physics.backend(world);
-    let mut learner = config.method.learner(config.settings, world)?;
+    let overrides =
+        LearnerOverrides::from_overrides(&config.overrides).map_err(RunError::Config)?;
+    let mut learner = config
+        .method
+        .learner_with(config.settings, world, &overrides)?;
     let seed = config.world_seed;
     let (mut targets_rng, mut initial_rng, mut noise_rng) = (
         stream(seed, "targets"),

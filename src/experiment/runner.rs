@@ -8,6 +8,7 @@
 //! moved aside (`*.rejected`) and redone — never mixed in. Threads and shards never change a
 //! result: each run draws only from its own seeded streams.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -88,7 +89,7 @@ impl Provenance {
 }
 
 /// What makes two runs the same run.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunIdentity {
     /// Method.
     pub method: Method,
@@ -110,6 +111,17 @@ pub struct RunIdentity {
     pub grid: usize,
     /// Learner seed.
     pub learner_seed: u64,
+    /// Sweep-point parameters (empty for a plain run).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub overrides: BTreeMap<String, toml::Value>,
+}
+
+/// `k=v, …` of a sweep point, in key order (empty for none).
+pub fn point_label(o: &BTreeMap<String, toml::Value>) -> String {
+    o.iter()
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 impl RunIdentity {
@@ -126,13 +138,22 @@ impl RunIdentity {
             eval_every: c.eval_every,
             grid: c.grid,
             learner_seed: c.learner_seed,
+            overrides: c.overrides.clone(),
         }
     }
 
     /// The file name of its result.
     pub fn file_name(&self) -> String {
+        let point = if self.overrides.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "-p{:016x}",
+                super::seeds::stream_seed(0, &point_label(&self.overrides))
+            )
+        };
         format!(
-            "{}-seed{}-{}-{}-{}-e{}-i{}-x{}-g{}-l{}.json",
+            "{}-seed{}-{}-{}-{}-e{}-i{}-x{}-g{}-l{}{point}.json",
             self.world,
             self.world_seed,
             self.method.name(),
@@ -179,6 +200,9 @@ pub struct ExperimentSpec {
     pub eval_every: usize,
     /// Evaluation grid side.
     pub grid: usize,
+    /// Sweep points: each a set of `world.<path>` / `learner.<name>` values, its own curve per arm
+    /// (one empty point for a plain experiment).
+    pub points: Vec<BTreeMap<String, toml::Value>>,
 }
 
 /// The presets.
@@ -206,6 +230,7 @@ impl Preset {
             initial: 9,
             eval_every: 10,
             grid: 8,
+            points: vec![BTreeMap::new()],
         }
     }
 }
@@ -248,12 +273,15 @@ pub enum ExperimentError {
 /// The (arm, world seed) list in its fixed order (world-major), and the shard's part of it: a
 /// shard K of N takes the worlds with index ≡ K − 1 (mod N), all arms of each, so each world's oracle
 /// is computed by one shard only.
-pub fn work_list(spec: &ExperimentSpec, shard: Option<(usize, usize)>) -> Vec<(Arm, u64)> {
+pub fn work_list(spec: &ExperimentSpec, shard: Option<(usize, usize)>) -> Vec<(Arm, u64, usize)> {
     spec.seeds
         .iter()
         .enumerate()
         .filter(|(i, _)| shard.is_none_or(|(k, n)| i % n == k - 1))
-        .flat_map(|(_, &seed)| spec.arms.iter().map(move |a| (*a, seed)))
+        .flat_map(|(_, &seed)| {
+            (0..spec.points.len().max(1))
+                .flat_map(move |p| spec.arms.iter().map(move |a| (*a, seed, p)))
+        })
         .collect()
 }
 
@@ -373,16 +401,19 @@ pub fn run_experiment(
     let problems = Mutex::new(Vec::new());
     let counts = Mutex::new((0usize, 0usize));
     // Worlds in parallel; each world's arms in parallel after its oracle.
-    let mut seeds: Vec<u64> = work.iter().map(|(_, s)| *s).collect();
-    seeds.dedup();
-    seeds
+    // (world seed, sweep point) groups in parallel; each group's arms in parallel after its oracle.
+    let mut groups: Vec<(u64, usize)> = work.iter().map(|(_, s, p)| (*s, *p)).collect();
+    groups.dedup();
+    let empty = BTreeMap::new();
+    groups
         .par_iter()
-        .try_for_each(|&seed| -> Result<(), ExperimentError> {
-            let world = World::load(&spec.world, seed)?;
+        .try_for_each(|&(seed, point)| -> Result<(), ExperimentError> {
+            let overrides = spec.points.get(point).unwrap_or(&empty);
+            let world = World::load_with(&spec.world, seed, &super::world_overrides(overrides))?;
             let arms: Vec<Arm> = work
                 .iter()
-                .filter(|(_, s)| *s == seed)
-                .map(|(a, _)| *a)
+                .filter(|(_, s, p)| *s == seed && *p == point)
+                .map(|(a, _, _)| *a)
                 .collect();
             let pending: Vec<(Arm, RunConfig, PathBuf)> = arms
                 .iter()
@@ -397,6 +428,7 @@ pub fn run_experiment(
                         physics: spec.physics,
                         world_seed: seed,
                         learner_seed: 0,
+                        overrides: overrides.clone(),
                     };
                     let id = RunIdentity::of(&world.name, &config);
                     let path = runs_dir.join(id.file_name());
@@ -461,4 +493,144 @@ pub fn run_experiment(
         skipped,
         problems: problems.into_inner().unwrap_or_default(),
     })
+}
+
+/// An experiment file (TOML): a preset to start from, any of its fields replaced, fixed parameters
+/// (`[set]`) and swept ones (`[sweep]`, each a list; every combination is a sweep point with its own
+/// curve per arm). Parameters are `world.<dotted path in the world file>` (e.g.
+/// `world.terrain.cell_m`, `world.hills.height_m`) or `learner.<name>` (see
+/// [`super::LEARNER_PARAMS`]).
+///
+/// ```toml
+/// preset = "quick"
+/// worlds = 3
+/// methods = ["fcps:authors"]
+/// [sweep]
+/// "learner.kappa" = [0.5, 1.0, 2.0]
+/// ```
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentFile {
+    /// `paper` or `quick` (default `quick`).
+    #[serde(default)]
+    pub preset: Option<String>,
+    /// Generator world.
+    #[serde(default)]
+    pub world: Option<String>,
+    /// Number of worlds (seeds 1..=N).
+    #[serde(default)]
+    pub worlds: Option<u64>,
+    /// Explicit seeds (instead of `worlds`).
+    #[serde(default)]
+    pub seeds: Option<Vec<u64>>,
+    /// Episodes per run.
+    #[serde(default)]
+    pub episodes: Option<usize>,
+    /// Physics.
+    #[serde(default)]
+    pub physics: Option<Physics>,
+    /// Arms, as `method:settings`.
+    #[serde(default)]
+    pub methods: Option<Vec<String>>,
+    /// Parameters fixed for every point.
+    #[serde(default)]
+    pub set: BTreeMap<String, toml::Value>,
+    /// Parameters swept: each a list of values.
+    #[serde(default)]
+    pub sweep: BTreeMap<String, Vec<toml::Value>>,
+}
+
+/// The arm named `method:settings`.
+pub fn arm_named(name: &str) -> Result<Arm, String> {
+    ARMS.iter()
+        .find(|a| a.label() == name.trim())
+        .copied()
+        .ok_or_else(|| {
+            format!(
+                "unknown arm `{name}`; allowed: {}",
+                ARMS.iter().map(Arm::label).collect::<Vec<_>>().join(", ")
+            )
+        })
+}
+
+impl ExperimentSpec {
+    /// Reads and checks an experiment file; errors name the file and the field.
+    pub fn from_file(path: &Path) -> Result<Self, String> {
+        let at = |m: String| format!("experiment file {}: {m}", path.display());
+        let text = std::fs::read_to_string(path).map_err(|e| at(format!("cannot read: {e}")))?;
+        let f: ExperimentFile = toml::from_str(&text).map_err(|e| at(e.to_string()))?;
+        let mut spec = match f.preset.as_deref() {
+            None | Some("quick") => Preset::Quick.spec(),
+            Some("paper") => Preset::Paper.spec(),
+            Some(other) => {
+                return Err(at(format!(
+                    "preset `{other}` is not allowed: paper or quick"
+                )));
+            }
+        };
+        if let Some(w) = f.world {
+            spec.world = w;
+        }
+        match (f.worlds, f.seeds) {
+            (Some(_), Some(_)) => return Err(at("give `worlds` or `seeds`, not both".into())),
+            (Some(n), None) if (1..=10_000).contains(&n) => spec.seeds = (1..=n).collect(),
+            (Some(n), None) => {
+                return Err(at(format!(
+                    "worlds = {n} is out of range: allowed 1 to 10000"
+                )));
+            }
+            (None, Some(s)) if !s.is_empty() => spec.seeds = s,
+            (None, Some(_)) => return Err(at("seeds is empty".into())),
+            (None, None) => {}
+        }
+        if let Some(e) = f.episodes {
+            if !(10..=100_000).contains(&e) {
+                return Err(at(format!(
+                    "episodes = {e} is out of range: allowed 10 to 100000"
+                )));
+            }
+            spec.episodes = e;
+        }
+        if let Some(p) = f.physics {
+            spec.physics = p;
+        }
+        if let Some(m) = f.methods {
+            spec.arms = m
+                .iter()
+                .map(|n| arm_named(n))
+                .collect::<Result<_, _>>()
+                .map_err(at)?;
+        }
+        let mut points = vec![f.set.clone()];
+        for (k, values) in &f.sweep {
+            if values.is_empty() {
+                return Err(at(format!("sweep `{k}` has no values")));
+            }
+            points = points
+                .into_iter()
+                .flat_map(|p| {
+                    values.iter().map(move |v| {
+                        let mut q = p.clone();
+                        q.insert(k.clone(), v.clone());
+                        q
+                    })
+                })
+                .collect();
+        }
+        for p in &points {
+            for k in p.keys() {
+                if !k.starts_with("world.") && !k.starts_with("learner.") {
+                    return Err(at(format!(
+                        "parameter `{k}` must start with `world.` or `learner.`"
+                    )));
+                }
+            }
+            super::LearnerOverrides::from_overrides(p).map_err(at)?;
+            let seed = spec.seeds.first().copied().unwrap_or(1);
+            World::load_with(&spec.world, seed, &super::world_overrides(p))
+                .map_err(|e| at(e.to_string()))?;
+        }
+        spec.points = points;
+        Ok(spec)
+    }
 }

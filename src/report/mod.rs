@@ -131,12 +131,18 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
     let mut groups: BTreeMap<String, Vec<StoredResult>> = BTreeMap::new();
     for s in by_id.into_values() {
         let id = &s.identity;
+        let point = crate::experiment::runner::point_label(&id.overrides);
         let label = format!(
-            "{}:{}@{}-e{}",
+            "{}:{}@{}-e{}{}",
             id.method.name(),
             id.settings.name(),
             id.physics.name(),
-            id.episodes
+            id.episodes,
+            if point.is_empty() {
+                String::new()
+            } else {
+                format!(" [{point}]")
+            }
         );
         groups.entry(label).or_default().push(s);
     }

@@ -107,6 +107,65 @@ impl World {
         })
     }
 
+    /// Loads `--world ARG` like [`World::load`], with fields of its file replaced first: each
+    /// override is a dotted path into the world file (e.g. `terrain.cell_m`, `hills.height_m`) and
+    /// a TOML value. A path that is not in the file is an error naming it.
+    pub fn load_with(
+        arg: &str,
+        seed: u64,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<World, WorldError> {
+        if overrides.is_empty() {
+            return Self::load(arg, seed);
+        }
+        let name = if arg == "random" { "paper" } else { arg };
+        let (text, source) = match SHIPPED.iter().find(|(n, _)| *n == name) {
+            Some((_, t)) => (t.to_string(), name.to_string()),
+            None => {
+                let path = Path::new(arg);
+                let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
+                (text, path.display().to_string())
+            }
+        };
+        let parse_err = |message: String| WorldError::Parse {
+            source_name: source.clone(),
+            message,
+        };
+        let mut table: toml::Table = toml::from_str(&text).map_err(|e| parse_err(e.to_string()))?;
+        for (path, value) in overrides {
+            let mut node = &mut table;
+            let parts: Vec<&str> = path.split('.').collect();
+            for (i, part) in parts.iter().enumerate() {
+                if i + 1 == parts.len() {
+                    match node.get_mut(*part) {
+                        Some(slot) => *slot = value.clone(),
+                        None => {
+                            return Err(parse_err(format!(
+                                "override `{path}`: the world file has no field `{part}` there"
+                            )));
+                        }
+                    }
+                } else {
+                    node = match node.get_mut(*part) {
+                        Some(toml::Value::Table(t)) => t,
+                        _ => {
+                            return Err(parse_err(format!(
+                                "override `{path}`: the world file has no table `{part}`"
+                            )));
+                        }
+                    };
+                }
+            }
+        }
+        let spec: WorldSpec = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| parse_err(format!("after overrides: {e}")))?;
+        spec.check(&source, seed)
+    }
+
     /// Loads a world file.
     pub fn from_file(path: &Path, seed: u64) -> Result<World, WorldError> {
         let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io {
