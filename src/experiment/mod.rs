@@ -355,7 +355,10 @@ pub fn run(
         let env = world
             .environment
             .map_or_else(EnvContext::default, |e| e.draw(&mut env_rng));
-        let ctx = Context { target, env };
+        let ctx = Context {
+            target,
+            env: learner.choose_env(&env, &mut learner_rng),
+        };
         // The initial stream is drawn every episode, so every method's initial shots coincide.
         let random = to_launch(&[
             initial_rng.random_range(b.elevation_rad.min..=b.elevation_rad.max),

@@ -100,6 +100,12 @@ pub trait Learner: Send {
     /// Short name, e.g. `fcps`.
     fn name(&self) -> &'static str;
 
+    /// The environment context to train in. Passive learners (the default) take the one the
+    /// world drew; an active learner (ACES) may choose its own, as the active setting allows.
+    fn choose_env(&self, drawn: &EnvContext, _rng: &mut dyn Rng) -> EnvContext {
+        drawn.clone()
+    }
+
     /// The launch to try next in `ctx` (training: exploration allowed).
     fn propose(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch;
 
