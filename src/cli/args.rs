@@ -136,7 +136,8 @@ fn parse_shard(s: &str) -> Result<(usize, usize), String> {
 /// Which world.
 #[derive(Debug, Clone, Args)]
 pub struct WorldArgs {
-    /// `random` (the paper's generator), a shipped world (paper, flat, fixed-hills) or a TOML file.
+    /// `random` (the paper's generator), a shipped world (paper, flat, fixed-hills, powder) or a
+    /// TOML file.
     #[arg(long, default_value = "random")]
     pub world: String,
     /// Seed of a generator world's hills (ignored by concrete worlds).
