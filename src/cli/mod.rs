@@ -259,20 +259,7 @@ fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
     let oracle = if a.no_oracle {
         None
     } else {
-        let key = experiment::seeds::stream_seed(
-            0,
-            &format!(
-                "{}|{}|{}",
-                world.to_spec().to_toml(),
-                config.grid,
-                a.physics.name()
-            ),
-        );
-        let path = a.out.join("oracle").join(format!(
-            "{}-seed{seed}-{}-{key:016x}.json",
-            world.name,
-            a.physics.name()
-        ));
+        let path = experiment::runner::oracle_path(&world, config.grid, a.physics, seed, &a.out);
         match results::read_oracle(&path) {
             Some(o) => Some(o),
             None => {

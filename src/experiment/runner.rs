@@ -355,6 +355,20 @@ pub trait Progress: Sync {
 pub struct Silent;
 impl Progress for Silent {}
 
+/// Where the oracle of `world` (drawn with `seed`) for a grid and a physics is cached under `out`:
+/// the name carries a hash of the concrete world, so a changed world never reuses a stale oracle.
+pub fn oracle_path(world: &World, grid: usize, physics: Physics, seed: u64, out: &Path) -> PathBuf {
+    let key = super::seeds::stream_seed(
+        0,
+        &format!("{}|{grid}|{}", world.to_spec().to_toml(), physics.name()),
+    );
+    out.join("oracle").join(format!(
+        "{}-seed{seed}-{}-{key:016x}.json",
+        world.name,
+        physics.name()
+    ))
+}
+
 /// The oracle of one world, cached under `out/oracle/`.
 pub fn cached_oracle(
     world: &World,
@@ -362,20 +376,7 @@ pub fn cached_oracle(
     seed: u64,
     out: &Path,
 ) -> Result<Vec<OracleTarget>, ExperimentError> {
-    let key = super::seeds::stream_seed(
-        0,
-        &format!(
-            "{}|{}|{}",
-            world.to_spec().to_toml(),
-            spec.grid,
-            spec.physics.name()
-        ),
-    );
-    let path = out.join("oracle").join(format!(
-        "{}-seed{seed}-{}-{key:016x}.json",
-        world.name,
-        spec.physics.name()
-    ));
+    let path = oracle_path(world, spec.grid, spec.physics, seed, out);
     if let Some(o) = read_oracle(&path) {
         return Ok(o);
     }
