@@ -3,8 +3,9 @@
 //!   exactly the curves of an uninterrupted one;
 //! - shards merged by the report equal the unsharded run; the thread count changes nothing;
 //! - a corrupted or foreign result file is reported and not used, by the report and by a rerun;
-//! - end to end, `fcps experiment --preset quick` writes the report files, and FCPS-BO's curve ends
-//!   above BO-CPS's under both settings.
+//! - end to end, `fcps experiment --preset quick` writes the report files, FCPS-BO's curve ends
+//!   above BO-CPS's under both settings, and the cumulative training regret is consistent with the
+//!   training cost and the oracle.
 
 use std::path::{Path, PathBuf};
 
@@ -205,6 +206,25 @@ fn quick_preset_end_to_end() {
             last(&format!("bocps:{settings}@")),
         );
         assert!(f > b, "{settings}: fcps {f} vs bocps {b}");
+    }
+    // Training regret = Σ(oracle − reward) = training cost + Σ oracle, with every oracle reward in
+    // (−0.1, 0): so 0 < cost − regret < 0.1 per episode.
+    let summary = std::fs::read_to_string(dir.join("summary.md")).unwrap_or_default();
+    let rows: Vec<Vec<&str>> = summary
+        .lines()
+        .map(|l| l.split('|').map(str::trim).collect::<Vec<_>>())
+        .filter(|c| c.len() == 12 && (c[1].starts_with("fcps:") || c[1].starts_with("bocps:")))
+        .collect();
+    assert_eq!(rows.len(), 4, "{summary}");
+    for cells in rows {
+        let (regret, cost): (f64, f64) = (
+            cells[8].parse().unwrap_or(f64::NAN),
+            cells[9].parse().unwrap_or(f64::NAN),
+        );
+        assert!(
+            cost - regret > 0.0 && cost - regret < 0.1 * 100.0,
+            "{cells:?}"
+        );
     }
     let png = std::fs::read(dir.join("curves.png")).unwrap_or_default();
     assert_eq!(&png[..4], b"\x89PNG");

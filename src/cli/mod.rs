@@ -432,7 +432,8 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
 }
 
 fn report(dirs: &[std::path::PathBuf], out: &std::path::Path) -> Result<ExitCode> {
-    let loaded = crate::report::load(dirs);
+    let mut loaded = crate::report::load(dirs);
+    crate::report::add_training_regret(&mut loaded, out);
     for p in &loaded.problems {
         eprintln!("warning: not used: {p}");
     }

@@ -436,14 +436,34 @@ pub fn oracle_for(
     grid: usize,
     world_seed: u64,
 ) -> Vec<OracleTarget> {
+    oracle_for_contexts(
+        world,
+        physics,
+        &evaluation_contexts(world, grid),
+        world_seed,
+        "oracle",
+        &oracle::OracleBudget::GRID,
+    )
+}
+
+/// The oracle for any contexts of `world`, each from its own stream (`{stream_name}-K`), so the
+/// result does not depend on the thread count.
+pub fn oracle_for_contexts(
+    world: &World,
+    physics: Physics,
+    contexts: &[Context],
+    world_seed: u64,
+    stream_name: &str,
+    budget: &oracle::OracleBudget,
+) -> Vec<OracleTarget> {
     use rayon::prelude::*;
     let analytic = Physics::Analytic.backend(world);
     let phys = physics.backend(world);
-    evaluation_contexts(world, grid)
+    contexts
         .par_iter()
         .enumerate()
         .map(|(k, c)| {
-            let mut rng = stream(world_seed, &format!("oracle-{k}"));
+            let mut rng = stream(world_seed, &format!("{stream_name}-{k}"));
             let act = |l: &Launch| flown(world, l, &c.env);
             let unit = Launch {
                 elevation_rad: 0.5,
@@ -468,7 +488,7 @@ pub fn oracle_for(
                 act: &act,
                 seeds: &seeds,
             };
-            oracle::solve_target(&problem, &mut rng)
+            oracle::solve_target_with(&problem, budget, &mut rng)
         })
         .collect()
 }

@@ -26,6 +26,41 @@ pub struct OracleTarget {
     pub reward: f64,
 }
 
+/// How hard an oracle searches.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OracleBudget {
+    /// Random candidates scored on the analytic model.
+    pub candidates: usize,
+    /// Best starts polished by Nelder–Mead on the analytic model.
+    pub polished: usize,
+    /// Of those, how many are polished again from a fresh simplex.
+    pub restarts: usize,
+    /// Nelder–Mead iterations per polish.
+    pub iters: u64,
+    /// Raw candidates re-scored in the run's physics beside the polished ones.
+    pub finalists: usize,
+}
+
+impl OracleBudget {
+    /// The evaluation grid's oracle (the regret of every checkpoint rests on it).
+    pub const GRID: OracleBudget = OracleBudget {
+        candidates: CANDIDATES,
+        polished: POLISHED,
+        restarts: RESTARTS,
+        iters: 250,
+        finalists: FINALISTS,
+    };
+    /// The training targets' oracle (hundreds per world, for cumulative training regret): the
+    /// landing family does most of the work.
+    pub const TRAINING: OracleBudget = OracleBudget {
+        candidates: 200,
+        polished: 2,
+        restarts: 0,
+        iters: 120,
+        finalists: 2,
+    };
+}
+
 /// Candidates scored per target before polishing.
 pub const CANDIDATES: usize = 1500;
 /// Starts polished per target on the analytic model.
@@ -167,6 +202,15 @@ pub struct OracleProblem<'a> {
 /// differences decide whether the ball grazes it (README, "Parity"), so the analytic optimum alone
 /// can be a graze in rapier: the finalists are re-scored in `physics` and the winner polished there.
 pub fn solve_target(problem: &OracleProblem<'_>, rng: &mut dyn Rng) -> OracleTarget {
+    solve_target_with(problem, &OracleBudget::GRID, rng)
+}
+
+/// [`solve_target`] with a given search budget.
+pub fn solve_target_with(
+    problem: &OracleProblem<'_>,
+    budget: &OracleBudget,
+    rng: &mut dyn Rng,
+) -> OracleTarget {
     let OracleProblem {
         analytic,
         physics,
@@ -192,25 +236,25 @@ pub fn solve_target(problem: &OracleProblem<'_>, rng: &mut dyn Rng) -> OracleTar
         }
     }
     let on = |sim| on(act, sim, reward, target, bounds);
-    let mut cands = uniform_points(bounds, None, 1.0, CANDIDATES, rng);
+    let mut cands = uniform_points(bounds, None, 1.0, budget.candidates, rng);
     cands.extend(seeds.iter().flatten());
     let values: Vec<f64> = cands
         .chunks_exact(3)
         .map(|t| on(analytic).value(t))
         .collect();
-    let mut finalists: Vec<[f64; 3]> = best_of(&values, &cands, FINALISTS)
+    let mut finalists: Vec<[f64; 3]> = best_of(&values, &cands, budget.finalists)
         .into_iter()
         .map(|(p, _)| p)
         .collect();
     // Polish the best starts, then restart Nelder–Mead from each end point (a fresh simplex
     // escapes the collapsed one's stall); the analytic model is cheap, so this is thorough.
-    let mut polished: Vec<([f64; 3], f64)> = best_of(&values, &cands, POLISHED)
+    let mut polished: Vec<([f64; 3], f64)> = best_of(&values, &cands, budget.polished)
         .into_iter()
-        .map(|(start, v)| polish(on(analytic), start, v, 250))
+        .map(|(start, v)| polish(on(analytic), start, v, budget.iters))
         .collect();
     polished.sort_by(|a, b| b.1.total_cmp(&a.1));
-    for (p, v) in polished.iter_mut().take(RESTARTS) {
-        (*p, *v) = polish(on(analytic), *p, *v, 250);
+    for (p, v) in polished.iter_mut().take(budget.restarts) {
+        (*p, *v) = polish(on(analytic), *p, *v, budget.iters);
     }
     finalists.extend(polished.iter().map(|(p, _)| *p));
     let mut best = ([0.0; 3], f64::NEG_INFINITY);

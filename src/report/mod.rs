@@ -26,8 +26,24 @@ pub struct Curve {
     pub oracle: Vec<f64>,
     /// Σ −reward over training episodes, per world.
     pub training_cost: Vec<f64>,
+    /// Σ (oracle − reward) over training episodes, per world (NaN until [`add_training_regret`]).
+    pub training_regret: Vec<f64>,
+    /// What the training regret needs, per world: the run's identity and its episodes'
+    /// contexts and rewards.
+    pub training: Vec<Training>,
     /// Wall time per world's run, seconds.
     pub wall_secs: Vec<f64>,
+}
+
+/// One run's training episodes, as the training regret needs them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Training {
+    /// The run.
+    pub identity: crate::experiment::runner::RunIdentity,
+    /// Each episode's context.
+    pub contexts: Vec<crate::learner::Context>,
+    /// Each episode's reward.
+    pub rewards: Vec<f64>,
 }
 
 /// The loaded results.
@@ -186,12 +202,94 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
                     .iter()
                     .map(|r| -r.result.episodes.iter().map(|e| e.reward).sum::<f64>())
                     .collect(),
+                training_regret: vec![f64::NAN; runs.len()],
+                training: runs
+                    .iter()
+                    .map(|r| Training {
+                        identity: r.identity.clone(),
+                        contexts: r
+                            .result
+                            .episodes
+                            .iter()
+                            .map(|e| crate::learner::Context {
+                                target: e.target,
+                                env: e.env.clone(),
+                            })
+                            .collect(),
+                        rewards: r.result.episodes.iter().map(|e| e.reward).collect(),
+                    })
+                    .collect(),
                 wall_secs: runs.iter().map(|r| r.result.wall_secs).collect(),
                 episodes,
             }
         })
         .collect();
     Loaded { curves, problems }
+}
+
+/// Fills in each run's cumulative training regret: an oracle (the cheaper
+/// [`crate::experiment::oracle::OracleBudget::TRAINING`] search) for every training context, cached
+/// under `cache/oracle/` and shared by all runs of a world with the same contexts (the paired design
+/// gives every arm the same targets). A world that cannot be rebuilt leaves NaN and a problem.
+pub fn add_training_regret(loaded: &mut Loaded, cache: &Path) {
+    use crate::experiment::{
+        oracle::OracleBudget, oracle_for_contexts, results, seeds::stream_seed, world_overrides,
+    };
+    let mut problems = Vec::new();
+    for curve in &mut loaded.curves {
+        for (w, t) in curve.training.iter().enumerate() {
+            let id = &t.identity;
+            let world = match crate::world::World::load_with(
+                &id.world,
+                id.world_seed,
+                &world_overrides(&id.overrides),
+            ) {
+                Ok(w) => w,
+                Err(e) => {
+                    problems.push(format!("training regret of {}: {e}", id.file_name()));
+                    continue;
+                }
+            };
+            let contexts_json = serde_json::to_string(&t.contexts).unwrap_or_default();
+            let key = stream_seed(
+                0,
+                &format!(
+                    "{}|{}|{contexts_json}",
+                    world.to_spec().to_toml(),
+                    id.physics.name()
+                ),
+            );
+            let path = cache.join("oracle").join(format!(
+                "training-{}-seed{}-{}-{key:016x}.json",
+                world.name,
+                id.world_seed,
+                id.physics.name()
+            ));
+            let oracle = match results::read_oracle(&path) {
+                Some(o) if o.len() == t.contexts.len() => o,
+                _ => {
+                    let o = oracle_for_contexts(
+                        &world,
+                        id.physics,
+                        &t.contexts,
+                        id.world_seed,
+                        "training-oracle",
+                        &OracleBudget::TRAINING,
+                    );
+                    if let Err(e) = results::write_oracle(&path, &o) {
+                        problems.push(format!("{}: {e}", path.display()));
+                    }
+                    o
+                }
+            };
+            curve.training_regret[w] = oracle
+                .iter()
+                .zip(&t.rewards)
+                .map(|(o, r)| o.reward - r)
+                .sum();
+        }
+    }
+    loaded.problems.extend(problems);
 }
 
 /// Two-sided 97.5 % quantile of Student's t with `df` degrees of freedom.
@@ -243,21 +341,29 @@ fn first_below(c: &Curve, threshold: f64) -> String {
 /// `summary.md`.
 pub fn summary_md(loaded: &Loaded) -> String {
     let mut s = String::from("# Summary\n\n");
-    s.push_str("| method | worlds | final mean reward | ± sd | ± se | regret < 0.1 at | regret < 0.05 at | training cost Σ(−R) | wall s (sum) |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| method | worlds | final mean reward | ± sd | ± se | regret < 0.1 at | regret < 0.05 at | training regret Σ | training cost Σ(−R) | wall s (sum) |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
     for c in &loaded.curves {
         let Some(last) = c.rewards.last() else {
             continue;
         };
         let n = last.len();
         s.push_str(&format!(
-            "| {} | {n} | {:.4} | {:.4} | {:.4} | {} | {} | {:.1} | {:.1} |\n",
+            "| {} | {n} | {:.4} | {:.4} | {:.4} | {} | {} | {} | {:.1} | {:.1} |\n",
             c.label,
             mean(last),
             sd(last),
             sd(last) / (n as f64).sqrt(),
             first_below(c, 0.1),
             first_below(c, 0.05),
+            {
+                let r = mean(&c.training_regret);
+                if r.is_finite() {
+                    format!("{r:.1}")
+                } else {
+                    "-".into()
+                }
+            },
             mean(&c.training_cost),
             c.wall_secs.iter().sum::<f64>()
         ));
