@@ -342,7 +342,8 @@ fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
 }
 
 fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
-    use crate::experiment::runner::{Arm, ExperimentSpec, Progress, arm_named, run_experiment};
+    use crate::experiment::file::arm_named;
+    use crate::experiment::runner::{Arm, ExperimentSpec, Progress, run_experiment};
     let mut spec = match &a.file {
         Some(path) => ExperimentSpec::from_file(path).map_err(anyhow::Error::msg)?,
         None => a.preset.spec(),

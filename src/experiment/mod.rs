@@ -7,6 +7,7 @@
 //! (argmax of the posterior mean), one noise-free shot, its reward. An [`Observer`] sees each shot
 //! and each checkpoint (the viewer and the experiment runner plug in there).
 
+pub mod file;
 pub mod oracle;
 pub mod results;
 pub mod runner;
