@@ -5,7 +5,7 @@
 use nalgebra::DMatrix;
 use rand::Rng;
 
-use super::optimise::{Objective, Search, maximise, to_array, to_launch};
+use super::optimise::{Objective, Search, maximise, to_array, to_launch, ucb, ucb_with_grad};
 use super::{
     Context, Inspection, Learner, LearnerError, RefitSchedule, Settings, check_env, tuned_fit,
 };
@@ -161,7 +161,7 @@ impl Objective for Acq<'_> {
             .collect();
         match self.gp.predict(&xs) {
             Ok(p) => (0..p.var_latent.len())
-                .map(|j| p.mean[(0, j)] + self.kappa * (p.var_latent[j] + self.noise_var).sqrt())
+                .map(|j| ucb(p.mean[(0, j)], p.var_latent[j], self.noise_var, self.kappa))
                 .collect(),
             Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
         }
@@ -186,15 +186,19 @@ impl Objective for Acq<'_> {
             .predict_with_grad(&input(&self.target, self.env, theta))
         {
             Ok(p) => {
-                let sd = (p.var_latent + self.noise_var).sqrt();
-                let mut g = [0.0; 3];
-                for (k, gk) in g.iter_mut().enumerate() {
-                    *gk = p.mean_grad[(0, k + 2 + self.env.len())];
-                    if self.kappa != 0.0 && sd > 0.0 {
-                        *gk += self.kappa * p.var_grad[k + 2 + self.env.len()] / (2.0 * sd);
-                    }
-                }
-                (p.mean[0] + self.kappa * sd, g)
+                let o = 2 + self.env.len();
+                ucb_with_grad(
+                    p.mean[0],
+                    [
+                        p.mean_grad[(0, o)],
+                        p.mean_grad[(0, o + 1)],
+                        p.mean_grad[(0, o + 2)],
+                    ],
+                    p.var_latent,
+                    [p.var_grad[o], p.var_grad[o + 1], p.var_grad[o + 2]],
+                    self.noise_var,
+                    self.kappa,
+                )
             }
             Err(_) => (f64::NEG_INFINITY, [0.0; 3]),
         }

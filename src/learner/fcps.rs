@@ -9,7 +9,8 @@ use nalgebra::DMatrix;
 use rand::Rng;
 
 use super::optimise::{
-    Objective, Search, best_of, maximise, polish_one, to_array, to_launch, uniform_points,
+    Objective, Search, best_of, maximise, polish_one, to_array, to_launch, ucb, ucb_with_grad,
+    uniform_points,
 };
 use super::{
     Context, Inspection, Learner, LearnerError, RefitSchedule, Settings, check_env, prefixed,
@@ -311,8 +312,12 @@ impl Objective for Acq<'_> {
         match self.gp.predict_for(self.outputs, &xs) {
             Ok(p) => (0..p.var_latent.len())
                 .map(|j| {
-                    p.mean[(self.column, j)]
-                        + self.kappa * (p.var_latent[j] + self.noise_var).sqrt()
+                    ucb(
+                        p.mean[(self.column, j)],
+                        p.var_latent[j],
+                        self.noise_var,
+                        self.kappa,
+                    )
                 })
                 .collect(),
             Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
@@ -330,15 +335,19 @@ impl Objective for Acq<'_> {
         }
         match self.gp.predict_with_grad_for(self.outputs, &x) {
             Ok(p) => {
-                let sd = (p.var_latent + self.noise_var).sqrt();
-                let mut g = [0.0; 3];
-                for (k, gk) in g.iter_mut().enumerate() {
-                    *gk = p.mean_grad[(self.column, e + k)];
-                    if sd > 0.0 {
-                        *gk += self.kappa * p.var_grad[e + k] / (2.0 * sd);
-                    }
-                }
-                (p.mean[self.column] + self.kappa * sd, g)
+                let c = self.column;
+                ucb_with_grad(
+                    p.mean[c],
+                    [
+                        p.mean_grad[(c, e)],
+                        p.mean_grad[(c, e + 1)],
+                        p.mean_grad[(c, e + 2)],
+                    ],
+                    p.var_latent,
+                    [p.var_grad[e], p.var_grad[e + 1], p.var_grad[e + 2]],
+                    self.noise_var,
+                    self.kappa,
+                )
             }
             Err(_) => (f64::NEG_INFINITY, [0.0; 3]),
         }
@@ -418,9 +427,7 @@ impl Learner for Fcps {
                     mean: p.mean.row(0).iter().copied().collect(),
                     sd: p.var_latent.iter().map(|v| v.sqrt()).collect(),
                     acquisition: (0..p.var_latent.len())
-                        .map(|j| {
-                            p.mean[(0, j)] + self.config.kappa * (p.var_latent[j] + noise).sqrt()
-                        })
+                        .map(|j| ucb(p.mean[(0, j)], p.var_latent[j], noise, self.config.kappa))
                         .collect(),
                 }
             }

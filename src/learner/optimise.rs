@@ -46,6 +46,31 @@ pub enum Search {
     },
 }
 
+/// UCB μ + κσ with σ² = the latent variance plus `noise_var` (the authors' σ includes the noise).
+pub fn ucb(mean: f64, var_latent: f64, noise_var: f64, kappa: f64) -> f64 {
+    mean + kappa * (var_latent + noise_var).sqrt()
+}
+
+/// [`ucb`] and its gradient in θ from the gradients of the mean and the latent variance:
+/// ∇ = ∇μ + κ∇σ²/(2σ).
+pub fn ucb_with_grad(
+    mean: f64,
+    mean_grad: [f64; 3],
+    var_latent: f64,
+    var_grad: [f64; 3],
+    noise_var: f64,
+    kappa: f64,
+) -> (f64, [f64; 3]) {
+    let sd = (var_latent + noise_var).sqrt();
+    let mut g = mean_grad;
+    if kappa != 0.0 && sd > 0.0 {
+        for (gk, vk) in g.iter_mut().zip(var_grad) {
+            *gk += kappa * vk / (2.0 * sd);
+        }
+    }
+    (mean + kappa * sd, g)
+}
+
 /// θ as an array.
 pub fn to_array(l: &Launch) -> [f64; 3] {
     [l.elevation_rad, l.azimuth_rad, l.speed_mps]

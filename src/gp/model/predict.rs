@@ -11,6 +11,19 @@ use crate::gp::factor::Factor;
 use crate::gp::kernel::Kernel;
 
 impl Gp {
+    /// αᵀ must have one column per training point.
+    fn check_alpha(&self, alpha_t: &DMatrix<f64>) -> Result<(), GpError> {
+        if alpha_t.ncols() == self.len() {
+            Ok(())
+        } else {
+            Err(GpError::Shape {
+                what: "αᵀ columns",
+                expected: self.len(),
+                got: alpha_t.ncols(),
+            })
+        }
+    }
+
     /// Means (t × m) and latent variances (m) at m raw candidates (row-major m × d): one kernel
     /// matrix, one product with αᵀ, one triangular product with W.
     pub fn predict(&self, xs_raw: &[f64]) -> Result<Prediction, GpError> {
@@ -28,13 +41,7 @@ impl Gp {
         means: &[f64],
         alpha_t: &DMatrix<f64>,
     ) -> Result<Prediction, GpError> {
-        if alpha_t.ncols() != self.len() {
-            return Err(GpError::Shape {
-                what: "αᵀ columns",
-                expected: self.len(),
-                got: alpha_t.ncols(),
-            });
-        }
+        self.check_alpha(alpha_t)?;
         let xs = self.scale_points(xs_raw)?;
         let kt = self.cross(&xs);
         let m = kt.ncols();
@@ -74,13 +81,7 @@ impl Gp {
         means: &[f64],
         alpha_t: &DMatrix<f64>,
     ) -> Result<PointPrediction, GpError> {
-        if alpha_t.ncols() != self.len() {
-            return Err(GpError::Shape {
-                what: "αᵀ columns",
-                expected: self.len(),
-                got: alpha_t.ncols(),
-            });
-        }
+        self.check_alpha(alpha_t)?;
         let xs = self.scale_points(x_raw)?;
         if xs.len() != self.dim {
             return Err(GpError::Shape {
@@ -124,13 +125,7 @@ impl Gp {
 
     /// Posterior means only (t × m) for `outputs`: O(m n (d + t)), no variance work.
     pub fn mean_for(&self, outputs: &Outputs, xs_raw: &[f64]) -> Result<DMatrix<f64>, GpError> {
-        if outputs.alpha_t.ncols() != self.len() {
-            return Err(GpError::Shape {
-                what: "αᵀ columns",
-                expected: self.len(),
-                got: outputs.alpha_t.ncols(),
-            });
-        }
+        self.check_alpha(&outputs.alpha_t)?;
         let xs = self.scale_points(xs_raw)?;
         let mut mean = &outputs.alpha_t * self.cross(&xs);
         for (c, mu) in outputs.means.iter().enumerate() {
