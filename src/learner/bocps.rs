@@ -159,6 +159,13 @@ impl Objective for Acq<'_> {
             .chunks_exact(3)
             .flat_map(|t| input(&self.target, self.env, t))
             .collect();
+        // The greedy search (κ = 0) needs no variance: the mean-only path, as FCPS-BO uses.
+        if self.kappa == 0.0 {
+            return match self.gp.mean_for(self.gp.outputs_ref(), &xs) {
+                Ok(m) => m.row(0).iter().copied().collect(),
+                Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
+            };
+        }
         match self.gp.predict(&xs) {
             Ok(p) => (0..p.var_latent.len())
                 .map(|j| ucb(p.mean[(0, j)], p.var_latent[j], self.noise_var, self.kappa))
