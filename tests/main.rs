@@ -29,3 +29,12 @@ mod oracle;
 
 /// The experiment runner: resume, shards, threads, bad files; the quick preset end to end.
 mod experiment;
+
+/// Rerun recordings: the file holds the scene, the episodes and the learner's posterior; the
+/// sinks never fail a run.
+#[cfg(feature = "viewer")]
+mod viewer;
+
+/// A build without the viewer refuses the recording flags clearly.
+#[cfg(not(feature = "viewer"))]
+mod no_viewer;

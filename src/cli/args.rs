@@ -49,6 +49,32 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Where the run's recording goes (default: saved beside the results).
+    #[command(flatten)]
+    pub record: RecordArgs,
+}
+
+/// The recording of the main run (Rerun): one sink at most; without one it is saved as
+/// `OUT/WORLD-seedS-METHOD-SETTINGS-PHYSICS.rrd`.
+#[derive(Debug, Clone, Args)]
+pub struct RecordArgs {
+    /// Start a Rerun viewer (the `rerun` program on the PATH) and stream to it; if it cannot
+    /// start, the recording is saved instead.
+    #[arg(long, group = "sink")]
+    pub spawn: bool,
+    /// Stream to a running Rerun viewer: HOST:PORT or rerun+http://HOST:PORT/proxy (default
+    /// 127.0.0.1:9876). The run finishes whether or not one is there.
+    #[arg(long, group = "sink", num_args = 0..=1, value_name = "ADDR", default_missing_value = "")]
+    pub connect: Option<String>,
+    /// Save the recording to this file (by convention `.rrd`).
+    #[arg(long, group = "sink", value_name = "FILE")]
+    pub save: Option<std::path::PathBuf>,
+    /// Do not record.
+    #[arg(long, group = "sink")]
+    pub no_record: bool,
+    /// Posterior images every N episodes the learner chose in (0: none; 1 to 100000 otherwise).
+    #[arg(long, default_value_t = 10, value_name = "N")]
+    pub posterior_every: usize,
 }
 
 /// The subcommands.
@@ -65,6 +91,15 @@ pub enum Command {
     Experiment(ExperimentArgs),
     /// Write curves.csv, summary.md, curves.png/svg from result directories (shards are merged).
     Report(ReportArgs),
+    /// Summarise a Rerun recording (.rrd): entity paths, rows, episodes.
+    Recording(RecordingArgs),
+}
+
+/// `fcps recording`.
+#[derive(Debug, Args)]
+pub struct RecordingArgs {
+    /// The .rrd file.
+    pub file: std::path::PathBuf,
 }
 
 /// `fcps experiment`.
@@ -101,6 +136,12 @@ pub struct ExperimentArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Record every run that runs now as DIR/WORLD-seedS-METHOD-SETTINGS-PHYSICS.rrd (Rerun).
+    #[arg(long, value_name = "DIR")]
+    pub record: Option<std::path::PathBuf>,
+    /// With --record: posterior images every N learner-chosen episodes (0: none).
+    #[arg(long, default_value_t = 10, value_name = "N", requires = "record")]
+    pub posterior_every: usize,
 }
 
 /// `fcps report`.

@@ -1,6 +1,7 @@
 //! The command line: clap flags ([`args`]) → checked world and launch → the library → text or JSON.
 
 pub mod args;
+mod record;
 
 use std::ffi::OsString;
 use std::io::Write;
@@ -40,6 +41,7 @@ where
         Some(Command::Parity(a)) => parity(&a),
         Some(Command::Experiment(a)) => experiment(&a),
         Some(Command::Report(a)) => report(&a.dirs, a.out.as_deref().unwrap_or(&a.dirs[0])),
+        Some(Command::Recording(a)) => record::summary(&a.file),
         None => main_run(&cli.world, &cli.run),
     }
 }
@@ -242,6 +244,7 @@ fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
             a.episodes
         );
     }
+    let record_options = record::options(a.record.posterior_every)?;
     let world = load(w)?;
     let seed = world.drawn_from.as_ref().map_or(w.seed, |d| d.seed);
     let config = RunConfig {
@@ -304,8 +307,23 @@ fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
         ));
         b
     };
+    let default_recording = crate::viewer::recording_path(&a.out, &world.name, &config);
+    let sink = record::sink(&a.record, default_recording.clone())?;
+    let mut session = record::Session::open(
+        &world,
+        &config,
+        sink,
+        &record_options,
+        oracle.as_deref(),
+        &default_recording,
+    );
     let mut progress = Progress(bar);
-    let result = experiment::run(&world, &config, oracle, &mut progress)?;
+    let result = experiment::run(
+        &world,
+        &config,
+        oracle,
+        &mut experiment::Tee(&mut progress, session.observer()),
+    )?;
     progress.0.finish_and_clear();
     let dir = results::write_run(&a.out, &result)
         .with_context(|| format!("writing results under {}", a.out.display()))?;
@@ -338,6 +356,14 @@ fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
         writeln!(out, "oracle mean grid reward {mean:.4}")?;
     }
     writeln!(out, "results: {}", dir.display())?;
+    drop(out);
+    if let Some((line, warning)) = session.finish() {
+        if warning {
+            eprintln!("{line}");
+        } else {
+            println!("{line}");
+        }
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -370,6 +396,12 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
             .map(|m| arm_named(m).map_err(|e| anyhow::anyhow!("--methods: {e}")))
             .collect::<Result<_>>()?;
     }
+    let record_options = record::options(a.posterior_every)?;
+    if a.record.is_some() && !crate::viewer::AVAILABLE {
+        bail!(
+            "--record needs the viewer: this fcps was built without the `viewer` cargo feature (rebuild with default features)"
+        );
+    }
     if a.threads == Some(0) {
         bail!("--threads must be at least 1");
     }
@@ -381,8 +413,36 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
     struct Bar {
         bar: indicatif::ProgressBar,
         done: std::sync::Mutex<std::collections::BTreeMap<String, usize>>,
+        record: Option<(std::path::PathBuf, crate::viewer::RecordOptions)>,
     }
     impl Progress for Bar {
+        fn observer<'w>(
+            &self,
+            world: &'w crate::world::World,
+            config: &crate::experiment::RunConfig,
+            oracle: &[crate::experiment::oracle::OracleTarget],
+        ) -> Box<dyn crate::experiment::Observer + 'w> {
+            #[cfg(feature = "viewer")]
+            if let Some((dir, options)) = &self.record {
+                let path = crate::viewer::recording_path(dir, &world.name, config);
+                let sink = crate::viewer::Sink::Save(path);
+                match crate::viewer::Recorder::open(
+                    world,
+                    config,
+                    &sink,
+                    options.clone(),
+                    Some(oracle),
+                ) {
+                    Ok(r) => return Box::new(r),
+                    Err(e) => self
+                        .bar
+                        .suspend(|| eprintln!("warning: not recording: {e}")),
+                }
+            }
+            #[cfg(not(feature = "viewer"))]
+            let _ = (world, config, oracle);
+            Box::new(crate::experiment::NoObserver)
+        }
         fn run_done(&self, arm: &Arm, _skipped: bool) {
             if let Ok(mut d) = self.done.lock() {
                 *d.entry(arm.label()).or_default() += 1;
@@ -410,6 +470,7 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
     let progress = Bar {
         bar,
         done: std::sync::Mutex::new(Default::default()),
+        record: a.record.clone().map(|d| (d, record_options)),
     };
     let started = Instant::now();
     let outcome = pool.install(|| run_experiment(&spec, &a.out, a.shard, &progress))?;

@@ -22,7 +22,7 @@ use crate::learner::bocps::{Bocps, BocpsConfig};
 use crate::learner::fcps::{Fcps, FcpsConfig};
 use crate::learner::optimise::to_launch;
 use crate::learner::{Context, Learner, LearnerError, Settings};
-use crate::sim::{Ballistics, Outcome, Physics, Record, SimError};
+use crate::sim::{Ballistics, Outcome, Physics, Record, SimError, TrajectorySample};
 use crate::task::{EnvContext, Launch, TargetContext};
 use crate::world::World;
 use oracle::OracleTarget;
@@ -219,14 +219,77 @@ pub struct Checkpoint {
     pub rewards: Vec<f64>,
     /// Each grid target's greedy launch.
     pub greedy: Vec<Launch>,
+    /// Where each greedy launch landed (world frame, the run's physics).
+    #[serde(default)]
+    pub impacts_in_world: Vec<[f64; 3]>,
+}
+
+/// What the learner chose in one episode, before the shot is flown and observed.
+#[derive(Debug, Clone, Copy)]
+pub struct Proposal<'a> {
+    /// 1-based episode number.
+    pub episode: usize,
+    /// True for the random initial launches (the learner did not choose).
+    pub initial: bool,
+    /// The episode's context.
+    pub ctx: &'a Context,
+    /// The commanded launch.
+    pub commanded: &'a Launch,
 }
 
 /// Hooks into the loop; every method has a no-op default.
 pub trait Observer {
+    /// True if the observer wants each training flight's sampled trajectory
+    /// ([`Observer::on_trajectory`]); recording it does not change the flight.
+    fn wants_trajectories(&self) -> bool {
+        false
+    }
+    /// After the launch is chosen and before the shot is flown: the learner still holds the
+    /// posterior it chose with.
+    fn on_proposal(&mut self, _proposal: &Proposal<'_>, _learner: &dyn Learner) {}
+    /// The sampled trajectory of a training shot, just before [`Observer::on_shot`] (only if
+    /// [`Observer::wants_trajectories`]).
+    fn on_trajectory(&mut self, _episode: usize, _samples: &[TrajectorySample]) {}
     /// After each training shot.
     fn on_shot(&mut self, _record: &EpisodeRecord, _learner: &dyn Learner) {}
     /// After each checkpoint.
     fn on_checkpoint(&mut self, _checkpoint: &Checkpoint, _learner: &dyn Learner) {}
+    /// The run completed; the observer closes what it holds and returns a problem worth a
+    /// warning, if any (a recording that could not be delivered).
+    fn on_finish(&mut self) -> Option<String> {
+        None
+    }
+}
+
+/// Two observers in turn.
+pub struct Tee<'a, 'b>(pub &'a mut dyn Observer, pub &'b mut dyn Observer);
+
+impl Observer for Tee<'_, '_> {
+    fn wants_trajectories(&self) -> bool {
+        self.0.wants_trajectories() || self.1.wants_trajectories()
+    }
+    fn on_proposal(&mut self, p: &Proposal<'_>, learner: &dyn Learner) {
+        self.0.on_proposal(p, learner);
+        self.1.on_proposal(p, learner);
+    }
+    fn on_trajectory(&mut self, episode: usize, samples: &[TrajectorySample]) {
+        self.0.on_trajectory(episode, samples);
+        self.1.on_trajectory(episode, samples);
+    }
+    fn on_shot(&mut self, record: &EpisodeRecord, learner: &dyn Learner) {
+        self.0.on_shot(record, learner);
+        self.1.on_shot(record, learner);
+    }
+    fn on_checkpoint(&mut self, checkpoint: &Checkpoint, learner: &dyn Learner) {
+        self.0.on_checkpoint(checkpoint, learner);
+        self.1.on_checkpoint(checkpoint, learner);
+    }
+    fn on_finish(&mut self) -> Option<String> {
+        match (self.0.on_finish(), self.1.on_finish()) {
+            (Some(a), Some(b)) => Some(format!("{a}; {b}")),
+            (a, b) => a.or(b),
+        }
+    }
 }
 
 /// An observer that does nothing.
@@ -297,9 +360,11 @@ pub fn evaluate(
 ) -> Result<Checkpoint, RunError> {
     let greedy = learner.greedy_many(contexts, rng);
     let mut rewards = Vec::with_capacity(contexts.len());
+    let mut impacts_in_world = Vec::with_capacity(contexts.len());
     for (c, l) in contexts.iter().zip(&greedy) {
         let f = sim.impact(&flown(world, l, &c.env))?;
         rewards.push(world.reward.reward(&c.target, f.impact_xy(), l));
+        impacts_in_world.push(f.impact_in_world);
     }
     let mean_reward = rewards.iter().sum::<f64>() / rewards.len().max(1) as f64;
     let mean_regret = oracle.map(|o| {
@@ -315,6 +380,7 @@ pub fn evaluate(
         mean_regret,
         rewards,
         greedy,
+        impacts_in_world,
     })
 }
 
@@ -348,6 +414,11 @@ pub fn run(
     let mut episodes = Vec::with_capacity(config.episodes);
     let mut checkpoints = Vec::new();
     let b = world.launch;
+    let record_as = if observer.wants_trajectories() {
+        Record::Trajectory
+    } else {
+        Record::ImpactOnly
+    };
     for episode in 1..=config.episodes {
         let target = TargetContext {
             x_m: targets_rng.random_range(world.targets.x_m.min..=world.targets.x_m.max),
@@ -372,16 +443,29 @@ pub fn run(
         } else {
             learner.propose(&ctx, &mut learner_rng)
         };
+        observer.on_proposal(
+            &Proposal {
+                episode,
+                initial,
+                ctx: &ctx,
+                commanded: &commanded,
+            },
+            learner.as_ref(),
+        );
         // Noise, then the environment, act on the commanded launch; the shot records the result.
         let realised = flown(
             world,
             &world.noise.realise(&commanded, &mut noise_rng),
             &ctx.env,
         );
+        let mut flight = sim.fly(&realised, record_as)?;
+        if let Some(samples) = flight.trajectory.take() {
+            observer.on_trajectory(episode, &samples);
+        }
         let shot = crate::sim::Shot {
             commanded,
             realised,
-            flight: sim.fly(&realised, Record::ImpactOnly)?,
+            flight,
         };
         let reward = world
             .reward

@@ -242,7 +242,8 @@ pub struct ExperimentOutcome {
     pub ran: usize,
     /// Runs skipped as already complete.
     pub skipped: usize,
-    /// Problems found with existing files (each reported once).
+    /// Problems found with existing files (each reported once), and runs whose observer could not
+    /// deliver (a recording that failed).
     pub problems: Vec<String>,
 }
 
@@ -349,6 +350,15 @@ fn reject(path: &Path) {
 pub trait Progress: Sync {
     /// A run of `arm` finished (or was skipped as complete).
     fn run_done(&self, _arm: &Arm, _skipped: bool) {}
+    /// The observer of one run about to start (default: none). A recorder plugs in here.
+    fn observer<'w>(
+        &self,
+        _world: &'w World,
+        _config: &RunConfig,
+        _oracle: &[OracleTarget],
+    ) -> Box<dyn Observer + 'w> {
+        Box::new(NoObserver)
+    }
 }
 
 /// No progress display.
@@ -460,13 +470,18 @@ pub fn run_experiment(
             pending
                 .par_iter()
                 .try_for_each(|(arm, config, path)| -> Result<(), ExperimentError> {
-                    let mut observer: Box<dyn Observer> = Box::new(NoObserver);
+                    let mut observer = progress.observer(&world, config, &oracle);
                     let result =
                         super::run(&world, config, Some(oracle.clone()), observer.as_mut())
                             .map_err(|source| ExperimentError::Run {
                                 name: path.display().to_string(),
                                 source,
                             })?;
+                    if let Some(problem) = observer.on_finish()
+                        && let Ok(mut p) = problems.lock()
+                    {
+                        p.push(problem);
+                    }
                     let stored = StoredResult {
                         schema_version: SCHEMA_VERSION,
                         identity: RunIdentity::of(&world.name, config),

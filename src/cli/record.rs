@@ -1,0 +1,176 @@
+//! The recording flags → a viewer sink and a recorder; what the user is told about it.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Result, bail};
+
+use super::args::RecordArgs;
+use crate::experiment::oracle::OracleTarget;
+use crate::experiment::{NoObserver, Observer, RunConfig};
+use crate::viewer::{self, RecordOptions, Sink};
+use crate::world::World;
+
+/// Most episodes between posterior images.
+const MAX_POSTERIOR_EVERY: usize = 100_000;
+
+/// Checks `--posterior-every`.
+pub(super) fn options(posterior_every: usize) -> Result<RecordOptions> {
+    if posterior_every > MAX_POSTERIOR_EVERY {
+        bail!(
+            "--posterior-every {posterior_every} is out of range: allowed 0 (none) to {MAX_POSTERIOR_EVERY}"
+        );
+    }
+    Ok(RecordOptions {
+        posterior_every,
+        ..RecordOptions::default()
+    })
+}
+
+/// The sink the flags ask for (`default_file` when none is named), or none.
+pub(super) fn sink(a: &RecordArgs, default_file: PathBuf) -> Result<Option<Sink>> {
+    let named = a.spawn || a.connect.is_some() || a.save.is_some();
+    if !viewer::AVAILABLE {
+        if named {
+            bail!(
+                "--spawn, --connect and --save need the viewer: this fcps was built without the `viewer` cargo feature (rebuild with default features)"
+            );
+        }
+        return Ok(None);
+    }
+    if a.no_record {
+        return Ok(None);
+    }
+    Ok(Some(if a.spawn {
+        Sink::Spawn
+    } else if let Some(addr) = &a.connect {
+        Sink::connect(Some(addr)).map_err(anyhow::Error::msg)?
+    } else {
+        Sink::Save(a.save.clone().unwrap_or(default_file))
+    }))
+}
+
+/// A run's recorder, if it records.
+pub(super) struct Session<'w> {
+    #[cfg(feature = "viewer")]
+    recorder: Option<viewer::Recorder<'w>>,
+    none: NoObserver,
+    _world: std::marker::PhantomData<&'w World>,
+}
+
+impl<'w> Session<'w> {
+    /// Opens `sink`. A viewer that cannot be spawned falls back to saving `fallback`; any other
+    /// failure to open is a warning and the run goes on unrecorded.
+    #[cfg_attr(not(feature = "viewer"), allow(unused_variables))]
+    pub(super) fn open(
+        world: &'w World,
+        config: &RunConfig,
+        sink: Option<Sink>,
+        options: &RecordOptions,
+        oracle: Option<&[OracleTarget]>,
+        fallback: &Path,
+    ) -> Session<'w> {
+        #[cfg(feature = "viewer")]
+        let recorder = sink.and_then(|sink| {
+            let open = |s: &Sink| {
+                viewer::Recorder::open(world, config, s, options.clone(), oracle)
+            };
+            match open(&sink) {
+                Ok(r) => Some(r),
+                Err(e) if sink == Sink::Spawn => {
+                    eprintln!(
+                        "warning: could not start a viewer ({e}); saving the recording to {} instead",
+                        fallback.display()
+                    );
+                    open(&Sink::Save(fallback.to_path_buf()))
+                        .map_err(|e| eprintln!("warning: not recording: {e}"))
+                        .ok()
+                }
+                Err(e) => {
+                    eprintln!("warning: not recording: {e}");
+                    None
+                }
+            }
+        });
+        Session {
+            #[cfg(feature = "viewer")]
+            recorder,
+            none: NoObserver,
+            _world: std::marker::PhantomData,
+        }
+    }
+
+    /// The observer to run with.
+    pub(super) fn observer(&mut self) -> &mut dyn Observer {
+        #[cfg(feature = "viewer")]
+        if let Some(r) = self.recorder.as_mut() {
+            return r;
+        }
+        &mut self.none
+    }
+
+    /// Closes the recording; the line to print about it, and whether it is a warning.
+    pub(super) fn finish(self) -> Option<(String, bool)> {
+        #[cfg(feature = "viewer")]
+        if let Some(r) = self.recorder {
+            return Some(match r.finish() {
+                viewer::Finished::Saved(p) => (
+                    format!(
+                        "recording: {} (open it with: rerun {})",
+                        p.display(),
+                        shell_quote(&p.display().to_string())
+                    ),
+                    false,
+                ),
+                viewer::Finished::Streamed(to) => (format!("recording streamed to {to}"), false),
+                viewer::Finished::NotDelivered { to, why } => (
+                    format!(
+                        "warning: recording to {to} not delivered: {why}; the results are kept"
+                    ),
+                    true,
+                ),
+            });
+        }
+        None
+    }
+}
+
+/// `s` quoted for a POSIX shell when it needs it.
+fn shell_quote(s: &str) -> String {
+    if s.chars()
+        .all(|c| c.is_ascii_alphanumeric() || "/._-+=:,".contains(c))
+    {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', r"'\''"))
+    }
+}
+
+/// `fcps recording FILE`.
+#[cfg(feature = "viewer")]
+pub(super) fn summary(file: &Path) -> Result<std::process::ExitCode> {
+    use std::io::Write;
+    let chunks = viewer::read::chunks(file)?;
+    let s = viewer::read::summarise(&chunks);
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{}: {} chunks", file.display(), chunks.len())?;
+    writeln!(out, "{:<40} {:>8}  episodes", "entity", "rows")?;
+    for (path, rows) in &s.rows {
+        let eps =
+            s.episodes
+                .get(path)
+                .map_or("static".to_string(), |e| match (e.first(), e.last()) {
+                    (Some(a), Some(b)) => format!("{} values, {a}..={b}", e.len()),
+                    _ => "-".into(),
+                });
+        writeln!(out, "{path:<40} {rows:>8}  {eps}")?;
+    }
+    Ok(std::process::ExitCode::SUCCESS)
+}
+
+/// `fcps recording FILE` without the viewer.
+#[cfg(not(feature = "viewer"))]
+pub(super) fn summary(_file: &Path) -> Result<std::process::ExitCode> {
+    bail!(
+        "reading recordings needs the viewer: this fcps was built without the `viewer` cargo feature"
+    )
+}

@@ -1,0 +1,235 @@
+//! The Rerun viewer: an [`crate::experiment::Observer`] that streams a run's scenes and GP
+//! posteriors to a live viewer or to an `.rrd` file. The learners and simulators know nothing of
+//! it; everything it shows comes through the observer hooks and [`crate::learner::Learner::inspect`].
+//!
+//! What is logged (entity paths in [`paths`]; timelines `episode` and, for flights, `sim_time`):
+//! - static: the terrain as a mesh coloured by height ([`TERRAIN_MESH_CELL_M`] spacing), the cannon
+//!   (`assets/cannon-*.obj`), the target square and the evaluation grid, the world's axes
+//!   (right-handed, Z up, metres);
+//! - each episode: the target, the flown trajectory (and the ball along it on `sim_time`), the
+//!   impact point, the reward, the noise-free intended shot (flown by the analytic model), the
+//!   cannon turned to the commanded launch;
+//! - every [`RecordOptions::posterior_every`] episodes the learner chose in: the posterior mean
+//!   and sd of reward and the acquisition over an azimuth × elevation grid at the chosen speed
+//!   ([`PosteriorGrid`]), each as a colour-mapped image (with its values as a tensor beside it)
+//!   and the chosen θ marked on it;
+//! - each checkpoint: the grid targets coloured by achieved reward, the greedy launches' impact
+//!   points, and the learning curves (mean grid reward, regret, the oracle) as scalar series.
+//!
+//! Without the `viewer` cargo feature only the sink choice and the colour map exist here.
+
+pub mod colormap;
+#[cfg(feature = "viewer")]
+pub mod read;
+#[cfg(feature = "viewer")]
+mod recorder;
+#[cfg(feature = "viewer")]
+mod scene;
+
+use std::path::{Path, PathBuf};
+
+use crate::experiment::RunConfig;
+
+#[cfg(feature = "viewer")]
+pub use recorder::{Finished, Recorder};
+
+/// True when this build can record (the `viewer` cargo feature).
+pub const AVAILABLE: bool = cfg!(feature = "viewer");
+
+/// Spacing of the terrain mesh shown in the viewer, metres (the physics uses its own, finer grid).
+pub const TERRAIN_MESH_CELL_M: f64 = 0.25;
+
+/// Rewards are coloured over this range (clamped), so colours compare across checkpoints.
+pub const REWARD_COLOUR_RANGE: [f64; 2] = [-2.0, 0.0];
+
+/// The rerun URL `--connect` uses without an address.
+pub const DEFAULT_CONNECT_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
+
+/// Where a recording goes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Sink {
+    /// Write an `.rrd` file (to a temporary name, renamed when the run ends).
+    Save(PathBuf),
+    /// Stream to a running viewer at this URL (`rerun+http://HOST:PORT/proxy`).
+    Connect(String),
+    /// Start a viewer (the `rerun` program on the PATH) and stream to it.
+    Spawn,
+}
+
+impl Sink {
+    /// `--connect [ADDR]`: a full `rerun+http://…` URL, or `HOST:PORT`, or nothing (the default).
+    pub fn connect(addr: Option<&str>) -> Result<Sink, String> {
+        let Some(a) = addr.map(str::trim).filter(|a| !a.is_empty()) else {
+            return Ok(Sink::Connect(DEFAULT_CONNECT_URL.to_string()));
+        };
+        if a.starts_with("rerun+http://") || a.starts_with("rerun+https://") {
+            return Ok(Sink::Connect(a.to_string()));
+        }
+        let (host, port) = a.rsplit_once(':').ok_or_else(|| {
+            format!("--connect `{a}`: expected HOST:PORT or a rerun+http://HOST:PORT/proxy URL")
+        })?;
+        let port: u16 = port
+            .parse()
+            .ok()
+            .filter(|p| *p > 0)
+            .ok_or_else(|| format!("--connect `{a}`: port `{port}` is not 1 to 65535"))?;
+        if host.is_empty() {
+            return Err(format!("--connect `{a}`: the host is empty"));
+        }
+        Ok(Sink::Connect(format!("rerun+http://{host}:{port}/proxy")))
+    }
+}
+
+/// The azimuth × elevation grid of the posterior images, at the episode's chosen speed.
+///
+/// Pixel (row i, column j) of a `width × height` image shows the launch with
+/// azimuth = az_min + (j + ½)·(az_max − az_min)/width (left to right) and
+/// elevation = el_max − (i + ½)·(el_max − el_min)/height (top row = steepest), over the world's
+/// launch bounds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PosteriorGrid {
+    /// Columns (azimuth).
+    pub width: usize,
+    /// Rows (elevation).
+    pub height: usize,
+}
+
+impl PosteriorGrid {
+    /// The default: 72 × 36 (5° of azimuth and ~1.8° of elevation per pixel in the paper's world).
+    pub const DEFAULT: PosteriorGrid = PosteriorGrid {
+        width: 72,
+        height: 36,
+    };
+
+    /// The launches of every pixel, row-major (θ = elevation, azimuth, speed).
+    pub fn thetas(&self, bounds: &crate::task::LaunchBounds, speed_mps: f64) -> Vec<f64> {
+        let (az, el) = (bounds.azimuth_rad, bounds.elevation_rad);
+        let mut out = Vec::with_capacity(self.width * self.height * 3);
+        for i in 0..self.height {
+            let e = el.max - (i as f64 + 0.5) * (el.max - el.min) / self.height as f64;
+            for j in 0..self.width {
+                let a = az.min + (j as f64 + 0.5) * (az.max - az.min) / self.width as f64;
+                out.extend_from_slice(&[e, a, speed_mps]);
+            }
+        }
+        out
+    }
+
+    /// Where a launch falls on the image, in pixel coordinates (x right, y down; pixel centres
+    /// at half-integers).
+    pub fn pixel_of(
+        &self,
+        bounds: &crate::task::LaunchBounds,
+        l: &crate::task::Launch,
+    ) -> [f64; 2] {
+        let (az, el) = (bounds.azimuth_rad, bounds.elevation_rad);
+        [
+            (l.azimuth_rad - az.min) / (az.max - az.min) * self.width as f64,
+            (el.max - l.elevation_rad) / (el.max - el.min) * self.height as f64,
+        ]
+    }
+}
+
+/// What a recorder logs and how long it waits for a viewer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordOptions {
+    /// Posterior images every this many episodes the learner chose in (0 = never).
+    pub posterior_every: usize,
+    /// Their resolution.
+    pub grid: PosteriorGrid,
+    /// Longest wait for a viewer to take the data when the run ends.
+    pub flush_timeout: std::time::Duration,
+}
+
+impl Default for RecordOptions {
+    fn default() -> Self {
+        RecordOptions {
+            posterior_every: 10,
+            grid: PosteriorGrid::DEFAULT,
+            flush_timeout: std::time::Duration::from_secs(5),
+        }
+    }
+}
+
+/// The recording of a run under `dir`, named by world, seed, method, settings and physics (the
+/// same name as its result directory).
+pub fn recording_path(dir: &Path, world: &str, config: &RunConfig) -> PathBuf {
+    dir.join(format!("{}.rrd", recording_name(world, config)))
+}
+
+/// A run's name: `WORLD-seedS-METHOD-SETTINGS-PHYSICS`.
+pub fn recording_name(world: &str, config: &RunConfig) -> String {
+    format!(
+        "{world}-seed{}-{}-{}-{}",
+        config.world_seed,
+        config.method.name(),
+        config.settings.name(),
+        config.physics.name()
+    )
+}
+
+/// Entity paths of a recording.
+pub mod paths {
+    /// World frame (view coordinates).
+    pub const WORLD: &str = "world";
+    /// Terrain mesh.
+    pub const TERRAIN: &str = "world/terrain";
+    /// Cannon (turned by azimuth each episode).
+    pub const CANNON: &str = "world/cannon";
+    /// Cannon barrel (tilted by elevation each episode).
+    pub const BARREL: &str = "world/cannon/barrel";
+    /// Outline of the target square.
+    pub const TARGET_SQUARE: &str = "world/targets/square";
+    /// The episode's target.
+    pub const SHOT_TARGET: &str = "world/shot/target";
+    /// The flown trajectory.
+    pub const SHOT_TRAJECTORY: &str = "world/shot/trajectory";
+    /// The ball along the trajectory (on `sim_time`).
+    pub const SHOT_BALL: &str = "world/shot/ball";
+    /// The impact point (label: the reward).
+    pub const SHOT_IMPACT: &str = "world/shot/impact";
+    /// The noise-free intended flight.
+    pub const SHOT_INTENDED: &str = "world/shot/intended";
+    /// Evaluation targets, coloured by achieved reward.
+    pub const EVAL_TARGETS: &str = "world/eval/targets";
+    /// Impact points of the greedy launches.
+    pub const EVAL_IMPACTS: &str = "world/eval/impacts";
+    /// Target-to-impact segments of the greedy launches.
+    pub const EVAL_MISSES: &str = "world/eval/misses";
+    /// Posterior images: `posterior/{mean,sd,acquisition}/{image,values,chosen}`.
+    pub const POSTERIOR: &str = "posterior";
+    /// The three posterior surfaces.
+    pub const SURFACES: [&str; 3] = ["mean", "sd", "acquisition"];
+    /// Training reward per episode.
+    pub const TRAINING_REWARD: &str = "curves/training_reward";
+    /// Mean grid reward per checkpoint.
+    pub const GRID_REWARD: &str = "curves/grid_reward";
+    /// Mean regret per checkpoint.
+    pub const REGRET: &str = "curves/regret";
+    /// The oracle's mean grid reward.
+    pub const ORACLE_REWARD: &str = "curves/oracle_reward";
+    /// The run's configuration (markdown).
+    pub const INFO: &str = "run/info";
+    /// Text log of posterior snapshots and checkpoints.
+    pub const LOG: &str = "run/log";
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Sink;
+
+    #[test]
+    fn connect_addresses() {
+        assert_eq!(
+            Sink::connect(None),
+            Ok(Sink::Connect(super::DEFAULT_CONNECT_URL.into()))
+        );
+        assert_eq!(
+            Sink::connect(Some("127.0.0.1:9000")),
+            Ok(Sink::Connect("rerun+http://127.0.0.1:9000/proxy".into()))
+        );
+        assert!(Sink::connect(Some("nohost")).is_err());
+        assert!(Sink::connect(Some("h:0")).is_err());
+        assert!(Sink::connect(Some("h:99999")).is_err());
+    }
+}

@@ -1,0 +1,75 @@
+//! Reading a recording back with Rerun's own decoder: its chunks, and a summary of what it holds
+//! (`fcps recording FILE`).
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+pub use re_sdk::log::Chunk;
+use re_sdk::log::LogMsg;
+
+/// A recording could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// The file could not be opened.
+    #[error("opening {path}: {source}")]
+    Open {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The bytes are not a valid recording.
+    #[error("{path} is not a readable .rrd recording: {why}")]
+    Decode {
+        /// The file.
+        path: String,
+        /// Why.
+        why: String,
+    },
+}
+
+/// Every data chunk of the recording in `path`, in file order.
+pub fn chunks(path: &Path) -> Result<Vec<Chunk>, ReadError> {
+    let shown = path.display().to_string();
+    let file = std::fs::File::open(path).map_err(|source| ReadError::Open {
+        path: shown.clone(),
+        source,
+    })?;
+    let decode = |why: String| ReadError::Decode {
+        path: shown.clone(),
+        why,
+    };
+    let messages = re_log_encoding::DecoderApp::decode_eager(std::io::BufReader::new(file))
+        .map_err(|e| decode(e.to_string()))?;
+    let mut out = Vec::new();
+    for msg in messages {
+        if let LogMsg::ArrowMsg(_, arrow) = msg.map_err(|e| decode(e.to_string()))? {
+            out.push(Chunk::from_arrow_msg(&arrow).map_err(|e| decode(e.to_string()))?);
+        }
+    }
+    Ok(out)
+}
+
+/// What a recording holds.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Summary {
+    /// Rows per entity path (static rows included).
+    pub rows: BTreeMap<String, usize>,
+    /// The distinct `episode` values each entity was logged at.
+    pub episodes: BTreeMap<String, BTreeSet<i64>>,
+}
+
+/// Summarises chunks.
+pub fn summarise(chunks: &[Chunk]) -> Summary {
+    let mut s = Summary::default();
+    let episode = re_sdk::TimelineName::from("episode");
+    for c in chunks {
+        let path = c.entity_path().to_string();
+        let path = path.strip_prefix('/').unwrap_or(&path).to_string();
+        *s.rows.entry(path.clone()).or_default() += c.num_rows();
+        if let Some(col) = c.timelines().get(&episode) {
+            s.episodes.entry(path).or_default().extend(col.times_raw());
+        }
+    }
+    s
+}

@@ -1,0 +1,495 @@
+//! The recorder: an experiment observer that logs a run to a Rerun recording stream.
+
+use std::path::PathBuf;
+
+use re_sdk::log::TimeColumn;
+use re_sdk::{RecordingStream, RecordingStreamBuilder};
+use re_sdk_types::archetypes::{
+    Image, LineStrips3D, Points2D, Points3D, Scalars, Tensor, TextLog, Transform3D,
+};
+use re_sdk_types::datatypes::{Angle, RotationAxisAngle, TensorBuffer, TensorData};
+
+use super::scene::{self, colour, f32x3, target_point};
+use super::{RecordOptions, Sink, colormap, paths};
+use crate::experiment::oracle::OracleTarget;
+use crate::experiment::{
+    Checkpoint, EpisodeRecord, Observer, Proposal, RunConfig, evaluation_contexts, flown,
+};
+use crate::learner::{Context, Learner};
+use crate::sim::{Ballistics, Physics, Record, TrajectorySample};
+use crate::world::World;
+
+/// Seconds of `sim_time` left between two flights.
+const FLIGHT_GAP_SECS: f64 = 0.5;
+
+/// How a finished recording ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Finished {
+    /// The file is complete at this path.
+    Saved(PathBuf),
+    /// Every message reached the viewer at this URL.
+    Streamed(String),
+    /// The data could not be delivered (no viewer there, or a write failed).
+    NotDelivered {
+        /// Where it was meant to go.
+        to: String,
+        /// Why not.
+        why: String,
+    },
+}
+
+/// Where the stream goes, for [`Recorder::finish`].
+enum Output {
+    File { partial: PathBuf, path: PathBuf },
+    Stream(String),
+}
+
+/// Logs a run; see the module docs of [`crate::viewer`] for what and where.
+pub struct Recorder<'w> {
+    rec: Option<RecordingStream>,
+    output: Output,
+    world: &'w World,
+    options: RecordOptions,
+    analytic: Box<dyn Ballistics>,
+    contexts: Vec<Context>,
+    oracle_mean: Option<f64>,
+    trajectory: Vec<TrajectorySample>,
+    /// Cumulative simulated time at the start of the current flight.
+    sim_clock_secs: f64,
+    log_errors: usize,
+    first_error: Option<String>,
+}
+
+/// A recorder could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    /// Rerun refused the sink (no `rerun` program for `--spawn`, a bad URL, a file that
+    /// cannot be created).
+    #[error("{0}")]
+    Sink(String),
+    /// The directory of the file could not be made.
+    #[error("creating {path}: {source}")]
+    Dir {
+        /// The directory.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+}
+
+impl<'w> Recorder<'w> {
+    /// Opens `sink` and logs the static scene.
+    pub fn open(
+        world: &'w World,
+        config: &RunConfig,
+        sink: &Sink,
+        options: RecordOptions,
+        oracle: Option<&[OracleTarget]>,
+    ) -> Result<Recorder<'w>, OpenError> {
+        let name = super::recording_name(&world.name, config);
+        let builder = RecordingStreamBuilder::new("fcps")
+            .recording_id(name.clone())
+            .recording_name(name);
+        let sink_err = |e: re_sdk::RecordingStreamError| OpenError::Sink(e.to_string());
+        let (rec, output) = match sink {
+            Sink::Save(path) => {
+                if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                    std::fs::create_dir_all(dir).map_err(|source| OpenError::Dir {
+                        path: dir.to_path_buf(),
+                        source,
+                    })?;
+                }
+                let mut partial = path.clone().into_os_string();
+                partial.push(".partial");
+                let partial = PathBuf::from(partial);
+                let rec = builder.save(&partial).map_err(sink_err)?;
+                (
+                    rec,
+                    Output::File {
+                        partial,
+                        path: path.clone(),
+                    },
+                )
+            }
+            Sink::Connect(url) => (
+                builder.connect_grpc_opts(url.clone()).map_err(sink_err)?,
+                Output::Stream(url.clone()),
+            ),
+            Sink::Spawn => (
+                builder.spawn().map_err(sink_err)?,
+                Output::Stream("a spawned viewer".into()),
+            ),
+        };
+        // Only the run's own timelines: no wall-clock or tick columns.
+        rec.set_log_time_enabled(false);
+        rec.set_log_tick_enabled(false);
+        let mut r = Recorder {
+            rec: Some(rec),
+            output,
+            world,
+            options,
+            analytic: Physics::Analytic.backend(world),
+            contexts: evaluation_contexts(world, config.grid),
+            oracle_mean: oracle
+                .map(|o| o.iter().map(|t| t.reward).sum::<f64>() / o.len().max(1) as f64),
+            trajectory: Vec::new(),
+            sim_clock_secs: 0.0,
+            log_errors: 0,
+            first_error: None,
+        };
+        let result = r.with_rec(|rec| {
+            scene::log_static(rec, world, config, &r.options)?;
+            rec.set_time_sequence("episode", 0);
+            rec.set_duration_secs("sim_time", 0.0);
+            log_cannon(rec, world, 0.0, 0.6)
+        });
+        r.note(result);
+        Ok(r)
+    }
+
+    /// Runs `f` on the stream (a no-op after finish).
+    fn with_rec(
+        &self,
+        f: impl FnOnce(&RecordingStream) -> re_sdk::RecordingStreamResult<()>,
+    ) -> re_sdk::RecordingStreamResult<()> {
+        match &self.rec {
+            Some(r) => f(r),
+            None => Ok(()),
+        }
+    }
+
+    /// Keeps count of failed log calls (a recording never fails the run).
+    fn note(&mut self, r: re_sdk::RecordingStreamResult<()>) {
+        if let Err(e) = r {
+            self.log_errors += 1;
+            self.first_error.get_or_insert_with(|| e.to_string());
+        }
+    }
+
+    /// Flushes (waiting at most the flush timeout for a viewer), closes the stream and, for a
+    /// file, moves it to its final name.
+    pub fn finish(mut self) -> Finished {
+        self.close()
+    }
+
+    fn close(&mut self) -> Finished {
+        let Some(rec) = self.rec.take() else {
+            return Finished::NotDelivered {
+                to: "nowhere".into(),
+                why: "already finished".into(),
+            };
+        };
+        let flushed = rec.flush_with_timeout(self.options.flush_timeout);
+        drop(rec);
+        let log_problem = self
+            .first_error
+            .as_ref()
+            .map(|e| format!("{} log calls failed, the first: {e}", self.log_errors));
+        match &self.output {
+            Output::File { partial, path } => {
+                let why = match (flushed, log_problem) {
+                    (Err(e), _) => Some(format!("writing {}: {e}", partial.display())),
+                    (Ok(()), Some(p)) => Some(p),
+                    (Ok(()), None) => None,
+                };
+                if let Some(why) = why {
+                    return Finished::NotDelivered {
+                        to: partial.display().to_string(),
+                        why,
+                    };
+                }
+                match std::fs::rename(partial, path) {
+                    Ok(()) => Finished::Saved(path.clone()),
+                    Err(e) => Finished::NotDelivered {
+                        to: path.display().to_string(),
+                        why: format!("renaming {}: {e}", partial.display()),
+                    },
+                }
+            }
+            Output::Stream(url) => match (flushed, log_problem) {
+                (Ok(()), None) => Finished::Streamed(url.clone()),
+                (Ok(()), Some(p)) => Finished::NotDelivered {
+                    to: url.clone(),
+                    why: p,
+                },
+                (Err(e), _) => Finished::NotDelivered {
+                    to: url.clone(),
+                    why: format!(
+                        "no viewer took the data within {:.0} s ({e})",
+                        self.options.flush_timeout.as_secs_f64()
+                    ),
+                },
+            },
+        }
+    }
+
+    /// The posterior images of one proposal.
+    fn log_posterior(
+        &self,
+        rec: &RecordingStream,
+        p: &Proposal<'_>,
+        learner: &dyn Learner,
+    ) -> re_sdk::RecordingStreamResult<()> {
+        let grid = self.options.grid;
+        let bounds = &self.world.launch;
+        let thetas = grid.thetas(bounds, p.commanded.speed_mps);
+        let ins = learner.inspect(p.ctx, &thetas);
+        let n = grid.width * grid.height;
+        if ins.mean.len() != n || ins.sd.len() != n || ins.acquisition.len() != n {
+            return Ok(());
+        }
+        let [cx, cy] = grid.pixel_of(bounds, p.commanded);
+        for (name, values) in paths::SURFACES
+            .iter()
+            .zip([&ins.mean, &ins.sd, &ins.acquisition])
+        {
+            let range = colormap::value_range(values);
+            let base = format!("{}/{name}", paths::POSTERIOR);
+            rec.log(
+                format!("{base}/image"),
+                &Image::from_rgb24(
+                    colormap::viridis_image(values, range),
+                    [grid.width as u32, grid.height as u32],
+                ),
+            )?;
+            let data = TensorData::new(
+                vec![grid.height as u64, grid.width as u64],
+                TensorBuffer::F32(values.iter().map(|&v| v as f32).collect::<Vec<_>>().into()),
+            );
+            rec.log(
+                format!("{base}/values"),
+                &Tensor::new(data)
+                    .with_dim_names(["elevation", "azimuth"])
+                    .with_value_range(range),
+            )?;
+            rec.log(
+                format!("{base}/chosen"),
+                &Points2D::new([[cx as f32, cy as f32]])
+                    .with_colors([colour::CHOSEN])
+                    .with_radii([0.8])
+                    .with_labels(["chosen θ"]),
+            )?;
+        }
+        rec.log(
+            paths::LOG,
+            &TextLog::new(format!(
+                "episode {}: posterior for target ({:.2}, {:.2}) m at speed {:.3} m/s after {} shots; chosen elevation {:.3} rad, azimuth {:.3} rad",
+                p.episode,
+                p.ctx.target.x_m,
+                p.ctx.target.y_m,
+                p.commanded.speed_mps,
+                learner.n_observed(),
+                p.commanded.elevation_rad,
+                p.commanded.azimuth_rad
+            )),
+        )
+    }
+
+    fn log_shot(
+        &self,
+        rec: &RecordingStream,
+        r: &EpisodeRecord,
+    ) -> re_sdk::RecordingStreamResult<()> {
+        let world = self.world;
+        rec.set_time_sequence("episode", r.episode as i64);
+        rec.set_duration_secs("sim_time", self.sim_clock_secs);
+        log_cannon(
+            rec,
+            world,
+            r.commanded.azimuth_rad,
+            r.commanded.elevation_rad,
+        )?;
+        rec.log(
+            paths::SHOT_TARGET,
+            &Points3D::new([target_point(world, &r.target)])
+                .with_colors([colour::TARGET])
+                .with_radii([0.15]),
+        )?;
+        let start = f32x3(world.ball_start_in_world());
+        let mut path = vec![start];
+        path.extend(self.trajectory.iter().map(|s| f32x3(s.centre_in_world)));
+        path.push(f32x3(r.impact_in_world));
+        rec.log(
+            paths::SHOT_TRAJECTORY,
+            &LineStrips3D::new([path])
+                .with_colors([colour::TRAJECTORY])
+                .with_radii([0.02]),
+        )?;
+        rec.log(
+            paths::SHOT_IMPACT,
+            &Points3D::new([f32x3(r.impact_in_world)])
+                .with_colors([colour::IMPACT])
+                .with_radii([0.12])
+                .with_labels([format!("reward {:.3}", r.reward)]),
+        )?;
+        let intended = flown(world, &r.commanded, &r.env);
+        if let Ok(f) = self.analytic.fly(&intended, Record::Trajectory) {
+            let mut line = vec![start];
+            line.extend(
+                f.trajectory
+                    .iter()
+                    .flatten()
+                    .map(|s| f32x3(s.centre_in_world)),
+            );
+            line.push(f32x3(f.impact_in_world));
+            rec.log(
+                paths::SHOT_INTENDED,
+                &LineStrips3D::new([line])
+                    .with_colors([colour::INTENDED])
+                    .with_radii([0.01]),
+            )?;
+        }
+        rec.log(paths::TRAINING_REWARD, &Scalars::single(r.reward))?;
+        // The ball along its flight, on the cumulative `sim_time`.
+        if !self.trajectory.is_empty() {
+            let k = self.trajectory.len();
+            let times = self
+                .trajectory
+                .iter()
+                .map(|s| self.sim_clock_secs + s.t_secs);
+            let positions = self.trajectory.iter().map(|s| f32x3(s.centre_in_world));
+            rec.send_columns(
+                paths::SHOT_BALL,
+                [
+                    TimeColumn::new_sequence("episode", vec![r.episode as i64; k]),
+                    TimeColumn::new_duration_secs("sim_time", times),
+                ],
+                Points3D::update_fields()
+                    .with_positions(positions)
+                    .columns_of_unit_batches()?,
+            )?;
+        }
+        Ok(())
+    }
+
+    fn log_checkpoint(
+        &self,
+        rec: &RecordingStream,
+        cp: &Checkpoint,
+    ) -> re_sdk::RecordingStreamResult<()> {
+        let world = self.world;
+        rec.set_time_sequence("episode", cp.episode as i64);
+        rec.set_duration_secs("sim_time", self.sim_clock_secs);
+        let targets: Vec<[f32; 3]> = self
+            .contexts
+            .iter()
+            .map(|c| target_point(world, &c.target))
+            .collect();
+        let [lo, hi] = super::REWARD_COLOUR_RANGE;
+        let colours: Vec<[u8; 3]> = cp
+            .rewards
+            .iter()
+            .map(|&r| colormap::viridis(colormap::unit(r, lo, hi)))
+            .collect();
+        rec.log(
+            paths::EVAL_TARGETS,
+            &Points3D::new(targets.clone())
+                .with_colors(
+                    colours
+                        .iter()
+                        .map(|&[r, g, b]| re_sdk_types::components::Color::from_rgb(r, g, b)),
+                )
+                .with_radii([0.2])
+                .with_labels(cp.rewards.iter().map(|r| format!("{r:.3}"))),
+        )?;
+        if cp.impacts_in_world.len() == targets.len() {
+            let impacts: Vec<[f32; 3]> = cp.impacts_in_world.iter().map(|&p| f32x3(p)).collect();
+            rec.log(
+                paths::EVAL_IMPACTS,
+                &Points3D::new(impacts.clone())
+                    .with_colors([colour::IMPACT])
+                    .with_radii([0.08]),
+            )?;
+            rec.log(
+                paths::EVAL_MISSES,
+                &LineStrips3D::new(targets.iter().zip(&impacts).map(|(t, i)| vec![*t, *i]))
+                    .with_colors([colour::GRID])
+                    .with_radii([0.01]),
+            )?;
+        }
+        rec.log(paths::GRID_REWARD, &Scalars::single(cp.mean_reward))?;
+        if let Some(r) = cp.mean_regret {
+            rec.log(paths::REGRET, &Scalars::single(r))?;
+        }
+        if let Some(o) = self.oracle_mean {
+            rec.log(paths::ORACLE_REWARD, &Scalars::single(o))?;
+        }
+        rec.log(
+            paths::LOG,
+            &TextLog::new(format!(
+                "checkpoint after {} episodes: mean grid reward {:.4}{}",
+                cp.episode,
+                cp.mean_reward,
+                cp.mean_regret
+                    .map(|r| format!(", mean regret {r:.4}"))
+                    .unwrap_or_default()
+            )),
+        )
+    }
+}
+
+/// The cannon turned to `azimuth_rad` and its barrel tilted up by `elevation_rad`.
+fn log_cannon(
+    rec: &RecordingStream,
+    world: &World,
+    azimuth_rad: f64,
+    elevation_rad: f64,
+) -> re_sdk::RecordingStreamResult<()> {
+    rec.log(
+        paths::CANNON,
+        &Transform3D::from_translation_rotation(
+            f32x3(world.ball_start_in_world()),
+            RotationAxisAngle::new([0.0, 0.0, 1.0], Angle::from_radians(azimuth_rad as f32)),
+        ),
+    )?;
+    rec.log(
+        paths::BARREL,
+        &Transform3D::from_rotation(RotationAxisAngle::new(
+            [0.0, -1.0, 0.0],
+            Angle::from_radians(elevation_rad as f32),
+        )),
+    )
+}
+
+impl Observer for Recorder<'_> {
+    fn wants_trajectories(&self) -> bool {
+        true
+    }
+
+    fn on_proposal(&mut self, p: &Proposal<'_>, learner: &dyn Learner) {
+        let every = self.options.posterior_every;
+        if p.initial || every == 0 || !p.episode.is_multiple_of(every) {
+            return;
+        }
+        let r = self.with_rec(|rec| {
+            rec.set_time_sequence("episode", p.episode as i64);
+            rec.set_duration_secs("sim_time", self.sim_clock_secs);
+            self.log_posterior(rec, p, learner)
+        });
+        self.note(r);
+    }
+
+    fn on_trajectory(&mut self, _episode: usize, samples: &[TrajectorySample]) {
+        self.trajectory.clear();
+        self.trajectory.extend_from_slice(samples);
+    }
+
+    fn on_shot(&mut self, record: &EpisodeRecord, _learner: &dyn Learner) {
+        let r = self.with_rec(|rec| self.log_shot(rec, record));
+        self.note(r);
+        self.sim_clock_secs += record.flight_secs + FLIGHT_GAP_SECS;
+        self.trajectory.clear();
+    }
+
+    fn on_checkpoint(&mut self, checkpoint: &Checkpoint, _learner: &dyn Learner) {
+        let r = self.with_rec(|rec| self.log_checkpoint(rec, checkpoint));
+        self.note(r);
+    }
+
+    fn on_finish(&mut self) -> Option<String> {
+        match self.close() {
+            Finished::Saved(_) | Finished::Streamed(_) => None,
+            Finished::NotDelivered { to, why } => Some(format!("recording to {to}: {why}")),
+        }
+    }
+}

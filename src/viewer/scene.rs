@@ -1,0 +1,222 @@
+//! The static part of a recording: axes, terrain mesh, cannon, target square, evaluation grid,
+//! the run's configuration.
+
+use re_sdk::RecordingStream;
+use re_sdk_types::archetypes::{
+    Asset3D, LineStrips3D, Mesh3D, Points3D, SeriesLines, SeriesPoints, TextDocument,
+    ViewCoordinates,
+};
+use re_sdk_types::components::MediaType;
+
+use super::{TERRAIN_MESH_CELL_M, colormap, paths};
+use crate::experiment::RunConfig;
+use crate::task::TargetContext;
+use crate::world::World;
+
+/// The cannon's carriage and wheels (origin at the barrel pivot, Z up).
+const CANNON_BASE_OBJ: &[u8] = include_bytes!("../../assets/cannon-base.obj");
+/// The cannon's barrel (origin at the pivot, along +x).
+const CANNON_BARREL_OBJ: &[u8] = include_bytes!("../../assets/cannon-barrel.obj");
+
+/// Colours used throughout.
+pub(super) mod colour {
+    /// The episode's target.
+    pub const TARGET: [u8; 3] = [230, 57, 70];
+    /// Flown trajectories.
+    pub const TRAJECTORY: [u8; 3] = [255, 159, 28];
+    /// Impact points.
+    pub const IMPACT: [u8; 3] = [255, 230, 90];
+    /// The noise-free intended flight.
+    pub const INTENDED: [u8; 3] = [120, 170, 255];
+    /// Grid points and the target square.
+    pub const GRID: [u8; 3] = [200, 200, 200];
+    /// Cannon.
+    pub const CANNON: [u8; 3] = [60, 60, 70];
+    /// Chosen θ on posterior images.
+    pub const CHOSEN: [u8; 3] = [255, 255, 255];
+}
+
+/// A point `lift_m` above the ground at (x, y), as the viewer's f32.
+pub(super) fn on_ground(world: &World, x: f64, y: f64, lift_m: f64) -> [f32; 3] {
+    [
+        x as f32,
+        y as f32,
+        (world.terrain.height(x, y) + lift_m) as f32,
+    ]
+}
+
+/// A target on the ground.
+pub(super) fn target_point(world: &World, t: &TargetContext) -> [f32; 3] {
+    on_ground(world, t.x_m, t.y_m, 0.02)
+}
+
+/// A world-frame point as f32.
+pub(super) fn f32x3(p: [f64; 3]) -> [f32; 3] {
+    [p[0] as f32, p[1] as f32, p[2] as f32]
+}
+
+/// The terrain mesh: vertices on a `cell_m` grid over the whole square, coloured by height,
+/// with normals from central differences.
+pub(super) fn terrain_mesh(world: &World, cell_m: f64) -> Mesh3D {
+    let g = world.terrain.grid_with_cell(cell_m);
+    let (nx, ny) = (g.nx, g.ny);
+    let (lo, hi) = g
+        .heights_m
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &h| {
+            (a.min(h), b.max(h))
+        });
+    let h = |i: usize, j: usize| g.heights_m[j * nx + i];
+    let mut positions = Vec::with_capacity(nx * ny);
+    let mut normals = Vec::with_capacity(nx * ny);
+    let mut colours = Vec::with_capacity(nx * ny);
+    for j in 0..ny {
+        for i in 0..nx {
+            let z = h(i, j);
+            positions.push([
+                (g.x_min_m + i as f64 * g.cell_m) as f32,
+                (g.y_min_m + j as f64 * g.cell_m) as f32,
+                z as f32,
+            ]);
+            let dzdx = (h((i + 1).min(nx - 1), j) - h(i.saturating_sub(1), j)) / (2.0 * g.cell_m);
+            let dzdy = (h(i, (j + 1).min(ny - 1)) - h(i, j.saturating_sub(1))) / (2.0 * g.cell_m);
+            let n = (dzdx * dzdx + dzdy * dzdy + 1.0).sqrt();
+            normals.push([(-dzdx / n) as f32, (-dzdy / n) as f32, (1.0 / n) as f32]);
+            let [r, gr, b] = colormap::terrain(colormap::unit(z, lo, hi));
+            colours.push(re_sdk_types::components::Color::from_rgb(r, gr, b));
+        }
+    }
+    let mut triangles = Vec::with_capacity(2 * (nx - 1) * (ny - 1));
+    for j in 0..ny.saturating_sub(1) {
+        for i in 0..nx.saturating_sub(1) {
+            let a = (j * nx + i) as u32;
+            let b = a + 1;
+            let c = a + nx as u32;
+            let d = c + 1;
+            triangles.push([a, b, d]);
+            triangles.push([a, d, c]);
+        }
+    }
+    Mesh3D::new(positions)
+        .with_vertex_normals(normals)
+        .with_vertex_colors(colours)
+        .with_triangle_indices(triangles)
+}
+
+/// A closed polyline around the target square, following the ground.
+fn target_square(world: &World) -> Vec<[f32; 3]> {
+    let (x, y) = (world.targets.x_m, world.targets.y_m);
+    let corners = [
+        (x.min, y.min),
+        (x.max, y.min),
+        (x.max, y.max),
+        (x.min, y.max),
+        (x.min, y.min),
+    ];
+    let mut out = Vec::new();
+    for w in corners.windows(2) {
+        let ((x0, y0), (x1, y1)) = (w[0], w[1]);
+        let steps = 64;
+        for s in 0..steps {
+            let f = s as f64 / steps as f64;
+            out.push(on_ground(
+                world,
+                x0 + f * (x1 - x0),
+                y0 + f * (y1 - y0),
+                0.03,
+            ));
+        }
+    }
+    out.push(out[0]);
+    out
+}
+
+/// The run's configuration as markdown.
+fn info(world: &World, config: &RunConfig, grid: &super::PosteriorGrid, every: usize) -> String {
+    format!(
+        "# fcps run\n\n\
+         | | |\n|---|---|\n\
+         | world | {} (seed {}) |\n| method | {} ({} settings) |\n| physics | {} |\n\
+         | episodes | {} ({} random initial) |\n| checkpoints | every {} episodes, {}×{} grid |\n\
+         | posterior images | every {} episodes, {}×{} px (azimuth × elevation) at the chosen speed |\n\n\
+         Timelines: `episode`; `sim_time` for the ball of each flight.\n\
+         World frame: metres, right-handed, Z up; the cannon at the origin.\n",
+        world.name,
+        config.world_seed,
+        config.method.name(),
+        config.settings.name(),
+        config.physics.name(),
+        config.episodes,
+        config.initial,
+        config.eval_every,
+        config.grid,
+        config.grid,
+        every,
+        grid.width,
+        grid.height,
+    )
+}
+
+/// Logs everything static.
+pub(super) fn log_static(
+    rec: &RecordingStream,
+    world: &World,
+    config: &RunConfig,
+    options: &super::RecordOptions,
+) -> re_sdk::RecordingStreamResult<()> {
+    rec.log_static(paths::WORLD, &ViewCoordinates::RIGHT_HAND_Z_UP())?;
+    rec.log_static(paths::TERRAIN, &terrain_mesh(world, TERRAIN_MESH_CELL_M))?;
+    rec.log_static(
+        format!("{}/base", paths::CANNON),
+        &Asset3D::from_file_contents(CANNON_BASE_OBJ.to_vec(), Some(MediaType::obj()))
+            .with_albedo_factor(colour::CANNON),
+    )?;
+    rec.log_static(
+        format!("{}/model", paths::BARREL),
+        &Asset3D::from_file_contents(CANNON_BARREL_OBJ.to_vec(), Some(MediaType::obj()))
+            .with_albedo_factor(colour::CANNON),
+    )?;
+    rec.log_static(
+        paths::TARGET_SQUARE,
+        &LineStrips3D::new([target_square(world)])
+            .with_colors([colour::GRID])
+            .with_radii([0.02]),
+    )?;
+    let grid: Vec<[f32; 3]> = world
+        .target_grid(config.grid)
+        .iter()
+        .map(|t| target_point(world, t))
+        .collect();
+    rec.log_static(
+        "world/targets/grid",
+        &Points3D::new(grid)
+            .with_colors([colour::GRID])
+            .with_radii([0.08]),
+    )?;
+    rec.log_static(
+        paths::INFO,
+        &TextDocument::new(info(world, config, &options.grid, options.posterior_every))
+            .with_media_type(MediaType::markdown()),
+    )?;
+    for (path, name, rgb) in [
+        (paths::GRID_REWARD, "mean grid reward", [80u8, 180, 255]),
+        (paths::REGRET, "mean regret", [255, 120, 80]),
+        (paths::ORACLE_REWARD, "oracle", [180, 180, 180]),
+    ] {
+        rec.log_static(
+            path,
+            &SeriesLines::new()
+                .with_names([name])
+                .with_colors([rgb])
+                .with_widths([2.0]),
+        )?;
+    }
+    rec.log_static(
+        paths::TRAINING_REWARD,
+        &SeriesPoints::new()
+            .with_names(["training reward"])
+            .with_colors([colour::TRAJECTORY])
+            .with_marker_sizes([2.0]),
+    )?;
+    Ok(())
+}

@@ -1,0 +1,430 @@
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use fcps::experiment::{self, Method, NoObserver, Observer, Proposal, RunConfig, Tee};
+use fcps::learner::{Inspection, Learner, Settings};
+use fcps::sim::Physics;
+use fcps::viewer::read::{Chunk, chunks, summarise};
+use fcps::viewer::{Finished, PosteriorGrid, RecordOptions, Recorder, Sink, colormap, paths};
+use re_sdk_types::archetypes::{Image, Tensor};
+use re_sdk_types::components::{ImageBuffer, TensorData};
+use re_sdk_types::datatypes::TensorBuffer;
+
+use crate::common::{fcps, world};
+
+fn scratch_dir(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
+fn config(episodes: usize) -> RunConfig {
+    RunConfig {
+        method: Method::Fcps,
+        settings: Settings::Authors,
+        episodes,
+        initial: 9,
+        eval_every: 10,
+        grid: 8,
+        physics: Physics::Rapier,
+        world_seed: 2,
+        learner_seed: 0,
+        overrides: Default::default(),
+    }
+}
+
+/// Pixel launches, computed here from the documented layout (not with the library's helper).
+fn documented_thetas(w: &fcps::world::World, grid: PosteriorGrid, speed: f64) -> Vec<f64> {
+    let (az, el) = (w.launch.azimuth_rad, w.launch.elevation_rad);
+    let mut out = Vec::new();
+    for i in 0..grid.height {
+        for j in 0..grid.width {
+            out.push(el.max - (i as f64 + 0.5) * (el.max - el.min) / grid.height as f64);
+            out.push(az.min + (j as f64 + 0.5) * (az.max - az.min) / grid.width as f64);
+            out.push(speed);
+        }
+    }
+    out
+}
+
+/// Takes the learner's posterior over the whole documented grid at every 10th proposal.
+struct Capture {
+    world: fcps::world::World,
+    grid: PosteriorGrid,
+    seen: Vec<(usize, Inspection)>,
+}
+
+impl Observer for Capture {
+    fn on_proposal(&mut self, p: &Proposal<'_>, learner: &dyn Learner) {
+        if !p.initial && p.episode.is_multiple_of(10) {
+            let thetas = documented_thetas(&self.world, self.grid, p.commanded.speed_mps);
+            self.seen.push((p.episode, learner.inspect(p.ctx, &thetas)));
+        }
+    }
+}
+
+fn at_path<'a>(all: &'a [Chunk], path: &str) -> Vec<&'a Chunk> {
+    all.iter()
+        .filter(|c| c.entity_path().to_string().trim_start_matches('/') == path)
+        .collect()
+}
+
+/// (episode, batch) of one component across the chunks of an entity.
+fn rows<C: re_sdk::Component + Clone>(
+    all: &[Chunk],
+    path: &str,
+    component: re_sdk::ComponentIdentifier,
+) -> Vec<(i64, Vec<C>)> {
+    let episode = re_sdk::TimelineName::from("episode");
+    let mut out = Vec::new();
+    for c in at_path(all, path) {
+        let times = c
+            .iter_component_indices(episode, component)
+            .map(|(t, _)| t.as_i64());
+        for (t, batch) in times.zip(c.iter_component::<C>(component)) {
+            out.push((t, batch.to_vec()));
+        }
+    }
+    out
+}
+
+#[test]
+fn recording_holds_the_scene_the_episodes_and_the_learners_posterior() {
+    let w = world("random", 2);
+    let dir = scratch_dir("viewer-file-sink");
+    let path = dir.join("run.rrd");
+    let options = RecordOptions::default();
+    let grid = options.grid;
+    let mut recorder = Recorder::open(&w, &config(20), &Sink::Save(path.clone()), options, None)
+        .expect("recorder opens");
+    let mut capture = Capture {
+        world: w.clone(),
+        grid,
+        seen: Vec::new(),
+    };
+    let result =
+        experiment::run(&w, &config(20), None, &mut Tee(&mut recorder, &mut capture)).expect("run");
+    assert_eq!(recorder.finish(), Finished::Saved(path.clone()));
+    assert!(!dir.join("run.rrd.partial").exists());
+
+    let all = chunks(&path).expect("the rerun decoder reads the file back");
+    let summary = summarise(&all);
+    let mut expected: Vec<String> = [
+        paths::WORLD,
+        paths::TERRAIN,
+        paths::CANNON,
+        paths::BARREL,
+        paths::TARGET_SQUARE,
+        paths::SHOT_TARGET,
+        paths::SHOT_TRAJECTORY,
+        paths::SHOT_BALL,
+        paths::SHOT_IMPACT,
+        paths::SHOT_INTENDED,
+        paths::EVAL_TARGETS,
+        paths::EVAL_IMPACTS,
+        paths::EVAL_MISSES,
+        paths::TRAINING_REWARD,
+        paths::GRID_REWARD,
+        paths::INFO,
+        paths::LOG,
+        "world/cannon/base",
+        "world/cannon/barrel/model",
+        "world/targets/grid",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    for s in paths::SURFACES {
+        for leaf in ["image", "values", "chosen"] {
+            expected.push(format!("{}/{s}/{leaf}", paths::POSTERIOR));
+        }
+    }
+    for p in &expected {
+        assert!(
+            summary.rows.contains_key(p),
+            "missing entity {p}: {:?}",
+            summary.rows.keys()
+        );
+    }
+    let episodes = |p: &str| summary.episodes.get(p).cloned().unwrap_or_default();
+    // No oracle was given: the regret and oracle series have only their static style.
+    assert!(episodes(paths::REGRET).is_empty());
+    assert!(episodes(paths::ORACLE_REWARD).is_empty());
+    assert_eq!(episodes(paths::GRID_REWARD), BTreeSet::from([10, 20]));
+    assert_eq!(
+        episodes(paths::SHOT_IMPACT),
+        (1..=20).collect::<BTreeSet<i64>>()
+    );
+    assert_eq!(episodes(paths::SHOT_TRAJECTORY).len(), 20);
+    assert_eq!(episodes(paths::EVAL_TARGETS), BTreeSet::from([10, 20]));
+    assert_eq!(episodes("posterior/mean/image"), BTreeSet::from([10, 20]));
+    assert_eq!(summary.rows[paths::SHOT_IMPACT], 20);
+    // The ball has one row per trajectory sample of every flight.
+    assert!(summary.rows[paths::SHOT_BALL] > 20 * 10);
+
+    // The posterior images are the learner's posterior at the documented pixel launches.
+    assert_eq!(capture.seen.len(), 2);
+    for (ep, ins) in &capture.seen {
+        for (name, want) in paths::SURFACES
+            .iter()
+            .zip([&ins.mean, &ins.sd, &ins.acquisition])
+        {
+            let base = format!("{}/{name}", paths::POSTERIOR);
+            let tensors: Vec<(i64, Vec<TensorData>)> = rows(
+                &all,
+                &format!("{base}/values"),
+                Tensor::descriptor_data().component,
+            );
+            let (_, t) = tensors
+                .iter()
+                .find(|(t, _)| t == &(*ep as i64))
+                .expect("values tensor at the episode");
+            let got: Vec<f32> = match &t[0].0.buffer {
+                TensorBuffer::F32(b) => b.to_vec(),
+                other => panic!("{name} values are {:?}, not f32", other.dtype()),
+            };
+            assert_eq!(
+                t[0].0.shape.to_vec(),
+                vec![grid.height as u64, grid.width as u64]
+            );
+            assert_eq!(got.len(), want.len());
+            for (k, (g, v)) in got.iter().zip(want.iter()).enumerate() {
+                assert_eq!(*g, *v as f32, "{name} pixel {k} at episode {ep}");
+            }
+            let images: Vec<(i64, Vec<ImageBuffer>)> = rows(
+                &all,
+                &format!("{base}/image"),
+                Image::descriptor_buffer().component,
+            );
+            let (_, img) = images
+                .iter()
+                .find(|(t, _)| t == &(*ep as i64))
+                .expect("image at the episode");
+            let bytes: &[u8] = &img[0].0.0;
+            let [lo, hi] = colormap::value_range(want);
+            for k in [
+                0,
+                1,
+                37,
+                grid.width * 7 + 11,
+                want.len() / 2,
+                want.len() - 1,
+            ] {
+                let rgb = colormap::viridis(colormap::unit(want[k], lo, hi));
+                assert_eq!(&bytes[3 * k..3 * k + 3], &rgb, "{name} image pixel {k}");
+            }
+        }
+    }
+    // The recorded run is the run: as many training rewards as episodes.
+    assert_eq!(result.episodes.len(), 20);
+}
+
+#[test]
+fn recording_does_not_change_the_run() {
+    let w = world("random", 2);
+    let dir = scratch_dir("viewer-same-run");
+    let mut recorder = Recorder::open(
+        &w,
+        &config(20),
+        &Sink::Save(dir.join("r.rrd")),
+        RecordOptions::default(),
+        None,
+    )
+    .expect("recorder opens");
+    let recorded = experiment::run(&w, &config(20), None, &mut recorder).expect("run");
+    recorder.finish();
+    let plain = experiment::run(&w, &config(20), None, &mut NoObserver).expect("run");
+    assert_eq!(recorded.episodes, plain.episodes);
+    assert_eq!(recorded.checkpoints, plain.checkpoints);
+}
+
+#[test]
+fn main_run_saves_beside_its_results_and_says_how_to_open_it() {
+    let dir = scratch_dir("viewer-main-run");
+    let out = dir.to_str().expect("utf-8 path");
+    let o = fcps(&[
+        "--world",
+        "flat",
+        "--episodes",
+        "12",
+        "--no-oracle",
+        "--quiet",
+        "--out",
+        out,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let file = dir.join("flat-seed1-fcps-authors-rapier.rrd");
+    assert!(
+        stdout.contains(&format!(
+            "recording: {} (open it with: rerun ",
+            file.display()
+        )),
+        "{stdout}"
+    );
+    assert!(file.exists());
+    assert!(
+        dir.join("flat-seed1-fcps-authors-rapier/result.json")
+            .exists()
+    );
+    let s = fcps(&["recording", file.to_str().expect("utf-8")]);
+    assert!(s.status.success());
+    let listing = String::from_utf8_lossy(&s.stdout);
+    assert!(listing.contains("world/terrain"), "{listing}");
+    assert!(listing.contains("world/shot/impact"), "{listing}");
+
+    // --no-record writes no recording.
+    let quiet = dir.join("no-record");
+    let q = quiet.to_str().expect("utf-8");
+    let o = fcps(&[
+        "--world",
+        "flat",
+        "--episodes",
+        "12",
+        "--no-oracle",
+        "--quiet",
+        "--out",
+        q,
+        "--no-record",
+    ]);
+    assert!(o.status.success());
+    assert!(!quiet.join("flat-seed1-fcps-authors-rapier.rrd").exists());
+    assert!(
+        quiet
+            .join("flat-seed1-fcps-authors-rapier/result.json")
+            .exists()
+    );
+}
+
+#[test]
+fn spawn_without_a_viewer_falls_back_to_a_file() {
+    let dir = scratch_dir("viewer-spawn");
+    let out = dir.to_str().expect("utf-8 path");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_fcps"))
+        .args([
+            "--world",
+            "flat",
+            "--episodes",
+            "12",
+            "--no-oracle",
+            "--quiet",
+            "--out",
+            out,
+            "--spawn",
+        ])
+        .env("PATH", "")
+        .output()
+        .expect("runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("could not start a viewer"), "{stderr}");
+    assert!(dir.join("flat-seed1-fcps-authors-rapier.rrd").exists());
+}
+
+#[test]
+fn connect_to_nothing_finishes_in_bounded_time_warns_and_keeps_results() {
+    // A free ephemeral port where nothing listens.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("ephemeral port")
+        .port();
+    let dir = scratch_dir("viewer-connect");
+    let out = dir.to_str().expect("utf-8 path");
+    let addr = format!("127.0.0.1:{port}");
+    let started = Instant::now();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_fcps"))
+        .args([
+            "--world",
+            "flat",
+            "--episodes",
+            "12",
+            "--no-oracle",
+            "--quiet",
+            "--out",
+            out,
+        ])
+        .args(["--connect", &addr])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("starts");
+    let bound = Duration::from_secs(90);
+    loop {
+        if child.try_wait().expect("waits").is_some() {
+            break;
+        }
+        if started.elapsed() > bound {
+            let _ = child.kill();
+            panic!("--connect to a dead port did not finish within {bound:?}");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let o = child.wait_with_output().expect("output");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("not delivered"), "{stderr}");
+    assert!(stderr.contains(&addr), "{stderr}");
+    assert!(
+        dir.join("flat-seed1-fcps-authors-rapier/result.json")
+            .exists()
+    );
+}
+
+#[test]
+fn experiment_records_each_run_when_asked() {
+    let dir = scratch_dir("viewer-experiment");
+    let out = dir.join("exp");
+    let rec = dir.join("rec");
+    let o = fcps(&[
+        "experiment",
+        "--worlds",
+        "1",
+        "--episodes",
+        "10",
+        "--methods",
+        "fcps:authors",
+        "--physics",
+        "analytic",
+        "--quiet",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--record",
+        rec.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let files: Vec<_> = std::fs::read_dir(&rec)
+        .expect("record dir")
+        .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().to_string()))
+        .collect();
+    assert_eq!(
+        files,
+        vec!["paper-seed1-fcps-authors-analytic.rrd".to_string()],
+        "{files:?}"
+    );
+}
+
+#[test]
+fn recording_flags_out_of_range_are_refused() {
+    let o = fcps(&[
+        "--world",
+        "flat",
+        "--episodes",
+        "12",
+        "--posterior-every",
+        "100001",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("--posterior-every 100001 is out of range")
+    );
+    let o = fcps(&["--world", "flat", "--episodes", "12", "--connect", "nohost"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("expected HOST:PORT"));
+    let o = fcps(&["--world", "flat", "--spawn", "--no-record"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = fcps(&["recording", "/nonexistent/x.rrd"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/x.rrd"));
+}
