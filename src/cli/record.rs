@@ -52,7 +52,7 @@ pub(super) fn sink(a: &RecordArgs, default_file: PathBuf) -> Result<Option<Sink>
 /// A run's recorder, if it records.
 pub(super) struct Session<'w> {
     #[cfg(feature = "viewer")]
-    recorder: Option<viewer::Recorder<'w>>,
+    recorder: Option<viewer::Recorder>,
     none: NoObserver,
     _world: std::marker::PhantomData<&'w World>,
 }

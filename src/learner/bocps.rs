@@ -103,6 +103,7 @@ impl BocpsConfig {
 }
 
 /// The BO-CPS learner.
+#[derive(Clone)]
 pub struct Bocps {
     config: BocpsConfig,
     bounds: LaunchBounds,
@@ -294,5 +295,9 @@ impl Learner for Bocps {
 
     fn n_observed(&self) -> usize {
         self.gp.len()
+    }
+
+    fn snapshot(&self) -> Box<dyn Learner> {
+        Box::new(self.clone())
     }
 }

@@ -126,6 +126,7 @@ impl FcpsConfig {
 }
 
 /// The FCPS-BO learner.
+#[derive(Clone)]
 pub struct Fcps {
     config: FcpsConfig,
     bounds: LaunchBounds,
@@ -441,5 +442,9 @@ impl Learner for Fcps {
 
     fn n_observed(&self) -> usize {
         self.shots.len()
+    }
+
+    fn snapshot(&self) -> Box<dyn Learner> {
+        Box::new(self.clone())
     }
 }

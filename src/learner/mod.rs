@@ -125,6 +125,9 @@ pub trait Learner: Send {
 
     /// Shots observed so far.
     fn n_observed(&self) -> usize;
+
+    /// A copy of the learner as it is now (the viewer inspects copies off the loop's thread).
+    fn snapshot(&self) -> Box<dyn Learner>;
 }
 
 /// When a learner refits its hyperparameters: after the n-th shot for n = first, 2·first, 4·first, …

@@ -3,7 +3,8 @@
 //! it; everything it shows comes through the observer hooks and [`crate::learner::Learner::inspect`].
 //!
 //! What is logged (entity paths in [`paths`]; timelines `episode` and, for flights, `sim_time`):
-//! - static: the terrain as a mesh coloured by height ([`TERRAIN_MESH_CELL_M`] spacing), the cannon
+//! - static: the terrain around the target square as a mesh coloured by height
+//!   ([`TERRAIN_MESH_CELL_M`] spacing, [`TERRAIN_MESH_MARGIN_M`] margin), the cannon
 //!   (`assets/cannon-*.obj`), the target square and the evaluation grid, the world's axes
 //!   (right-handed, Z up, metres);
 //! - each episode: the target, the flown trajectory (and the ball along it on `sim_time`), the
@@ -38,6 +39,9 @@ pub const AVAILABLE: bool = cfg!(feature = "viewer");
 
 /// Spacing of the terrain mesh shown in the viewer, metres (the physics uses its own, finer grid).
 pub const TERRAIN_MESH_CELL_M: f64 = 0.25;
+
+/// The mesh covers the target square and this much around it, metres (within the terrain).
+pub const TERRAIN_MESH_MARGIN_M: f64 = 3.0;
 
 /// Rewards are coloured over this range (clamped), so colours compare across checkpoints.
 pub const REWARD_COLOUR_RANGE: [f64; 2] = [-2.0, 0.0];
@@ -95,10 +99,11 @@ pub struct PosteriorGrid {
 }
 
 impl PosteriorGrid {
-    /// The default: 72 × 36 (5° of azimuth and ~1.8° of elevation per pixel in the paper's world).
+    /// The default: 64 × 32 (5.6° of azimuth and 2.4° of elevation per pixel in the paper's
+    /// world).
     pub const DEFAULT: PosteriorGrid = PosteriorGrid {
-        width: 72,
-        height: 36,
+        width: 64,
+        height: 32,
     };
 
     /// The launches of every pixel, row-major (θ = elevation, azimuth, speed).

@@ -17,6 +17,7 @@ use crate::experiment::{
 };
 use crate::learner::{Context, Learner};
 use crate::sim::{Ballistics, Physics, Record, TrajectorySample};
+use crate::task::Launch;
 use crate::world::World;
 
 /// Seconds of `sim_time` left between two flights.
@@ -44,18 +45,50 @@ enum Output {
     Stream(String),
 }
 
-/// Logs a run; see the module docs of [`crate::viewer`] for what and where.
-pub struct Recorder<'w> {
+/// What the episode loop hands to the logging thread (owned: the loop never waits for it).
+enum Msg {
+    /// A posterior snapshot: a copy of the learner as it chose, and what it chose.
+    Posterior {
+        episode: usize,
+        sim_clock_secs: f64,
+        ctx: Context,
+        commanded: Launch,
+        learner: Box<dyn Learner>,
+    },
+    /// A training shot and its flight.
+    Shot {
+        record: Box<EpisodeRecord>,
+        trajectory: Vec<TrajectorySample>,
+        sim_clock_secs: f64,
+    },
+    /// A checkpoint.
+    Checkpoint {
+        checkpoint: Box<Checkpoint>,
+        sim_clock_secs: f64,
+    },
+}
+
+/// Logs a run; see the module docs of [`crate::viewer`] for what and where. The episode loop only
+/// copies what it sees into a channel; a logging thread inspects the learner's copies, builds the
+/// images and serialises everything, so recording costs the loop little.
+pub struct Recorder {
     rec: Option<RecordingStream>,
+    tx: Option<std::sync::mpsc::Sender<Msg>>,
+    worker: Option<std::thread::JoinHandle<(usize, Option<String>)>>,
     output: Output,
-    world: &'w World,
+    options: RecordOptions,
+    trajectory: Vec<TrajectorySample>,
+    /// Cumulative simulated time at the start of the current flight.
+    sim_clock_secs: f64,
+}
+
+/// The logging thread's state.
+struct Logger {
+    world: World,
     options: RecordOptions,
     analytic: Box<dyn Ballistics>,
     contexts: Vec<Context>,
     oracle_mean: Option<f64>,
-    trajectory: Vec<TrajectorySample>,
-    /// Cumulative simulated time at the start of the current flight.
-    sim_clock_secs: f64,
     log_errors: usize,
     first_error: Option<String>,
 }
@@ -77,19 +110,20 @@ pub enum OpenError {
     },
 }
 
-impl<'w> Recorder<'w> {
-    /// Opens `sink` and logs the static scene.
+impl Recorder {
+    /// Opens `sink`; the logging thread starts with the static scene.
     pub fn open(
-        world: &'w World,
+        world: &World,
         config: &RunConfig,
         sink: &Sink,
         options: RecordOptions,
         oracle: Option<&[OracleTarget]>,
-    ) -> Result<Recorder<'w>, OpenError> {
+    ) -> Result<Recorder, OpenError> {
         let name = super::recording_name(&world.name, config);
         let builder = RecordingStreamBuilder::new("fcps")
             .recording_id(name.clone())
-            .recording_name(name);
+            .recording_name(name)
+            .with_default_blueprint(scene::blueprint());
         let sink_err = |e: re_sdk::RecordingStreamError| OpenError::Sink(e.to_string());
         let (rec, output) = match sink {
             Sink::Save(path) => {
@@ -123,51 +157,51 @@ impl<'w> Recorder<'w> {
         // Only the run's own timelines: no wall-clock or tick columns.
         rec.set_log_time_enabled(false);
         rec.set_log_tick_enabled(false);
-        let mut r = Recorder {
-            rec: Some(rec),
-            output,
-            world,
-            options,
+        let mut logger = Logger {
+            world: world.clone(),
+            options: options.clone(),
             analytic: Physics::Analytic.backend(world),
             contexts: evaluation_contexts(world, config.grid),
             oracle_mean: oracle
                 .map(|o| o.iter().map(|t| t.reward).sum::<f64>() / o.len().max(1) as f64),
-            trajectory: Vec::new(),
-            sim_clock_secs: 0.0,
             log_errors: 0,
             first_error: None,
         };
-        let result = r.with_rec(|rec| {
-            scene::log_static(rec, world, config, &r.options)?;
-            rec.set_time_sequence("episode", 0);
-            rec.set_duration_secs("sim_time", 0.0);
-            log_cannon(rec, world, 0.0, 0.6)
-        });
-        r.note(result);
-        Ok(r)
+        let (tx, rx) = std::sync::mpsc::channel::<Msg>();
+        let worker_rec = rec.clone();
+        let config = config.clone();
+        let worker = std::thread::Builder::new()
+            .name("fcps-recorder".into())
+            .spawn(move || {
+                let r = logger.log_static(&worker_rec, &config);
+                logger.note(r);
+                for msg in rx {
+                    let r = logger.log(&worker_rec, msg);
+                    logger.note(r);
+                }
+                (logger.log_errors, logger.first_error)
+            })
+            .map_err(|e| OpenError::Sink(format!("starting the recorder's thread: {e}")))?;
+        Ok(Recorder {
+            rec: Some(rec),
+            tx: Some(tx),
+            worker: Some(worker),
+            output,
+            options,
+            trajectory: Vec::new(),
+            sim_clock_secs: 0.0,
+        })
     }
 
-    /// Runs `f` on the stream (a no-op after finish).
-    fn with_rec(
-        &self,
-        f: impl FnOnce(&RecordingStream) -> re_sdk::RecordingStreamResult<()>,
-    ) -> re_sdk::RecordingStreamResult<()> {
-        match &self.rec {
-            Some(r) => f(r),
-            None => Ok(()),
+    /// Hands `msg` to the logging thread (dropped if it has gone).
+    fn send(&self, msg: Msg) {
+        if let Some(tx) = &self.tx {
+            let _ = tx.send(msg);
         }
     }
 
-    /// Keeps count of failed log calls (a recording never fails the run).
-    fn note(&mut self, r: re_sdk::RecordingStreamResult<()>) {
-        if let Err(e) = r {
-            self.log_errors += 1;
-            self.first_error.get_or_insert_with(|| e.to_string());
-        }
-    }
-
-    /// Flushes (waiting at most the flush timeout for a viewer), closes the stream and, for a
-    /// file, moves it to its final name.
+    /// Lets the logging thread finish, flushes (waiting at most the flush timeout for a viewer),
+    /// closes the stream and, for a file, moves it to its final name.
     pub fn finish(mut self) -> Finished {
         self.close()
     }
@@ -179,12 +213,16 @@ impl<'w> Recorder<'w> {
                 why: "already finished".into(),
             };
         };
+        self.tx = None;
+        let (log_errors, first_error) = match self.worker.take().map(|w| w.join()) {
+            Some(Ok(report)) => report,
+            Some(Err(_)) => (1, Some("the recorder's thread panicked".to_string())),
+            None => (0, None),
+        };
         let flushed = rec.flush_with_timeout(self.options.flush_timeout);
         drop(rec);
-        let log_problem = self
-            .first_error
-            .as_ref()
-            .map(|e| format!("{} log calls failed, the first: {e}", self.log_errors));
+        let log_problem =
+            first_error.map(|e| format!("{log_errors} log calls failed, the first: {e}"));
         match &self.output {
             Output::File { partial, path } => {
                 let why = match (flushed, log_problem) {
@@ -222,23 +260,71 @@ impl<'w> Recorder<'w> {
             },
         }
     }
+}
+
+impl Logger {
+    /// Keeps count of failed log calls (a recording never fails the run).
+    fn note(&mut self, r: re_sdk::RecordingStreamResult<()>) {
+        if let Err(e) = r {
+            self.log_errors += 1;
+            self.first_error.get_or_insert_with(|| e.to_string());
+        }
+    }
+
+    fn log_static(
+        &self,
+        rec: &RecordingStream,
+        config: &RunConfig,
+    ) -> re_sdk::RecordingStreamResult<()> {
+        scene::log_static(rec, &self.world, config, &self.options)?;
+        rec.set_time_sequence("episode", 0);
+        rec.set_duration_secs("sim_time", 0.0);
+        log_cannon(rec, &self.world, 0.0, 0.6)
+    }
+
+    fn log(&self, rec: &RecordingStream, msg: Msg) -> re_sdk::RecordingStreamResult<()> {
+        match msg {
+            Msg::Posterior {
+                episode,
+                sim_clock_secs,
+                ctx,
+                commanded,
+                learner,
+            } => {
+                rec.set_time_sequence("episode", episode as i64);
+                rec.set_duration_secs("sim_time", sim_clock_secs);
+                self.log_posterior(rec, episode, &ctx, &commanded, learner.as_ref())
+            }
+            Msg::Shot {
+                record,
+                trajectory,
+                sim_clock_secs,
+            } => self.log_shot(rec, &record, &trajectory, sim_clock_secs),
+            Msg::Checkpoint {
+                checkpoint,
+                sim_clock_secs,
+            } => self.log_checkpoint(rec, &checkpoint, sim_clock_secs),
+        }
+    }
 
     /// The posterior images of one proposal.
     fn log_posterior(
         &self,
         rec: &RecordingStream,
-        p: &Proposal<'_>,
+        episode: usize,
+        ctx: &Context,
+        commanded: &Launch,
         learner: &dyn Learner,
     ) -> re_sdk::RecordingStreamResult<()> {
         let grid = self.options.grid;
         let bounds = &self.world.launch;
-        let thetas = grid.thetas(bounds, p.commanded.speed_mps);
-        let ins = learner.inspect(p.ctx, &thetas);
+        let thetas = grid.thetas(bounds, commanded.speed_mps);
+        let ins = learner.inspect(ctx, &thetas);
         let n = grid.width * grid.height;
         if ins.mean.len() != n || ins.sd.len() != n || ins.acquisition.len() != n {
             return Ok(());
         }
-        let [cx, cy] = grid.pixel_of(bounds, p.commanded);
+        let [cx, cy] = grid.pixel_of(bounds, commanded);
         for (name, values) in paths::SURFACES
             .iter()
             .zip([&ins.mean, &ins.sd, &ins.acquisition])
@@ -266,21 +352,20 @@ impl<'w> Recorder<'w> {
                 format!("{base}/chosen"),
                 &Points2D::new([[cx as f32, cy as f32]])
                     .with_colors([colour::CHOSEN])
-                    .with_radii([0.8])
-                    .with_labels(["chosen θ"]),
+                    .with_radii([1.2]),
             )?;
         }
         rec.log(
             paths::LOG,
             &TextLog::new(format!(
                 "episode {}: posterior for target ({:.2}, {:.2}) m at speed {:.3} m/s after {} shots; chosen elevation {:.3} rad, azimuth {:.3} rad",
-                p.episode,
-                p.ctx.target.x_m,
-                p.ctx.target.y_m,
-                p.commanded.speed_mps,
+                episode,
+                ctx.target.x_m,
+                ctx.target.y_m,
+                commanded.speed_mps,
                 learner.n_observed(),
-                p.commanded.elevation_rad,
-                p.commanded.azimuth_rad
+                commanded.elevation_rad,
+                commanded.azimuth_rad
             )),
         )
     }
@@ -289,10 +374,12 @@ impl<'w> Recorder<'w> {
         &self,
         rec: &RecordingStream,
         r: &EpisodeRecord,
+        trajectory: &[TrajectorySample],
+        sim_clock_secs: f64,
     ) -> re_sdk::RecordingStreamResult<()> {
-        let world = self.world;
+        let world = &self.world;
         rec.set_time_sequence("episode", r.episode as i64);
-        rec.set_duration_secs("sim_time", self.sim_clock_secs);
+        rec.set_duration_secs("sim_time", sim_clock_secs);
         log_cannon(
             rec,
             world,
@@ -307,7 +394,7 @@ impl<'w> Recorder<'w> {
         )?;
         let start = f32x3(world.ball_start_in_world());
         let mut path = vec![start];
-        path.extend(self.trajectory.iter().map(|s| f32x3(s.centre_in_world)));
+        path.extend(trajectory.iter().map(|s| f32x3(s.centre_in_world)));
         path.push(f32x3(r.impact_in_world));
         rec.log(
             paths::SHOT_TRAJECTORY,
@@ -341,13 +428,10 @@ impl<'w> Recorder<'w> {
         }
         rec.log(paths::TRAINING_REWARD, &Scalars::single(r.reward))?;
         // The ball along its flight, on the cumulative `sim_time`.
-        if !self.trajectory.is_empty() {
-            let k = self.trajectory.len();
-            let times = self
-                .trajectory
-                .iter()
-                .map(|s| self.sim_clock_secs + s.t_secs);
-            let positions = self.trajectory.iter().map(|s| f32x3(s.centre_in_world));
+        if !trajectory.is_empty() {
+            let k = trajectory.len();
+            let times = trajectory.iter().map(|s| sim_clock_secs + s.t_secs);
+            let positions = trajectory.iter().map(|s| f32x3(s.centre_in_world));
             rec.send_columns(
                 paths::SHOT_BALL,
                 [
@@ -366,10 +450,11 @@ impl<'w> Recorder<'w> {
         &self,
         rec: &RecordingStream,
         cp: &Checkpoint,
+        sim_clock_secs: f64,
     ) -> re_sdk::RecordingStreamResult<()> {
-        let world = self.world;
+        let world = &self.world;
         rec.set_time_sequence("episode", cp.episode as i64);
-        rec.set_duration_secs("sim_time", self.sim_clock_secs);
+        rec.set_duration_secs("sim_time", sim_clock_secs);
         let targets: Vec<[f32; 3]> = self
             .contexts
             .iter()
@@ -427,7 +512,6 @@ impl<'w> Recorder<'w> {
         )
     }
 }
-
 /// The cannon turned to `azimuth_rad` and its barrel tilted up by `elevation_rad`.
 fn log_cannon(
     rec: &RecordingStream,
@@ -451,7 +535,7 @@ fn log_cannon(
     )
 }
 
-impl Observer for Recorder<'_> {
+impl Observer for Recorder {
     fn wants_trajectories(&self) -> bool {
         true
     }
@@ -461,12 +545,13 @@ impl Observer for Recorder<'_> {
         if p.initial || every == 0 || !p.episode.is_multiple_of(every) {
             return;
         }
-        let r = self.with_rec(|rec| {
-            rec.set_time_sequence("episode", p.episode as i64);
-            rec.set_duration_secs("sim_time", self.sim_clock_secs);
-            self.log_posterior(rec, p, learner)
+        self.send(Msg::Posterior {
+            episode: p.episode,
+            sim_clock_secs: self.sim_clock_secs,
+            ctx: p.ctx.clone(),
+            commanded: *p.commanded,
+            learner: learner.snapshot(),
         });
-        self.note(r);
     }
 
     fn on_trajectory(&mut self, _episode: usize, samples: &[TrajectorySample]) {
@@ -475,15 +560,20 @@ impl Observer for Recorder<'_> {
     }
 
     fn on_shot(&mut self, record: &EpisodeRecord, _learner: &dyn Learner) {
-        let r = self.with_rec(|rec| self.log_shot(rec, record));
-        self.note(r);
+        let trajectory = std::mem::take(&mut self.trajectory);
+        self.send(Msg::Shot {
+            record: Box::new(record.clone()),
+            trajectory,
+            sim_clock_secs: self.sim_clock_secs,
+        });
         self.sim_clock_secs += record.flight_secs + FLIGHT_GAP_SECS;
-        self.trajectory.clear();
     }
 
     fn on_checkpoint(&mut self, checkpoint: &Checkpoint, _learner: &dyn Learner) {
-        let r = self.with_rec(|rec| self.log_checkpoint(rec, checkpoint));
-        self.note(r);
+        self.send(Msg::Checkpoint {
+            checkpoint: Box::new(checkpoint.clone()),
+            sim_clock_secs: self.sim_clock_secs,
+        });
     }
 
     fn on_finish(&mut self) -> Option<String> {

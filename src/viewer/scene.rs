@@ -8,7 +8,7 @@ use re_sdk_types::archetypes::{
 };
 use re_sdk_types::components::MediaType;
 
-use super::{TERRAIN_MESH_CELL_M, colormap, paths};
+use super::{TERRAIN_MESH_CELL_M, TERRAIN_MESH_MARGIN_M, colormap, paths};
 use crate::experiment::RunConfig;
 use crate::task::TargetContext;
 use crate::world::World;
@@ -55,40 +55,40 @@ pub(super) fn f32x3(p: [f64; 3]) -> [f32; 3] {
     [p[0] as f32, p[1] as f32, p[2] as f32]
 }
 
-/// The terrain mesh: vertices on a `cell_m` grid over the whole square, coloured by height,
-/// with normals from central differences.
-pub(super) fn terrain_mesh(world: &World, cell_m: f64) -> Mesh3D {
-    let g = world.terrain.grid_with_cell(cell_m);
-    let (nx, ny) = (g.nx, g.ny);
-    let (lo, hi) = g
-        .heights_m
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &h| {
-            (a.min(h), b.max(h))
-        });
-    let h = |i: usize, j: usize| g.heights_m[j * nx + i];
+/// The terrain mesh over the target square and `margin_m` around it (within the terrain):
+/// vertices on a `cell_m` grid, coloured by height, with normals from the exact gradient.
+pub(super) fn terrain_mesh(world: &World, cell_m: f64, margin_m: f64) -> Mesh3D {
+    let half = world.terrain.half_extent_m();
+    let span = |i: crate::task::Interval| {
+        let lo = (i.min - margin_m).max(-half);
+        let hi = (i.max + margin_m).min(half);
+        let n = (((hi - lo) / cell_m).ceil() as usize).max(1) + 1;
+        (lo, (hi - lo) / (n - 1) as f64, n)
+    };
+    let (x0, dx, nx) = span(world.targets.x_m);
+    let (y0, dy, ny) = span(world.targets.y_m);
+    let mut heights = Vec::with_capacity(nx * ny);
     let mut positions = Vec::with_capacity(nx * ny);
     let mut normals = Vec::with_capacity(nx * ny);
-    let mut colours = Vec::with_capacity(nx * ny);
     for j in 0..ny {
         for i in 0..nx {
-            let z = h(i, j);
-            positions.push([
-                (g.x_min_m + i as f64 * g.cell_m) as f32,
-                (g.y_min_m + j as f64 * g.cell_m) as f32,
-                z as f32,
-            ]);
-            let dzdx = (h((i + 1).min(nx - 1), j) - h(i.saturating_sub(1), j)) / (2.0 * g.cell_m);
-            let dzdy = (h(i, (j + 1).min(ny - 1)) - h(i, j.saturating_sub(1))) / (2.0 * g.cell_m);
-            let n = (dzdx * dzdx + dzdy * dzdy + 1.0).sqrt();
-            normals.push([(-dzdx / n) as f32, (-dzdy / n) as f32, (1.0 / n) as f32]);
-            let [r, gr, b] = colormap::terrain(colormap::unit(z, lo, hi));
-            colours.push(re_sdk_types::components::Color::from_rgb(r, gr, b));
+            let (x, y) = (x0 + i as f64 * dx, y0 + j as f64 * dy);
+            let jet = world.terrain.jet(x, y);
+            let [gx, gy] = jet.gradient;
+            let n = (gx * gx + gy * gy + 1.0).sqrt();
+            heights.push(jet.height_m);
+            positions.push([x as f32, y as f32, jet.height_m as f32]);
+            normals.push([(-gx / n) as f32, (-gy / n) as f32, (1.0 / n) as f32]);
         }
     }
+    let [lo, hi] = colormap::value_range(&heights);
+    let colours = heights.iter().map(|&z| {
+        let [r, g, b] = colormap::terrain(colormap::unit(z, lo, hi));
+        re_sdk_types::components::Color::from_rgb(r, g, b)
+    });
     let mut triangles = Vec::with_capacity(2 * (nx - 1) * (ny - 1));
-    for j in 0..ny.saturating_sub(1) {
-        for i in 0..nx.saturating_sub(1) {
+    for j in 0..ny - 1 {
+        for i in 0..nx - 1 {
             let a = (j * nx + i) as u32;
             let b = a + 1;
             let c = a + nx as u32;
@@ -165,7 +165,10 @@ pub(super) fn log_static(
     options: &super::RecordOptions,
 ) -> re_sdk::RecordingStreamResult<()> {
     rec.log_static(paths::WORLD, &ViewCoordinates::RIGHT_HAND_Z_UP())?;
-    rec.log_static(paths::TERRAIN, &terrain_mesh(world, TERRAIN_MESH_CELL_M))?;
+    rec.log_static(
+        paths::TERRAIN,
+        &terrain_mesh(world, TERRAIN_MESH_CELL_M, TERRAIN_MESH_MARGIN_M),
+    )?;
     rec.log_static(
         format!("{}/base", paths::CANNON),
         &Asset3D::from_file_contents(CANNON_BASE_OBJ.to_vec(), Some(MediaType::obj()))
@@ -219,4 +222,57 @@ pub(super) fn log_static(
             .with_marker_sizes([2.0]),
     )?;
     Ok(())
+}
+
+/// The default layout: the 3-D scene and the learning curves on the left; the three posterior
+/// images and the run's notes on the right; the `episode` timeline, following the latest data.
+pub(super) fn blueprint() -> re_sdk::blueprint::Blueprint {
+    use re_sdk::blueprint::components::PlayState;
+    use re_sdk::blueprint::{
+        Blueprint, ContainerLike, Horizontal, Spatial2DView, Spatial3DView, Tabs, TextDocumentView,
+        TextLogView, TimePanel, TimeSeriesView, Vertical,
+    };
+    let posterior = |name: &str, title: &str| -> ContainerLike {
+        Spatial2DView::new(title)
+            .with_origin(format!("{}/{name}", paths::POSTERIOR))
+            .into()
+    };
+    let curves = TimeSeriesView::new("learning curves: mean grid reward, regret, oracle")
+        .with_origin("curves")
+        .with_contents([
+            format!("/{}", paths::GRID_REWARD),
+            format!("/{}", paths::REGRET),
+            format!("/{}", paths::ORACLE_REWARD),
+        ]);
+    let notes = Tabs::new([
+        TextDocumentView::new("run").with_origin(paths::INFO).into(),
+        TextLogView::new("log").with_origin(paths::LOG).into(),
+        TimeSeriesView::new("training reward")
+            .with_origin("curves")
+            .with_contents([format!("/{}", paths::TRAINING_REWARD)])
+            .into(),
+    ]);
+    Blueprint::new(
+        Horizontal::new([
+            Vertical::new([
+                Spatial3DView::new("scene").with_origin(paths::WORLD).into(),
+                curves.into(),
+            ])
+            .with_row_shares([3.0, 1.4])
+            .into(),
+            Vertical::new([
+                posterior("mean", "posterior mean of reward (azimuth → , elevation ↑)"),
+                posterior("sd", "posterior sd of reward"),
+                posterior("acquisition", "acquisition (UCB)"),
+                notes.into(),
+            ])
+            .into(),
+        ])
+        .with_column_shares([2.0, 1.0]),
+    )
+    .with_time_panel(
+        TimePanel::new()
+            .with_timeline("episode")
+            .with_play_state(PlayState::Following),
+    )
 }
