@@ -428,3 +428,52 @@ fn recording_flags_out_of_range_are_refused() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/x.rrd"));
 }
+
+#[test]
+fn the_rerun_command_line_verifies_a_recording() {
+    // CI installs the `rerun` command (.ci/run) and requires it; elsewhere it is optional.
+    let required = std::env::var_os("FCPS_REQUIRE_RERUN_CLI").is_some();
+    let version = std::process::Command::new("rerun")
+        .arg("--version")
+        .output();
+    let Ok(version) = version
+        .as_ref()
+        .map(|o| String::from_utf8_lossy(&o.stdout).to_string())
+    else {
+        assert!(
+            !required,
+            "FCPS_REQUIRE_RERUN_CLI is set but there is no `rerun` on the PATH"
+        );
+        eprintln!("skipped: no `rerun` command (pip install rerun-sdk==0.36.3 gives it)");
+        return;
+    };
+    assert!(version.contains("0.36.3"), "rerun --version: {version}");
+    let dir = scratch_dir("viewer-rerun-cli");
+    let file = dir.join("verify.rrd");
+    let o = fcps(&[
+        "--world",
+        "random",
+        "--seed",
+        "4",
+        "--episodes",
+        "20",
+        "--no-oracle",
+        "--quiet",
+        "--out",
+        dir.to_str().expect("utf-8"),
+        "--save",
+        file.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v = std::process::Command::new("rerun")
+        .args(["rrd", "verify"])
+        .arg(&file)
+        .output()
+        .expect("rerun rrd verify runs");
+    assert!(
+        v.status.success(),
+        "rerun rrd verify: {}{}",
+        String::from_utf8_lossy(&v.stdout),
+        String::from_utf8_lossy(&v.stderr)
+    );
+}

@@ -440,7 +440,7 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
                 }
             }
             #[cfg(not(feature = "viewer"))]
-            let _ = (world, config, oracle);
+            let _ = (&self.record, world, config, oracle);
             Box::new(crate::experiment::NoObserver)
         }
         fn run_done(&self, arm: &Arm, _skipped: bool) {

@@ -135,6 +135,7 @@ impl<'w> Session<'w> {
 }
 
 /// `s` quoted for a POSIX shell when it needs it.
+#[cfg(feature = "viewer")]
 fn shell_quote(s: &str) -> String {
     if s.chars()
         .all(|c| c.is_ascii_alphanumeric() || "/._-+=:,".contains(c))
