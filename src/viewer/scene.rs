@@ -225,12 +225,13 @@ pub(super) fn log_static(
 }
 
 /// The default layout: the 3-D scene and the learning curves on the left; the three posterior
-/// images and the run's notes on the right; the `episode` timeline, following the latest data.
+/// images and the run's notes on the right; the `episode` timeline, following the latest data;
+/// the blueprint and selection panels folded away (the viewer's menu opens them).
 pub(super) fn blueprint() -> re_sdk::blueprint::Blueprint {
-    use re_sdk::blueprint::components::PlayState;
+    use re_sdk::blueprint::components::{PanelState, PlayState};
     use re_sdk::blueprint::{
-        Blueprint, ContainerLike, Horizontal, Spatial2DView, Spatial3DView, Tabs, TextDocumentView,
-        TextLogView, TimePanel, TimeSeriesView, Vertical,
+        Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial2DView,
+        Spatial3DView, Tabs, TextDocumentView, TextLogView, TimePanel, TimeSeriesView, Vertical,
     };
     let posterior = |name: &str, title: &str| -> ContainerLike {
         Spatial2DView::new(title)
@@ -270,6 +271,8 @@ pub(super) fn blueprint() -> re_sdk::blueprint::Blueprint {
         ])
         .with_column_shares([2.0, 1.0]),
     )
+    .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
+    .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
     .with_time_panel(
         TimePanel::new()
             .with_timeline("episode")
