@@ -323,6 +323,28 @@ fn spawn_without_a_viewer_falls_back_to_a_file() {
     assert!(dir.join("flat-seed1-fcps-authors-rapier.rrd").exists());
 }
 
+/// Runs the binary, failing if it takes longer than `bound`.
+fn run_bounded(args: &[&str], bound: Duration) -> (std::process::Output, Duration) {
+    let started = Instant::now();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_fcps"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("starts");
+    loop {
+        if child.try_wait().expect("waits").is_some() {
+            break;
+        }
+        if started.elapsed() > bound {
+            let _ = child.kill();
+            panic!("fcps {args:?} did not finish within {bound:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    (child.wait_with_output().expect("output"), started.elapsed())
+}
+
 #[test]
 fn connect_to_nothing_finishes_in_bounded_time_warns_and_keeps_results() {
     // A free ephemeral port where nothing listens.
@@ -333,43 +355,78 @@ fn connect_to_nothing_finishes_in_bounded_time_warns_and_keeps_results() {
     let dir = scratch_dir("viewer-connect");
     let out = dir.to_str().expect("utf-8 path");
     let addr = format!("127.0.0.1:{port}");
-    let started = Instant::now();
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_fcps"))
-        .args([
+    let (o, _) = run_bounded(
+        &[
             "--world",
             "flat",
             "--episodes",
-            "12",
+            "30",
             "--no-oracle",
             "--quiet",
             "--out",
             out,
-        ])
-        .args(["--connect", &addr])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("starts");
-    let bound = Duration::from_secs(90);
-    loop {
-        if child.try_wait().expect("waits").is_some() {
-            break;
-        }
-        if started.elapsed() > bound {
-            let _ = child.kill();
-            panic!("--connect to a dead port did not finish within {bound:?}");
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    let o = child.wait_with_output().expect("output");
+            "--connect",
+            &addr,
+        ],
+        Duration::from_secs(60),
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stderr = String::from_utf8_lossy(&o.stderr);
-    assert!(stderr.contains("not delivered"), "{stderr}");
-    assert!(stderr.contains(&addr), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "no viewer is listening at rerun+http://{addr}/proxy"
+        )),
+        "{stderr}"
+    );
+    assert!(stderr.contains("saving the recording to"), "{stderr}");
     assert!(
         dir.join("flat-seed1-fcps-authors-rapier/result.json")
             .exists()
     );
+    // The recording is kept in a file instead.
+    assert!(dir.join("flat-seed1-fcps-authors-rapier.rrd").exists());
+}
+
+#[test]
+fn a_viewer_that_never_answers_costs_at_most_the_flush_timeout() {
+    // Something accepts TCP connections and never speaks: the SDK's queue to it fills up.
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("listener");
+    let addr = listener.local_addr().expect("address").to_string();
+    let held = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let keep = held.clone();
+    std::thread::spawn(move || {
+        for s in listener.incoming().flatten() {
+            if let Ok(mut k) = keep.lock() {
+                k.push(s);
+            }
+        }
+    });
+    let dir = scratch_dir("viewer-silent");
+    let out = dir.to_str().expect("utf-8 path");
+    let (o, took) = run_bounded(
+        &[
+            "--world",
+            "flat",
+            "--episodes",
+            "100",
+            "--no-oracle",
+            "--quiet",
+            "--out",
+            out,
+            "--connect",
+            &addr,
+        ],
+        Duration::from_secs(90),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("not delivered"), "{stderr}");
+    assert!(
+        dir.join("flat-seed1-fcps-authors-rapier/result.json")
+            .exists()
+    );
+    // The run itself takes about a second; closing waits at most 5 s + 1 s on top.
+    assert!(took < Duration::from_secs(60), "took {took:?}");
 }
 
 #[test]

@@ -58,8 +58,9 @@ pub(super) struct Session<'w> {
 }
 
 impl<'w> Session<'w> {
-    /// Opens `sink`. A viewer that cannot be spawned falls back to saving `fallback`; any other
-    /// failure to open is a warning and the run goes on unrecorded.
+    /// Opens `sink`. A viewer that cannot be spawned, or no viewer at the `--connect` address,
+    /// falls back to saving `fallback`; any other failure to open is a warning and the run goes
+    /// on unrecorded.
     #[cfg_attr(not(feature = "viewer"), allow(unused_variables))]
     pub(super) fn open(
         world: &'w World,
@@ -71,14 +72,19 @@ impl<'w> Session<'w> {
     ) -> Session<'w> {
         #[cfg(feature = "viewer")]
         let recorder = sink.and_then(|sink| {
-            let open = |s: &Sink| {
-                viewer::Recorder::open(world, config, s, options.clone(), oracle)
-            };
+            let open = |s: &Sink| viewer::Recorder::open(world, config, s, options.clone(), oracle);
             match open(&sink) {
                 Ok(r) => Some(r),
-                Err(e) if sink == Sink::Spawn => {
+                Err(e @ (viewer::OpenError::NoViewer(_) | viewer::OpenError::Sink(_)))
+                    if sink == Sink::Spawn || matches!(e, viewer::OpenError::NoViewer(_)) =>
+                {
                     eprintln!(
-                        "warning: could not start a viewer ({e}); saving the recording to {} instead",
+                        "warning: {}; saving the recording to {} instead",
+                        if sink == Sink::Spawn {
+                            format!("could not start a viewer ({e})")
+                        } else {
+                            e.to_string()
+                        },
                         fallback.display()
                     );
                     open(&Sink::Save(fallback.to_path_buf()))

@@ -32,7 +32,7 @@ use std::path::{Path, PathBuf};
 use crate::experiment::RunConfig;
 
 #[cfg(feature = "viewer")]
-pub use recorder::{Finished, Recorder};
+pub use recorder::{Finished, OpenError, Recorder};
 
 /// True when this build can record (the `viewer` cargo feature).
 pub const AVAILABLE: bool = cfg!(feature = "viewer");

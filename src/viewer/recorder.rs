@@ -20,6 +20,9 @@ use crate::sim::{Ballistics, Physics, Record, TrajectorySample};
 use crate::task::Launch;
 use crate::world::World;
 
+/// Messages the logging thread may have queued: a file waits beyond this, a stream drops.
+const CHANNEL_MESSAGES: usize = 1024;
+
 /// Seconds of `sim_time` left between two flights.
 const FLIGHT_GAP_SECS: f64 = 0.5;
 
@@ -73,8 +76,10 @@ enum Msg {
 /// images and serialises everything, so recording costs the loop little.
 pub struct Recorder {
     rec: Option<RecordingStream>,
-    tx: Option<std::sync::mpsc::Sender<Msg>>,
+    tx: Option<std::sync::mpsc::SyncSender<Msg>>,
     worker: Option<std::thread::JoinHandle<(usize, Option<String>)>>,
+    /// Messages a stream had no room for (a viewer that does not keep up or went away).
+    dropped: usize,
     output: Output,
     options: RecordOptions,
     trajectory: Vec<TrajectorySample>,
@@ -100,6 +105,9 @@ pub enum OpenError {
     /// cannot be created).
     #[error("{0}")]
     Sink(String),
+    /// Nothing listens at the `--connect` address.
+    #[error("no viewer is listening at {0}")]
+    NoViewer(String),
     /// The directory of the file could not be made.
     #[error("creating {path}: {source}")]
     Dir {
@@ -145,10 +153,15 @@ impl Recorder {
                     },
                 )
             }
-            Sink::Connect(url) => (
-                builder.connect_grpc_opts(url.clone()).map_err(sink_err)?,
-                Output::Stream(url.clone()),
-            ),
+            Sink::Connect(url) => {
+                if !listening(url) {
+                    return Err(OpenError::NoViewer(url.clone()));
+                }
+                (
+                    builder.connect_grpc_opts(url.clone()).map_err(sink_err)?,
+                    Output::Stream(url.clone()),
+                )
+            }
             Sink::Spawn => (
                 builder.spawn().map_err(sink_err)?,
                 Output::Stream("a spawned viewer".into()),
@@ -167,7 +180,7 @@ impl Recorder {
             log_errors: 0,
             first_error: None,
         };
-        let (tx, rx) = std::sync::mpsc::channel::<Msg>();
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Msg>(CHANNEL_MESSAGES);
         let worker_rec = rec.clone();
         let config = config.clone();
         let worker = std::thread::Builder::new()
@@ -186,6 +199,7 @@ impl Recorder {
             rec: Some(rec),
             tx: Some(tx),
             worker: Some(worker),
+            dropped: 0,
             output,
             options,
             trajectory: Vec::new(),
@@ -193,10 +207,19 @@ impl Recorder {
         })
     }
 
-    /// Hands `msg` to the logging thread (dropped if it has gone).
-    fn send(&self, msg: Msg) {
-        if let Some(tx) = &self.tx {
-            let _ = tx.send(msg);
+    /// Hands `msg` to the logging thread. A file waits for room (nothing is lost); a stream to a
+    /// viewer never holds the run up: with no room, the message is dropped and counted.
+    fn send(&mut self, msg: Msg) {
+        let Some(tx) = &self.tx else { return };
+        match &self.output {
+            Output::File { .. } => {
+                let _ = tx.send(msg);
+            }
+            Output::Stream(_) => {
+                if let Err(std::sync::mpsc::TrySendError::Full(_)) = tx.try_send(msg) {
+                    self.dropped += 1;
+                }
+            }
         }
     }
 
@@ -214,20 +237,17 @@ impl Recorder {
             };
         };
         self.tx = None;
-        let (log_errors, first_error) = match self.worker.take().map(|w| w.join()) {
-            Some(Ok(report)) => report,
-            Some(Err(_)) => (1, Some("the recorder's thread panicked".to_string())),
-            None => (0, None),
-        };
-        let flushed = rec.flush_with_timeout(self.options.flush_timeout);
-        drop(rec);
-        let log_problem =
-            first_error.map(|e| format!("{log_errors} log calls failed, the first: {e}"));
+        let worker = self.worker.take();
+        let timeout = self.options.flush_timeout;
         match &self.output {
             Output::File { partial, path } => {
-                let why = match (flushed, log_problem) {
+                // A file never blocks: drain the logging thread, flush, write the footer.
+                let (errors, first) = join(worker);
+                let flushed = rec.flush_with_timeout(timeout);
+                drop(rec);
+                let why = match (flushed, first) {
                     (Err(e), _) => Some(format!("writing {}: {e}", partial.display())),
-                    (Ok(()), Some(p)) => Some(p),
+                    (Ok(()), Some(e)) => Some(format!("{errors} log calls failed, the first: {e}")),
                     (Ok(()), None) => None,
                 };
                 if let Some(why) = why {
@@ -244,22 +264,83 @@ impl Recorder {
                     },
                 }
             }
-            Output::Stream(url) => match (flushed, log_problem) {
-                (Ok(()), None) => Finished::Streamed(url.clone()),
-                (Ok(()), Some(p)) => Finished::NotDelivered {
-                    to: url.clone(),
-                    why: p,
-                },
-                (Err(e), _) => Finished::NotDelivered {
-                    to: url.clone(),
-                    why: format!(
-                        "no viewer took the data within {:.0} s ({e})",
-                        self.options.flush_timeout.as_secs_f64()
-                    ),
-                },
-            },
+            Output::Stream(url) => {
+                // A viewer that went away can leave the SDK's sends waiting for ever: close on
+                // a thread of its own and wait for it at most the flush timeout (and a second).
+                let (done_tx, done_rx) = std::sync::mpsc::channel();
+                let closer = std::thread::Builder::new()
+                    .name("fcps-recorder-close".into())
+                    .spawn(move || {
+                        let (errors, first) = join(worker);
+                        let flushed = rec.flush_with_timeout(timeout);
+                        drop(rec);
+                        let _ = done_tx.send((errors, first, flushed));
+                    });
+                let to = url.clone();
+                let outcome = match closer {
+                    Ok(_) => done_rx.recv_timeout(timeout + std::time::Duration::from_secs(1)),
+                    Err(_) => Err(std::sync::mpsc::RecvTimeoutError::Disconnected),
+                };
+                match outcome {
+                    Ok((_, _, Err(e))) => Finished::NotDelivered {
+                        to,
+                        why: format!(
+                            "the viewer did not take the data within {:.0} s ({e})",
+                            timeout.as_secs_f64()
+                        ),
+                    },
+                    Ok((errors, Some(e), Ok(()))) => Finished::NotDelivered {
+                        to,
+                        why: format!("{errors} log calls failed, the first: {e}"),
+                    },
+                    Ok((_, None, Ok(()))) if self.dropped > 0 => Finished::NotDelivered {
+                        to,
+                        why: format!(
+                            "{} messages were dropped (the viewer did not keep up)",
+                            self.dropped
+                        ),
+                    },
+                    Ok((_, None, Ok(()))) => Finished::Streamed(to),
+                    Err(_) => Finished::NotDelivered {
+                        to,
+                        why: format!(
+                            "the viewer stopped taking data ({} messages dropped); gave up after {:.0} s",
+                            self.dropped,
+                            timeout.as_secs_f64() + 1.0
+                        ),
+                    },
+                }
+            }
         }
     }
+}
+
+/// The logging thread's report: failed log calls and the first failure.
+fn join(
+    worker: Option<std::thread::JoinHandle<(usize, Option<String>)>>,
+) -> (usize, Option<String>) {
+    match worker.map(|w| w.join()) {
+        Some(Ok(report)) => report,
+        Some(Err(_)) => (1, Some("the recorder's thread panicked".to_string())),
+        None => (0, None),
+    }
+}
+
+/// True if something accepts TCP connections at the host and port of a `rerun+http://` URL
+/// (within a second).
+fn listening(url: &str) -> bool {
+    use std::net::ToSocketAddrs;
+    let rest = url
+        .strip_prefix("rerun+http://")
+        .or_else(|| url.strip_prefix("rerun+https://"))
+        .unwrap_or(url);
+    let authority = rest.split('/').next().unwrap_or(rest);
+    let Ok(addrs) = authority.to_socket_addrs() else {
+        return false;
+    };
+    addrs.into_iter().any(|a| {
+        std::net::TcpStream::connect_timeout(&a, std::time::Duration::from_secs(1)).is_ok()
+    })
 }
 
 impl Logger {
