@@ -481,6 +481,14 @@ fn recording_flags_out_of_range_are_refused() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("expected HOST:PORT"));
     let o = fcps(&["--world", "flat", "--spawn", "--no-record"]);
     assert_eq!(o.status.code(), Some(2));
+    let garbage = crate::common::scratch_file("not-a-recording.rrd", "hello\n");
+    let o = fcps(&["recording", garbage.to_str().expect("utf-8")]);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("is not a readable .rrd recording"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let o = fcps(&["recording", "/nonexistent/x.rrd"]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/x.rrd"));

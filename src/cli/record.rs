@@ -75,16 +75,14 @@ impl<'w> Session<'w> {
             let open = |s: &Sink| viewer::Recorder::open(world, config, s, options.clone(), oracle);
             match open(&sink) {
                 Ok(r) => Some(r),
-                Err(e @ (viewer::OpenError::NoViewer(_) | viewer::OpenError::Sink(_)))
-                    if sink == Sink::Spawn || matches!(e, viewer::OpenError::NoViewer(_)) =>
-                {
+                Err(e) if sink == Sink::Spawn || matches!(e, viewer::OpenError::NoViewer(_)) => {
+                    let why = if sink == Sink::Spawn {
+                        format!("could not start a viewer ({e})")
+                    } else {
+                        e.to_string()
+                    };
                     eprintln!(
-                        "warning: {}; saving the recording to {} instead",
-                        if sink == Sink::Spawn {
-                            format!("could not start a viewer ({e})")
-                        } else {
-                            e.to_string()
-                        },
+                        "warning: {why}; saving the recording to {} instead",
                         fallback.display()
                     );
                     open(&Sink::Save(fallback.to_path_buf()))

@@ -42,10 +42,15 @@ pub fn chunks(path: &Path) -> Result<Vec<Chunk>, ReadError> {
     let messages = re_log_encoding::DecoderApp::decode_eager(std::io::BufReader::new(file))
         .map_err(|e| decode(e.to_string()))?;
     let mut out = Vec::new();
+    let mut seen = 0usize;
     for msg in messages {
+        seen += 1;
         if let LogMsg::ArrowMsg(_, arrow) = msg.map_err(|e| decode(e.to_string()))? {
             out.push(Chunk::from_arrow_msg(&arrow).map_err(|e| decode(e.to_string()))?);
         }
+    }
+    if seen == 0 {
+        return Err(decode("it holds no Rerun messages".into()));
     }
     Ok(out)
 }
