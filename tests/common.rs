@@ -29,3 +29,22 @@ pub fn scratch_file(name: &str, text: &str) -> PathBuf {
     }
     path
 }
+
+/// The name of the flat world's main run (its result directory and its recording).
+pub const FLAT_RUN: &str = "flat-seed1-fcps-authors-rapier";
+
+/// The flags of a short quiet main run in the flat world (no oracle) into `out`, then `extra`.
+pub fn flat_run<'a>(episodes: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut v = vec![
+        "--world",
+        "flat",
+        "--episodes",
+        episodes,
+        "--no-oracle",
+        "--quiet",
+        "--out",
+        out,
+    ];
+    v.extend_from_slice(extra);
+    v
+}

@@ -1,17 +1,10 @@
-use crate::common::fcps;
+use crate::common::{FLAT_RUN, fcps, flat_run};
 
 #[test]
 fn recording_flags_name_the_missing_feature() {
     for flags in [vec!["--save", "x.rrd"], vec!["--spawn"], vec!["--connect"]] {
-        let mut args = vec![
-            "--world",
-            "flat",
-            "--episodes",
-            "12",
-            "--no-oracle",
-            "--quiet",
-        ];
-        args.extend(flags.iter());
+        let out = env!("CARGO_TARGET_TMPDIR");
+        let args = flat_run("12", out, &flags);
         let o = fcps(&args);
         assert!(!o.status.success(), "{flags:?}");
         let e = String::from_utf8_lossy(&o.stderr);
@@ -26,20 +19,8 @@ fn recording_flags_name_the_missing_feature() {
 fn main_run_without_the_viewer_runs_and_records_nothing() {
     let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("no-viewer-run");
     let _ = std::fs::remove_dir_all(&dir);
-    let o = fcps(&[
-        "--world",
-        "flat",
-        "--episodes",
-        "12",
-        "--no-oracle",
-        "--quiet",
-        "--out",
-        dir.to_str().expect("utf-8"),
-    ]);
+    let o = fcps(&flat_run("12", dir.to_str().expect("utf-8"), &[]));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(
-        dir.join("flat-seed1-fcps-authors-rapier/result.json")
-            .exists()
-    );
-    assert!(!dir.join("flat-seed1-fcps-authors-rapier.rrd").exists());
+    assert!(dir.join(format!("{FLAT_RUN}/result.json")).exists());
+    assert!(!dir.join(format!("{FLAT_RUN}.rrd")).exists());
 }

@@ -11,7 +11,7 @@ use re_sdk_types::archetypes::{Image, Tensor};
 use re_sdk_types::components::{ImageBuffer, TensorData};
 use re_sdk_types::datatypes::TensorBuffer;
 
-use crate::common::{fcps, world};
+use crate::common::{FLAT_RUN, fcps, flat_run, world};
 
 fn scratch_dir(name: &str) -> PathBuf {
     let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
@@ -244,19 +244,10 @@ fn recording_does_not_change_the_run() {
 fn main_run_saves_beside_its_results_and_says_how_to_open_it() {
     let dir = scratch_dir("viewer-main-run");
     let out = dir.to_str().expect("utf-8 path");
-    let o = fcps(&[
-        "--world",
-        "flat",
-        "--episodes",
-        "12",
-        "--no-oracle",
-        "--quiet",
-        "--out",
-        out,
-    ]);
+    let o = fcps(&flat_run("12", out, &[]));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8_lossy(&o.stdout);
-    let file = dir.join("flat-seed1-fcps-authors-rapier.rrd");
+    let file = dir.join(format!("{FLAT_RUN}.rrd"));
     assert!(
         stdout.contains(&format!(
             "recording: {} (open it with: rerun ",
@@ -265,10 +256,7 @@ fn main_run_saves_beside_its_results_and_says_how_to_open_it() {
         "{stdout}"
     );
     assert!(file.exists());
-    assert!(
-        dir.join("flat-seed1-fcps-authors-rapier/result.json")
-            .exists()
-    );
+    assert!(dir.join(format!("{FLAT_RUN}/result.json")).exists());
     let s = fcps(&["recording", file.to_str().expect("utf-8")]);
     assert!(s.status.success());
     let listing = String::from_utf8_lossy(&s.stdout);
@@ -278,24 +266,10 @@ fn main_run_saves_beside_its_results_and_says_how_to_open_it() {
     // --no-record writes no recording.
     let quiet = dir.join("no-record");
     let q = quiet.to_str().expect("utf-8");
-    let o = fcps(&[
-        "--world",
-        "flat",
-        "--episodes",
-        "12",
-        "--no-oracle",
-        "--quiet",
-        "--out",
-        q,
-        "--no-record",
-    ]);
+    let o = fcps(&flat_run("12", q, &["--no-record"]));
     assert!(o.status.success());
-    assert!(!quiet.join("flat-seed1-fcps-authors-rapier.rrd").exists());
-    assert!(
-        quiet
-            .join("flat-seed1-fcps-authors-rapier/result.json")
-            .exists()
-    );
+    assert!(!quiet.join(format!("{FLAT_RUN}.rrd")).exists());
+    assert!(quiet.join(format!("{FLAT_RUN}/result.json")).exists());
 }
 
 #[test]
@@ -303,24 +277,14 @@ fn spawn_without_a_viewer_falls_back_to_a_file() {
     let dir = scratch_dir("viewer-spawn");
     let out = dir.to_str().expect("utf-8 path");
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_fcps"))
-        .args([
-            "--world",
-            "flat",
-            "--episodes",
-            "12",
-            "--no-oracle",
-            "--quiet",
-            "--out",
-            out,
-            "--spawn",
-        ])
+        .args(flat_run("12", out, &["--spawn"]))
         .env("PATH", "")
         .output()
         .expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(stderr.contains("could not start a viewer"), "{stderr}");
-    assert!(dir.join("flat-seed1-fcps-authors-rapier.rrd").exists());
+    assert!(dir.join(format!("{FLAT_RUN}.rrd")).exists());
 }
 
 /// Runs the binary, failing if it takes longer than `bound`.
@@ -356,18 +320,7 @@ fn connect_to_nothing_finishes_in_bounded_time_warns_and_keeps_results() {
     let out = dir.to_str().expect("utf-8 path");
     let addr = format!("127.0.0.1:{port}");
     let (o, _) = run_bounded(
-        &[
-            "--world",
-            "flat",
-            "--episodes",
-            "30",
-            "--no-oracle",
-            "--quiet",
-            "--out",
-            out,
-            "--connect",
-            &addr,
-        ],
+        &flat_run("30", out, &["--connect", &addr]),
         Duration::from_secs(60),
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -379,12 +332,9 @@ fn connect_to_nothing_finishes_in_bounded_time_warns_and_keeps_results() {
         "{stderr}"
     );
     assert!(stderr.contains("saving the recording to"), "{stderr}");
-    assert!(
-        dir.join("flat-seed1-fcps-authors-rapier/result.json")
-            .exists()
-    );
+    assert!(dir.join(format!("{FLAT_RUN}/result.json")).exists());
     // The recording is kept in a file instead.
-    assert!(dir.join("flat-seed1-fcps-authors-rapier.rrd").exists());
+    assert!(dir.join(format!("{FLAT_RUN}.rrd")).exists());
 }
 
 #[test]
@@ -404,27 +354,13 @@ fn a_viewer_that_never_answers_costs_at_most_the_flush_timeout() {
     let dir = scratch_dir("viewer-silent");
     let out = dir.to_str().expect("utf-8 path");
     let (o, took) = run_bounded(
-        &[
-            "--world",
-            "flat",
-            "--episodes",
-            "100",
-            "--no-oracle",
-            "--quiet",
-            "--out",
-            out,
-            "--connect",
-            &addr,
-        ],
+        &flat_run("100", out, &["--connect", &addr]),
         Duration::from_secs(90),
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(stderr.contains("not delivered"), "{stderr}");
-    assert!(
-        dir.join("flat-seed1-fcps-authors-rapier/result.json")
-            .exists()
-    );
+    assert!(dir.join(format!("{FLAT_RUN}/result.json")).exists());
     // The run itself takes about a second; closing waits at most 5 s + 1 s on top.
     assert!(took < Duration::from_secs(60), "took {took:?}");
 }

@@ -21,6 +21,8 @@
 
 pub mod colormap;
 #[cfg(feature = "viewer")]
+mod logger;
+#[cfg(feature = "viewer")]
 pub mod read;
 #[cfg(feature = "viewer")]
 mod recorder;
