@@ -9,15 +9,20 @@ use std::path::{Path, PathBuf};
 use super::RunResult;
 use super::oracle::OracleTarget;
 
-/// Writes `bytes` to `path` atomically.
+/// Writes `bytes` to `path` atomically. Each call writes its own temporary file (process id and a
+/// per-process counter), so writers of the same path in parallel (two sweep points that share a
+/// world's oracle) never rename each other's file away; the last rename wins, and both wrote the
+/// same bytes.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir)?;
     }
     let tmp = path.with_extension(format!(
-        "{}.tmp-{}",
+        "{}.tmp-{}-{}",
         path.extension().and_then(|e| e.to_str()).unwrap_or(""),
-        std::process::id()
+        std::process::id(),
+        NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
     ));
     {
         let mut f = std::fs::File::create(&tmp)?;
@@ -93,4 +98,42 @@ pub fn read_oracle(path: &Path) -> Option<Vec<OracleTarget>> {
 pub fn write_oracle(path: &Path, oracle: &[OracleTarget]) -> std::io::Result<()> {
     let json = serde_json::to_vec_pretty(oracle).map_err(std::io::Error::other)?;
     write_atomic(path, &json)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn parallel_writers_of_one_path_all_succeed() {
+        let dir = std::env::temp_dir().join(format!("fcps-atomic-{}", std::process::id()));
+        let path = dir.join("same.json");
+        let results: Vec<std::io::Result<()>> = std::thread::scope(|s| {
+            let handles: Vec<_> = (0..8)
+                .map(|_| {
+                    let path = &path;
+                    s.spawn(move || {
+                        (0..20).try_for_each(|_| super::write_atomic(path, b"same bytes"))
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join()
+                        .unwrap_or_else(|_| Err(std::io::Error::other("panicked")))
+                })
+                .collect()
+        });
+        for r in results {
+            assert!(r.is_ok(), "{r:?}");
+        }
+        assert_eq!(
+            std::fs::read(&path).ok().as_deref(),
+            Some(&b"same bytes"[..])
+        );
+        let left: Vec<_> = std::fs::read_dir(&dir)
+            .map(|d| d.filter_map(|e| e.ok()).map(|e| e.file_name()).collect())
+            .unwrap_or_default();
+        assert_eq!(left.len(), 1, "temporary files left: {left:?}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
