@@ -387,6 +387,8 @@ fn experiment_records_each_run_when_asked() {
         rec.to_str().expect("utf-8"),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("recordings: 1 in "), "{stdout}");
     let files: Vec<_> = std::fs::read_dir(&rec)
         .expect("record dir")
         .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().to_string()))

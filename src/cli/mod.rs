@@ -490,7 +490,26 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
     for p in &outcome.problems {
         eprintln!("warning: {p}");
     }
-    report(std::slice::from_ref(&a.out), &a.out)
+    let code = report(std::slice::from_ref(&a.out), &a.out)?;
+    if let Some(dir) = &a.record {
+        let mut files: Vec<_> = std::fs::read_dir(dir)
+            .map(|d| {
+                d.filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|p| p.extension().is_some_and(|x| x == "rrd"))
+                    .collect()
+            })
+            .unwrap_or_default();
+        files.sort();
+        if let Some(first) = files.first() {
+            println!(
+                "recordings: {} in {} (open one with: rerun {})",
+                files.len(),
+                dir.display(),
+                first.display()
+            );
+        }
+    }
+    Ok(code)
 }
 
 fn report(dirs: &[std::path::PathBuf], out: &std::path::Path) -> Result<ExitCode> {
