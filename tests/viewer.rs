@@ -71,23 +71,25 @@ fn at_path<'a>(all: &'a [Chunk], path: &str) -> Vec<&'a Chunk> {
         .collect()
 }
 
-/// (episode, batch) of one component across the chunks of an entity.
-fn rows<C: re_sdk::Component + Clone>(
+/// The batch of one component an entity was logged with at `episode`.
+fn batch_at<C: re_sdk::Component + Clone>(
     all: &[Chunk],
     path: &str,
     component: re_sdk::ComponentIdentifier,
-) -> Vec<(i64, Vec<C>)> {
-    let episode = re_sdk::TimelineName::from("episode");
-    let mut out = Vec::new();
+    episode: usize,
+) -> Vec<C> {
+    let timeline = re_sdk::TimelineName::from("episode");
     for c in at_path(all, path) {
         let times = c
-            .iter_component_indices(episode, component)
+            .iter_component_indices(timeline, component)
             .map(|(t, _)| t.as_i64());
         for (t, batch) in times.zip(c.iter_component::<C>(component)) {
-            out.push((t, batch.to_vec()));
+            if t == episode as i64 {
+                return batch.to_vec();
+            }
         }
     }
-    out
+    panic!("{path} has no {component} at episode {episode}")
 }
 
 #[test]
@@ -172,15 +174,12 @@ fn recording_holds_the_scene_the_episodes_and_the_learners_posterior() {
             .zip([&ins.mean, &ins.sd, &ins.acquisition])
         {
             let base = format!("{}/{name}", paths::POSTERIOR);
-            let tensors: Vec<(i64, Vec<TensorData>)> = rows(
+            let t: Vec<TensorData> = batch_at(
                 &all,
                 &format!("{base}/values"),
                 Tensor::descriptor_data().component,
+                *ep,
             );
-            let (_, t) = tensors
-                .iter()
-                .find(|(t, _)| t == &(*ep as i64))
-                .expect("values tensor at the episode");
             let got: Vec<f32> = match &t[0].0.buffer {
                 TensorBuffer::F32(b) => b.to_vec(),
                 other => panic!("{name} values are {:?}, not f32", other.dtype()),
@@ -193,15 +192,12 @@ fn recording_holds_the_scene_the_episodes_and_the_learners_posterior() {
             for (k, (g, v)) in got.iter().zip(want.iter()).enumerate() {
                 assert_eq!(*g, *v as f32, "{name} pixel {k} at episode {ep}");
             }
-            let images: Vec<(i64, Vec<ImageBuffer>)> = rows(
+            let img: Vec<ImageBuffer> = batch_at(
                 &all,
                 &format!("{base}/image"),
                 Image::descriptor_buffer().component,
+                *ep,
             );
-            let (_, img) = images
-                .iter()
-                .find(|(t, _)| t == &(*ep as i64))
-                .expect("image at the episode");
             let bytes: &[u8] = &img[0].0.0;
             let [lo, hi] = colormap::value_range(want);
             for k in [

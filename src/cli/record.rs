@@ -50,26 +50,25 @@ pub(super) fn sink(a: &RecordArgs, default_file: PathBuf) -> Result<Option<Sink>
 }
 
 /// A run's recorder, if it records.
-pub(super) struct Session<'w> {
+pub(super) struct Session {
     #[cfg(feature = "viewer")]
     recorder: Option<viewer::Recorder>,
     none: NoObserver,
-    _world: std::marker::PhantomData<&'w World>,
 }
 
-impl<'w> Session<'w> {
+impl Session {
     /// Opens `sink`. A viewer that cannot be spawned, or no viewer at the `--connect` address,
     /// falls back to saving `fallback`; any other failure to open is a warning and the run goes
     /// on unrecorded.
     #[cfg_attr(not(feature = "viewer"), allow(unused_variables))]
     pub(super) fn open(
-        world: &'w World,
+        world: &World,
         config: &RunConfig,
         sink: Option<Sink>,
         options: &RecordOptions,
         oracle: Option<&[OracleTarget]>,
         fallback: &Path,
-    ) -> Session<'w> {
+    ) -> Session {
         #[cfg(feature = "viewer")]
         let recorder = sink.and_then(|sink| {
             let open = |s: &Sink| viewer::Recorder::open(world, config, s, options.clone(), oracle);
@@ -99,7 +98,6 @@ impl<'w> Session<'w> {
             #[cfg(feature = "viewer")]
             recorder,
             none: NoObserver,
-            _world: std::marker::PhantomData,
         }
     }
 

@@ -43,7 +43,8 @@ pub(super) struct Logger {
     pub(super) world: World,
     pub(super) options: RecordOptions,
     pub(super) analytic: Box<dyn Ballistics>,
-    pub(super) contexts: Vec<Context>,
+    /// The evaluation targets on the ground, in checkpoint order.
+    pub(super) eval_points: Vec<[f32; 3]>,
     pub(super) oracle_mean: Option<f64>,
     pub(super) log_errors: usize,
     pub(super) first_error: Option<String>,
@@ -69,28 +70,37 @@ impl Logger {
         log_cannon(rec, &self.world, 0.0, 0.6)
     }
 
+    /// Logs one message at its episode and simulated time.
     pub(super) fn log(&self, rec: &RecordingStream, msg: Msg) -> re_sdk::RecordingStreamResult<()> {
-        match msg {
+        let (episode, sim_clock_secs) = match &msg {
             Msg::Posterior {
                 episode,
                 sim_clock_secs,
-                ctx,
-                commanded,
-                learner,
-            } => {
-                rec.set_time_sequence("episode", episode as i64);
-                rec.set_duration_secs("sim_time", sim_clock_secs);
-                self.log_posterior(rec, episode, &ctx, &commanded, learner.as_ref())
-            }
+                ..
+            } => (*episode, *sim_clock_secs),
             Msg::Shot {
                 record,
-                trajectory,
                 sim_clock_secs,
-            } => self.log_shot(rec, &record, &trajectory, sim_clock_secs),
+                ..
+            } => (record.episode, *sim_clock_secs),
             Msg::Checkpoint {
                 checkpoint,
                 sim_clock_secs,
-            } => self.log_checkpoint(rec, &checkpoint, sim_clock_secs),
+            } => (checkpoint.episode, *sim_clock_secs),
+        };
+        rec.set_time_sequence("episode", episode as i64);
+        rec.set_duration_secs("sim_time", sim_clock_secs);
+        match msg {
+            Msg::Posterior {
+                ctx,
+                commanded,
+                learner,
+                ..
+            } => self.log_posterior(rec, episode, &ctx, &commanded, learner.as_ref()),
+            Msg::Shot {
+                record, trajectory, ..
+            } => self.log_shot(rec, &record, &trajectory, sim_clock_secs),
+            Msg::Checkpoint { checkpoint, .. } => self.log_checkpoint(rec, &checkpoint),
         }
     }
 
@@ -165,8 +175,6 @@ impl Logger {
         sim_clock_secs: f64,
     ) -> re_sdk::RecordingStreamResult<()> {
         let world = &self.world;
-        rec.set_time_sequence("episode", r.episode as i64);
-        rec.set_duration_secs("sim_time", sim_clock_secs);
         log_cannon(
             rec,
             world,
@@ -237,29 +245,16 @@ impl Logger {
         &self,
         rec: &RecordingStream,
         cp: &Checkpoint,
-        sim_clock_secs: f64,
     ) -> re_sdk::RecordingStreamResult<()> {
-        let world = &self.world;
-        rec.set_time_sequence("episode", cp.episode as i64);
-        rec.set_duration_secs("sim_time", sim_clock_secs);
-        let targets: Vec<[f32; 3]> = self
-            .contexts
-            .iter()
-            .map(|c| target_point(world, &c.target))
-            .collect();
+        let targets = &self.eval_points;
         let [lo, hi] = super::REWARD_COLOUR_RANGE;
-        let colours: Vec<[u8; 3]> = cp
-            .rewards
-            .iter()
-            .map(|&r| colormap::viridis(colormap::unit(r, lo, hi)))
-            .collect();
         rec.log(
             paths::EVAL_TARGETS,
-            &Points3D::new(targets.clone())
+            &Points3D::new(targets.iter().copied())
                 .with_colors(
-                    colours
+                    cp.rewards
                         .iter()
-                        .map(|&[r, g, b]| re_sdk_types::components::Color::from_rgb(r, g, b)),
+                        .map(|&r| colormap::viridis(colormap::unit(r, lo, hi))),
                 )
                 .with_radii([0.2])
                 .with_labels(cp.rewards.iter().map(|r| format!("{r:.3}"))),
@@ -299,6 +294,7 @@ impl Logger {
         )
     }
 }
+
 /// The cannon turned to `azimuth_rad` and its barrel tilted up by `elevation_rad`.
 fn log_cannon(
     rec: &RecordingStream,

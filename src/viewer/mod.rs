@@ -183,10 +183,16 @@ pub mod paths {
     pub const TERRAIN: &str = "world/terrain";
     /// Cannon (turned by azimuth each episode).
     pub const CANNON: &str = "world/cannon";
+    /// The cannon's carriage model.
+    pub const CANNON_BASE: &str = "world/cannon/base";
     /// Cannon barrel (tilted by elevation each episode).
     pub const BARREL: &str = "world/cannon/barrel";
+    /// The barrel's model.
+    pub const BARREL_MODEL: &str = "world/cannon/barrel/model";
     /// Outline of the target square.
     pub const TARGET_SQUARE: &str = "world/targets/square";
+    /// The evaluation targets.
+    pub const TARGET_GRID: &str = "world/targets/grid";
     /// The episode's target.
     pub const SHOT_TARGET: &str = "world/shot/target";
     /// The flown trajectory.

@@ -42,6 +42,7 @@ enum Output {
     File { partial: PathBuf, path: PathBuf },
     Stream(String),
 }
+
 /// Logs a run; see the module docs of [`crate::viewer`] for what and where. The episode loop only
 /// copies what it sees into a channel; a logging thread inspects the learner's copies, builds the
 /// images and serialises everything, so recording costs the loop little.
@@ -57,6 +58,7 @@ pub struct Recorder {
     /// Cumulative simulated time at the start of the current flight.
     sim_clock_secs: f64,
 }
+
 /// A recorder could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum OpenError {
@@ -133,7 +135,10 @@ impl Recorder {
             world: world.clone(),
             options: options.clone(),
             analytic: Physics::Analytic.backend(world),
-            contexts: evaluation_contexts(world, config.grid),
+            eval_points: evaluation_contexts(world, config.grid)
+                .iter()
+                .map(|c| scene::target_point(world, &c.target))
+                .collect(),
             oracle_mean: oracle
                 .map(|o| o.iter().map(|t| t.reward).sum::<f64>() / o.len().max(1) as f64),
             log_errors: 0,
@@ -206,7 +211,7 @@ impl Recorder {
                 drop(rec);
                 let why = match (flushed, first) {
                     (Err(e), _) => Some(format!("writing {}: {e}", partial.display())),
-                    (Ok(()), Some(e)) => Some(format!("{errors} log calls failed, the first: {e}")),
+                    (Ok(()), Some(e)) => Some(failed_logs(errors, &e)),
                     (Ok(()), None) => None,
                 };
                 if let Some(why) = why {
@@ -250,7 +255,7 @@ impl Recorder {
                     },
                     Ok((errors, Some(e), Ok(()))) => Finished::NotDelivered {
                         to,
-                        why: format!("{errors} log calls failed, the first: {e}"),
+                        why: failed_logs(errors, &e),
                     },
                     Ok((_, None, Ok(()))) if self.dropped > 0 => Finished::NotDelivered {
                         to,
@@ -285,6 +290,11 @@ fn join(
     }
 }
 
+/// Why a recording is incomplete when log calls failed.
+fn failed_logs(errors: usize, first: &str) -> String {
+    format!("{errors} log calls failed, the first: {first}")
+}
+
 /// True if something accepts TCP connections at the host and port of a `rerun+http://` URL
 /// (within a second).
 fn listening(url: &str) -> bool {
@@ -301,6 +311,7 @@ fn listening(url: &str) -> bool {
         std::net::TcpStream::connect_timeout(&a, std::time::Duration::from_secs(1)).is_ok()
     })
 }
+
 impl Observer for Recorder {
     fn wants_trajectories(&self) -> bool {
         true

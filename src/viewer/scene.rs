@@ -82,10 +82,9 @@ pub(super) fn terrain_mesh(world: &World, cell_m: f64, margin_m: f64) -> Mesh3D 
         }
     }
     let [lo, hi] = colormap::value_range(&heights);
-    let colours = heights.iter().map(|&z| {
-        let [r, g, b] = colormap::terrain(colormap::unit(z, lo, hi));
-        re_sdk_types::components::Color::from_rgb(r, g, b)
-    });
+    let colours = heights
+        .iter()
+        .map(|&z| colormap::terrain(colormap::unit(z, lo, hi)));
     let mut triangles = Vec::with_capacity(2 * (nx - 1) * (ny - 1));
     for j in 0..ny - 1 {
         for i in 0..nx - 1 {
@@ -170,12 +169,12 @@ pub(super) fn log_static(
         &terrain_mesh(world, TERRAIN_MESH_CELL_M, TERRAIN_MESH_MARGIN_M),
     )?;
     rec.log_static(
-        format!("{}/base", paths::CANNON),
+        paths::CANNON_BASE,
         &Asset3D::from_file_contents(CANNON_BASE_OBJ.to_vec(), Some(MediaType::obj()))
             .with_albedo_factor(colour::CANNON),
     )?;
     rec.log_static(
-        format!("{}/model", paths::BARREL),
+        paths::BARREL_MODEL,
         &Asset3D::from_file_contents(CANNON_BARREL_OBJ.to_vec(), Some(MediaType::obj()))
             .with_albedo_factor(colour::CANNON),
     )?;
@@ -191,7 +190,7 @@ pub(super) fn log_static(
         .map(|t| target_point(world, t))
         .collect();
     rec.log_static(
-        "world/targets/grid",
+        paths::TARGET_GRID,
         &Points3D::new(grid)
             .with_colors([colour::GRID])
             .with_radii([0.08]),
