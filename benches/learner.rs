@@ -52,7 +52,7 @@ fn benches(c: &mut Criterion) {
         env: EnvContext::default(),
     };
     let rapier = Physics::Rapier.backend(&w);
-    let grid = fcps::experiment::evaluation_contexts(&w, 8);
+    let grid = w.evaluation_contexts(8);
     let mut g = c.benchmark_group("fcps");
     g.sample_size(20);
     for n in [100, 400] {
@@ -66,7 +66,7 @@ fn benches(c: &mut Criterion) {
         trained(&w, n, &mut f);
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         g.bench_with_input(BenchmarkId::new("propose", n), &n, |b, _| {
-            b.iter(|| f.propose(black_box(&ctx), &mut rng))
+            b.iter(|| f.choose(black_box(&ctx), &mut rng))
         });
         g.bench_with_input(
             BenchmarkId::new("checkpoint (64 greedy + shots)", n),
@@ -83,7 +83,7 @@ fn benches(c: &mut Criterion) {
         trained(&w, n, &mut b0);
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         g.bench_with_input(BenchmarkId::new("propose", n), &n, |b, _| {
-            b.iter(|| b0.propose(black_box(&ctx), &mut rng))
+            b.iter(|| b0.choose(black_box(&ctx), &mut rng))
         });
         g.bench_with_input(
             BenchmarkId::new("checkpoint (64 greedy + shots)", n),

@@ -6,6 +6,8 @@
 //! simulator, as the authors keep `r_func` apart from `sim_func`: a stored impact point can be
 //! re-scored for any target without flying again.
 
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 /// The launch parameters θ: what the cannon is commanded to do (or, after noise, what it did).
@@ -37,6 +39,42 @@ impl Launch {
     }
 }
 
+/// Gaussian launch noise, standard deviation per parameter (0 = none).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LaunchNoise {
+    /// Elevation noise sd, radians (paper: 1° = 0.01745).
+    pub elevation_sd_rad: f64,
+    /// Azimuth noise sd, radians (paper: 0).
+    #[serde(default)]
+    pub azimuth_sd_rad: f64,
+    /// Speed noise sd, m/s (paper: 0).
+    #[serde(default)]
+    pub speed_sd_mps: f64,
+}
+
+impl LaunchNoise {
+    /// No noise (evaluation shots).
+    pub const NONE: LaunchNoise = LaunchNoise {
+        elevation_sd_rad: 0.0,
+        azimuth_sd_rad: 0.0,
+        speed_sd_mps: 0.0,
+    };
+
+    /// The launch that actually happens when `commanded` is asked for. Always draws three standard
+    /// normals (elevation, azimuth, speed, in that order) so a stream stays aligned whatever the sds;
+    /// the realised launch is not clamped to the bounds (noise is physical).
+    pub fn realise<R: Rng + ?Sized>(&self, commanded: &Launch, rng: &mut R) -> Launch {
+        let mut z = || -> f64 { StandardNormal.sample(rng) };
+        let (ze, za, zv) = (z(), z(), z());
+        Launch {
+            elevation_rad: commanded.elevation_rad + self.elevation_sd_rad * ze,
+            azimuth_rad: commanded.azimuth_rad + self.azimuth_sd_rad * za,
+            speed_mps: commanded.speed_mps + self.speed_sd_mps * zv,
+        }
+    }
+}
+
 /// A target-type context s^t: where the ball should land, on the ground (x, y) in metres.
 ///
 /// It changes only how a shot is scored, never what happens — the fact FCPS exploits.
@@ -54,6 +92,16 @@ pub struct TargetContext {
 /// kinds apart and a world with, say, wind can be added without changing them.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct EnvContext(pub Vec<f64>);
+
+/// The full context of one episode: where to land (target-type) and what the world is like
+/// (environment-type; empty for the paper's cannon).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Context {
+    /// Target-type context.
+    pub target: TargetContext,
+    /// Environment-type context.
+    pub env: EnvContext,
+}
 
 /// A closed interval `[min, max]`, in the unit its field name states.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

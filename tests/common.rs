@@ -48,3 +48,19 @@ pub fn flat_run<'a>(episodes: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&
     v.extend_from_slice(extra);
     v
 }
+
+/// Runs `config` in `w` with a learner of the shipped registry.
+pub fn run_builtin(
+    w: &World,
+    config: &fcps::experiment::RunConfig,
+    oracle: Option<Vec<fcps::experiment::oracle::OracleTarget>>,
+    observer: &mut dyn fcps::experiment::Observer,
+) -> Result<fcps::experiment::RunResult, fcps::experiment::RunError> {
+    let learner = config.learner(&fcps::learner::registry::Registry::builtin(), w)?;
+    fcps::experiment::run(w, config, learner, oracle, observer)
+}
+
+/// The id of a shipped method.
+pub fn method(name: &str) -> fcps::learner::method::MethodId {
+    fcps::learner::method::MethodId::new(name)
+}

@@ -9,13 +9,13 @@
 
 use std::path::{Path, PathBuf};
 
-use fcps::experiment::Method;
 use fcps::experiment::runner::{Arm, ExperimentSpec, Silent, run_experiment};
 use fcps::learner::Settings;
+use fcps::learner::registry::Registry;
 use fcps::report::{Curve, load};
 use fcps::sim::Physics;
 
-use crate::common::fcps;
+use crate::common::{fcps, method};
 
 fn spec() -> ExperimentSpec {
     ExperimentSpec {
@@ -23,11 +23,11 @@ fn spec() -> ExperimentSpec {
         seeds: vec![1, 2, 3],
         arms: vec![
             Arm {
-                method: Method::Fcps,
+                method: method("fcps"),
                 settings: Settings::Authors,
             },
             Arm {
-                method: Method::Bocps,
+                method: method("bocps"),
                 settings: Settings::Authors,
             },
         ],
@@ -52,7 +52,7 @@ fn run_into(dir: &Path, shard: Option<(usize, usize)>, threads: usize) {
         .build()
         .unwrap_or_else(|e| panic!("{e}"));
     let out = pool
-        .install(|| run_experiment(&spec(), dir, shard, &Silent))
+        .install(|| run_experiment(&Registry::builtin(), &spec(), dir, shard, &Silent))
         .unwrap_or_else(|e| panic!("{e}"));
     assert!(out.problems.is_empty(), "{:?}", out.problems);
 }
@@ -109,7 +109,7 @@ fn resume_shards_and_threads_give_identical_curves() {
         .build()
         .unwrap_or_else(|e| panic!("{e}"));
     let out = pool
-        .install(|| run_experiment(&spec(), &resumed, None, &Silent))
+        .install(|| run_experiment(&Registry::builtin(), &spec(), &resumed, None, &Silent))
         .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(
         (out.ran, out.skipped),
@@ -157,7 +157,7 @@ fn corrupted_and_foreign_files_are_reported_not_used() {
         .build()
         .unwrap_or_else(|e| panic!("{e}"));
     let out = pool
-        .install(|| run_experiment(&spec(), &dir, None, &Silent))
+        .install(|| run_experiment(&Registry::builtin(), &spec(), &dir, None, &Silent))
         .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(out.problems.len(), 3, "{:?}", out.problems);
     assert_eq!((out.ran, out.skipped), (3, 3));

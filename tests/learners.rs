@@ -14,10 +14,10 @@
 //!   strong (measured 4.40 against 3.18 m/s for one far target);
 //! - the same seeds give the same run, bit for bit.
 
-use fcps::experiment::{Method, NoObserver, RunConfig, run};
+use fcps::experiment::{NoObserver, RunConfig};
 use fcps::gp::{Gp, Profile, Stationary};
 use fcps::learner::fcps::{Fcps, FcpsConfig};
-use fcps::learner::optimise::{Objective, Search, maximise};
+use fcps::learner::optimise::{Objective, Search, SearchBox, maximise};
 use fcps::learner::{Context, Learner, Settings};
 use fcps::sim::{Physics, Record};
 use fcps::task::{EnvContext, Launch, TargetContext};
@@ -25,7 +25,7 @@ use nalgebra::DMatrix;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::common::world;
+use crate::common::{method, run_builtin, world};
 
 fn trained_fcps(shots: usize) -> (Fcps, fcps::world::World) {
     let w = world("random", 2);
@@ -104,11 +104,18 @@ fn shared_factor_equals_a_separate_gp() {
         target,
         env: EnvContext::default(),
     };
-    let view = learner.inspect(&ctx, &flat);
+    let view = learner
+        .inspect(&ctx, &flat)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let specs = learner.surfaces();
+    let (mean, sd) = match (view.get(specs, "mean"), view.get(specs, "sd")) {
+        (Some(m), Some(s)) => (m, s),
+        _ => panic!("FCPS-BO offers mean and sd"),
+    };
     let p = separate.predict(&flat).unwrap_or_else(|e| panic!("{e}"));
     for j in 0..25 {
-        assert!((view.mean[j] - p.mean[(0, j)]).abs() < 1e-9 * (1.0 + p.mean[(0, j)].abs()));
-        assert!((view.sd[j] - p.var_latent[j].sqrt()).abs() < 1e-9);
+        assert!((mean[j] - p.mean[(0, j)]).abs() < 1e-9 * (1.0 + p.mean[(0, j)].abs()));
+        assert!((sd[j] - p.var_latent[j].sqrt()).abs() < 1e-9);
     }
 }
 
@@ -148,19 +155,12 @@ impl Objective for Bump {
             .map(|p| p.mean.row(0).iter().copied().collect())
             .unwrap_or_default()
     }
-    fn value_grad(&self, theta: &[f64; 3]) -> (f64, [f64; 3]) {
+    fn value_grad(&self, theta: &[f64]) -> (f64, Vec<f64>) {
         let p = self
             .gp
             .predict_with_grad(theta)
             .unwrap_or_else(|e| panic!("{e}"));
-        (
-            p.mean[0],
-            [
-                p.mean_grad[(0, 0)],
-                p.mean_grad[(0, 1)],
-                p.mean_grad[(0, 2)],
-            ],
-        )
+        (p.mean[0], (0..3).map(|k| p.mean_grad[(0, k)]).collect())
     }
 }
 
@@ -198,7 +198,7 @@ fn acquisition_optimiser_is_within_one_percent_of_a_dense_grid() {
             };
             let (theta, v) = maximise(
                 &bump,
-                &bounds,
+                &SearchBox::launch(&bounds),
                 &search,
                 &[],
                 &mut ChaCha8Rng::seed_from_u64(3),
@@ -220,9 +220,9 @@ fn acquisition_optimiser_is_within_one_percent_of_a_dense_grid() {
     }
 }
 
-fn config(method: Method, episodes: usize, seed: u64) -> RunConfig {
+fn config(name: &str, episodes: usize, seed: u64) -> RunConfig {
     RunConfig {
-        method,
+        method: method(name),
         settings: Settings::Authors,
         episodes,
         initial: 9,
@@ -239,9 +239,9 @@ fn config(method: Method, episodes: usize, seed: u64) -> RunConfig {
 fn fcps_beats_bocps_after_60_episodes_on_three_worlds() {
     for seed in [1, 2, 3] {
         let w = world("random", seed);
-        let f = run(&w, &config(Method::Fcps, 60, seed), None, &mut NoObserver)
+        let f = run_builtin(&w, &config("fcps", 60, seed), None, &mut NoObserver)
             .unwrap_or_else(|e| panic!("{e}"));
-        let b = run(&w, &config(Method::Bocps, 60, seed), None, &mut NoObserver)
+        let b = run_builtin(&w, &config("bocps", 60, seed), None, &mut NoObserver)
             .unwrap_or_else(|e| panic!("{e}"));
         let (rf, rb) = (f.checkpoints[5].mean_reward, b.checkpoints[5].mean_reward);
         assert_eq!(f.checkpoints[5].episode, 60);
@@ -254,9 +254,9 @@ fn fcps_beats_bocps_after_60_episodes_on_three_worlds() {
 #[test]
 fn same_seeds_same_run() {
     let w = world("random", 4);
-    let a = run(&w, &config(Method::Fcps, 30, 4), None, &mut NoObserver)
+    let a = run_builtin(&w, &config("fcps", 30, 4), None, &mut NoObserver)
         .unwrap_or_else(|e| panic!("{e}"));
-    let b = run(&w, &config(Method::Fcps, 30, 4), None, &mut NoObserver)
+    let b = run_builtin(&w, &config("fcps", 30, 4), None, &mut NoObserver)
         .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(a.episodes, b.episodes);
     assert_eq!(a.checkpoints, b.checkpoints);
@@ -267,8 +267,8 @@ fn environment_context_reaches_the_learners() {
     // `powder`: the flown speed is the commanded one times s^e ~ U[0.8, 1.2], known to the learner.
     let w = world("powder", 1);
     assert!(w.environment.is_some());
-    for method in [Method::Fcps, Method::Bocps] {
-        let r = run(&w, &config(method, 60, 1), None, &mut NoObserver)
+    for name in ["fcps", "bocps"] {
+        let r = run_builtin(&w, &config(name, 60, 1), None, &mut NoObserver)
             .unwrap_or_else(|e| panic!("{e}"));
         for e in &r.episodes {
             assert_eq!(e.env.0.len(), 1);
@@ -277,7 +277,7 @@ fn environment_context_reaches_the_learners() {
         }
         // Evaluation covers the grid in three environments.
         assert_eq!(r.checkpoints[0].rewards.len(), 3 * 64);
-        if method == Method::Fcps {
+        if name == "fcps" {
             let (first, last) = (r.checkpoints[0].mean_reward, r.checkpoints[5].mean_reward);
             assert!(
                 last > first + 0.5,

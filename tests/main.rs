@@ -30,6 +30,10 @@ mod oracle;
 /// The experiment runner: resume, shards, threads, bad files; the quick preset end to end.
 mod experiment;
 
+/// The method registry: a method registered in this test binary runs through the main run, the
+/// experiment and the report.
+mod registry;
+
 /// Rerun recordings: the file holds the scene, the episodes and the learner's posterior; the
 /// sinks never fail a run.
 #[cfg(feature = "viewer")]

@@ -3,7 +3,7 @@
 //! more than 1e-3. Analytic physics throughout (the oracle's rapier decision is the same code).
 
 use fcps::experiment::oracle::{OracleProblem, solve_target};
-use fcps::experiment::{Method, NoObserver, RunConfig, oracle_for, run};
+use fcps::experiment::{NoObserver, RunConfig, oracle_for};
 use fcps::learner::Settings;
 use fcps::sim::Physics;
 use fcps::task::{Launch, TargetContext};
@@ -76,7 +76,7 @@ fn no_evaluation_shot_beats_the_oracle() {
     let oracle = oracle_for(&w, Physics::Analytic, 8, 2);
     for settings in [Settings::Authors, Settings::Tuned] {
         let config = RunConfig {
-            method: Method::Fcps,
+            method: crate::common::method("fcps"),
             settings,
             episodes: 100,
             initial: 9,
@@ -87,7 +87,7 @@ fn no_evaluation_shot_beats_the_oracle() {
             learner_seed: 0,
             overrides: Default::default(),
         };
-        let r = run(&w, &config, Some(oracle.clone()), &mut NoObserver)
+        let r = crate::common::run_builtin(&w, &config, Some(oracle.clone()), &mut NoObserver)
             .unwrap_or_else(|e| panic!("{e}"));
         for cp in &r.checkpoints {
             for (o, achieved) in oracle.iter().zip(&cp.rewards) {

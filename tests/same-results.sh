@@ -8,10 +8,11 @@
 #   episodes, rapier, oracle on (`fcps --world random --seed 3 --method M --settings S`);
 # - the quick preset (`fcps experiment --preset quick`).
 # and compares the files bit for bit: result.json, episodes.csv, checkpoints.csv and the cached
-# oracles of every main run; the quick preset's curves.csv, summary.md and every run's result
-# file. Only what a build cannot share is taken out first: wall-clock times, and the provenance
-# block (commit and dirty flag) of result files. Exit status 0 when everything matches, 1 with
-# the differing files listed otherwise (SAME_RESULTS_SHOW=1: with the first lines of each diff;
+# oracles of every main run; the quick preset's curves.csv, summary.md, its oracles and every
+# run's result file (its identity and the run; fields added beside them are compared through
+# what summary.md shows of them). Only what a build cannot share is taken out first: wall-clock
+# times, and the provenance block (commit and dirty flag) of result files. Exit status 0 when
+# everything matches, 1 with the differing files listed otherwise (SAME_RESULTS_SHOW=1: with the first lines of each diff;
 # SAME_RESULTS_KEEP=1: the outputs are kept).
 #
 # The work tree builds in CARGO_TARGET_DIR (default: ~/.cache/fcps-target), the base in a target
@@ -20,7 +21,7 @@
 # the first one's binary. The first run builds the dependencies there once. Needs git, cargo and
 # python3 (for the JSON normalisation).
 set -euo pipefail
-top=$(git -C "$(dirname "$0")" rev-parse --show-toplevel)
+top=$(git -C "$(dirname "$0")" rev-parse --show-toplevel 2>/dev/null || git rev-parse --show-toplevel)
 cd "$top"
 base=${1:-HEAD}
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/fcps-target}"
@@ -88,6 +89,10 @@ def norm(path, root):
     data = open(path, "rb").read().replace(root.encode(), b"OUT")
     if path.endswith(".json"):
         obj = json.loads(data)
+        if "/runs/" in path and isinstance(obj, dict):
+            # An experiment's result file: the run itself and its identity (a layout may gain
+            # fields beside them; what they sum to is compared through summary.md).
+            obj = {k: obj.get(k) for k in ("schema_version", "identity", "result")}
         def strip(o):
             if isinstance(o, dict):
                 return {k: strip(v) for k, v in o.items() if k not in ("wall_secs", "provenance")}
@@ -104,17 +109,23 @@ def norm(path, root):
         text = re.sub(r"in [0-9.]+ s", "in - s", text)
     return text.encode()
 a, b = sys.argv[1], sys.argv[2]
-files = set()
+# A training-oracle cache is named by a hash of the contexts it was solved for; a change in how
+# the key is formed renames it, so those are matched by world and physics, not by hash.
+def key(rel):
+    return re.sub(r"^(.*/oracle/training-.*)-[0-9a-f]{16}\.json$", r"\1.json", rel)
+files = {}
 for root in (a, b):
     for d, _, names in os.walk(root):
         for n in names:
             rel = os.path.relpath(os.path.join(d, n), root)
             if rel.endswith((".png", ".svg", ".err")):
                 continue  # plots embed no numbers the csv lacks; stderr carries progress text
-            files.add(rel)
+            files.setdefault(key(rel), {})[root] = rel
 bad = []
-for rel in sorted(files):
-    pa, pb = os.path.join(a, rel), os.path.join(b, rel)
+for k in sorted(files):
+    rel = k
+    pa = os.path.join(a, files[k].get(a, k))
+    pb = os.path.join(b, files[k].get(b, k))
     if not (os.path.exists(pa) and os.path.exists(pb)):
         bad.append(f"{rel}: only in {'base' if os.path.exists(pa) else 'new'}")
     elif norm(pa, a) != norm(pb, b):

@@ -2,8 +2,8 @@ use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use fcps::experiment::{self, Method, NoObserver, Observer, Proposal, RunConfig, Tee};
-use fcps::learner::{Inspection, Learner, Settings};
+use fcps::experiment::{NoObserver, Observer, Proposal, RunConfig, Tee};
+use fcps::learner::{Inspection, Learner, REWARD_SURFACES, Settings};
 use fcps::sim::Physics;
 use fcps::viewer::read::{Chunk, chunks, summarise};
 use fcps::viewer::{Finished, PosteriorGrid, RecordOptions, Recorder, Sink, colormap, paths};
@@ -11,7 +11,7 @@ use re_sdk_types::archetypes::{Image, Tensor};
 use re_sdk_types::components::{ImageBuffer, TensorData};
 use re_sdk_types::datatypes::TensorBuffer;
 
-use crate::common::{FLAT_RUN, fcps, flat_run, world};
+use crate::common::{FLAT_RUN, fcps, flat_run, method, run_builtin, world};
 
 fn scratch_dir(name: &str) -> PathBuf {
     let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
@@ -22,7 +22,7 @@ fn scratch_dir(name: &str) -> PathBuf {
 
 fn config(episodes: usize) -> RunConfig {
     RunConfig {
-        method: Method::Fcps,
+        method: method("fcps"),
         settings: Settings::Authors,
         episodes,
         initial: 9,
@@ -60,7 +60,10 @@ impl Observer for Capture {
     fn on_proposal(&mut self, p: &Proposal<'_>, learner: &dyn Learner) {
         if !p.initial && p.episode.is_multiple_of(10) {
             let thetas = documented_thetas(&self.world, self.grid, p.commanded.speed_mps);
-            self.seen.push((p.episode, learner.inspect(p.ctx, &thetas)));
+            match learner.inspect(p.ctx, &thetas) {
+                Ok(ins) => self.seen.push((p.episode, ins)),
+                Err(e) => panic!("inspect: {e}"),
+            }
         }
     }
 }
@@ -99,15 +102,22 @@ fn recording_holds_the_scene_the_episodes_and_the_learners_posterior() {
     let path = dir.join("run.rrd");
     let options = RecordOptions::default();
     let grid = options.grid;
-    let mut recorder = Recorder::open(&w, &config(20), &Sink::Save(path.clone()), options, None)
-        .expect("recorder opens");
+    let mut recorder = Recorder::open(
+        &w,
+        &config(20),
+        REWARD_SURFACES,
+        &Sink::Save(path.clone()),
+        options,
+        None,
+    )
+    .expect("recorder opens");
     let mut capture = Capture {
         world: w.clone(),
         grid,
         seen: Vec::new(),
     };
     let result =
-        experiment::run(&w, &config(20), None, &mut Tee(&mut recorder, &mut capture)).expect("run");
+        run_builtin(&w, &config(20), None, &mut Tee(&mut recorder, &mut capture)).expect("run");
     assert_eq!(recorder.finish(), Finished::Saved(path.clone()));
     assert!(!dir.join("run.rrd.partial").exists());
 
@@ -138,7 +148,7 @@ fn recording_holds_the_scene_the_episodes_and_the_learners_posterior() {
     .iter()
     .map(|s| s.to_string())
     .collect();
-    for s in paths::SURFACES {
+    for s in REWARD_SURFACES.iter().map(|s| s.name) {
         for leaf in ["image", "values", "chosen"] {
             expected.push(format!("{}/{s}/{leaf}", paths::POSTERIOR));
         }
@@ -169,10 +179,8 @@ fn recording_holds_the_scene_the_episodes_and_the_learners_posterior() {
     // The posterior images are the learner's posterior at the documented pixel launches.
     assert_eq!(capture.seen.len(), 2);
     for (ep, ins) in &capture.seen {
-        for (name, want) in paths::SURFACES
-            .iter()
-            .zip([&ins.mean, &ins.sd, &ins.acquisition])
-        {
+        assert_eq!(ins.values.len(), REWARD_SURFACES.len());
+        for (name, want) in REWARD_SURFACES.iter().map(|s| s.name).zip(&ins.values) {
             let base = format!("{}/{name}", paths::POSTERIOR);
             let t: Vec<TensorData> = batch_at(
                 &all,
@@ -224,14 +232,15 @@ fn recording_does_not_change_the_run() {
     let mut recorder = Recorder::open(
         &w,
         &config(20),
+        REWARD_SURFACES,
         &Sink::Save(dir.join("r.rrd")),
         RecordOptions::default(),
         None,
     )
     .expect("recorder opens");
-    let recorded = experiment::run(&w, &config(20), None, &mut recorder).expect("run");
+    let recorded = run_builtin(&w, &config(20), None, &mut recorder).expect("run");
     recorder.finish();
-    let plain = experiment::run(&w, &config(20), None, &mut NoObserver).expect("run");
+    let plain = run_builtin(&w, &config(20), None, &mut NoObserver).expect("run");
     assert_eq!(recorded.episodes, plain.episodes);
     assert_eq!(recorded.checkpoints, plain.checkpoints);
 }

@@ -1,11 +1,41 @@
 //! Raw flags (clap derive). [`super::run`] turns them into checked values.
 
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand};
 
-use crate::experiment::Method;
 use crate::experiment::runner::Preset;
 use crate::learner::Settings;
 use crate::sim::Physics;
+
+/// A parser of one of `all` by name, each listed with its one-line help.
+fn named<T: Copy + Send + Sync + 'static>(
+    all: &'static [T],
+    name: fn(T) -> &'static str,
+    about: fn(T) -> &'static str,
+) -> impl TypedValueParser<Value = T> {
+    PossibleValuesParser::new(
+        all.iter()
+            .map(move |t| PossibleValue::new(name(*t)).help(about(*t))),
+    )
+    .try_map(move |s: String| {
+        all.iter()
+            .copied()
+            .find(|t| name(*t) == s)
+            .ok_or_else(|| format!("`{s}` is not one of the possible values"))
+    })
+}
+
+fn physics() -> impl TypedValueParser<Value = Physics> {
+    named(&Physics::ALL, Physics::name, Physics::about)
+}
+
+fn settings() -> impl TypedValueParser<Value = Settings> {
+    named(&Settings::ALL, Settings::name, Settings::about)
+}
+
+fn preset() -> impl TypedValueParser<Value = Preset> {
+    named(&Preset::ALL, Preset::name, Preset::about)
+}
 
 /// Factored Contextual Policy Search with Bayesian Optimization on a physics-grounded toy cannon.
 #[derive(Debug, Parser)]
@@ -25,17 +55,18 @@ pub struct Cli {
 /// The main learning run.
 #[derive(Debug, Clone, Args)]
 pub struct RunArgs {
-    /// Learning method.
-    #[arg(long, value_enum, default_value_t = Method::Fcps)]
-    pub method: Method,
-    /// The authors' settings or this project's tuned ones.
-    #[arg(long, value_enum, default_value_t = Settings::Authors)]
-    pub settings: Settings,
+    /// Learning method (the possible values are the registered methods).
+    #[arg(long, default_value = "fcps")]
+    pub method: String,
+    /// The authors' settings or this project's tuned ones (default: the method's own default,
+    /// `authors` for the paper's methods).
+    #[arg(long, value_parser = settings())]
+    pub settings: Option<Settings>,
     /// Episodes in all, the 9 random initial ones included (1 to 100000).
     #[arg(long, default_value_t = 100)]
     pub episodes: usize,
     /// Simulator of training and evaluation shots.
-    #[arg(long, value_enum, default_value_t = Physics::Rapier)]
+    #[arg(long, value_parser = physics(), default_value = "rapier")]
     pub physics: Physics,
     /// Directory for results (created if missing).
     #[arg(long, default_value = "runs")]
@@ -106,7 +137,7 @@ pub struct RecordingArgs {
 #[derive(Debug, Args)]
 pub struct ExperimentArgs {
     /// Preset: `paper` (50 worlds × 400 episodes) or `quick` (4 × 100).
-    #[arg(long, value_enum, default_value_t = Preset::Quick, conflicts_with = "file")]
+    #[arg(long, value_parser = preset(), default_value = "quick", conflicts_with = "file")]
     pub preset: Preset,
     /// An experiment file (TOML: a preset, overrides, `[set]` and `[sweep]` parameters); the
     /// other flags still override it.
@@ -122,7 +153,7 @@ pub struct ExperimentArgs {
     #[arg(long, value_delimiter = ',')]
     pub methods: Vec<String>,
     /// Physics, overriding the preset.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = physics())]
     pub physics: Option<Physics>,
     /// Output directory.
     #[arg(long, default_value = "runs/experiment")]
@@ -205,7 +236,7 @@ pub struct ShootArgs {
     #[arg(long, allow_negative_numbers = true, value_parser = parse_xy)]
     pub target: Option<[f64; 2]>,
     /// Simulator backend.
-    #[arg(long, value_enum, default_value_t = Physics::Rapier)]
+    #[arg(long, value_parser = physics(), default_value = "rapier")]
     pub physics: Physics,
     /// Apply the world's training launch noise, drawn from this seed (default: no noise).
     #[arg(long)]
@@ -237,7 +268,7 @@ pub struct ParityArgs {
     #[arg(long)]
     pub cell_m: Option<f64>,
     /// Compare against this backend (the other side is rapier).
-    #[arg(long, value_enum, default_value_t = Physics::Analytic)]
+    #[arg(long, value_parser = physics(), default_value = "analytic")]
     pub against: Physics,
     /// Landings at an incidence below this are reported apart as grazing, radians.
     #[arg(long, default_value_t = 0.1)]

@@ -9,24 +9,46 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use clap::Parser;
+use clap::builder::{PossibleValue, PossibleValuesParser};
+use clap::{CommandFactory, FromArgMatches};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+use crate::experiment::limits;
+use crate::learner::registry::Registry;
 use crate::sim::parity::{compare, random_launches, summarise};
-use crate::sim::{Flight, LaunchNoise, Physics, Record};
-use crate::task::{Launch, TargetContext};
+use crate::sim::{Flight, Physics, Record};
+use crate::task::{Launch, LaunchNoise, TargetContext};
 use crate::world::{World, WorldSpec};
 use args::{Cli, Command, ExperimentArgs, ParityArgs, RunArgs, ShootArgs, WorldArgs};
 
-/// Runs the command line `argv` (program name first).
+/// Runs the command line `argv` (program name first) with the methods this build ships.
 pub fn run<I, T>(argv: I) -> Result<ExitCode>
 where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
 {
-    let cli = match Cli::try_parse_from(argv) {
+    run_with(&Registry::builtin(), argv)
+}
+
+/// Runs the command line `argv` with the methods of `registry` (`--method` takes their names).
+pub fn run_with<I, T>(registry: &Registry, argv: I) -> Result<ExitCode>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let methods = PossibleValuesParser::new(
+        registry
+            .entries()
+            .iter()
+            .map(|e| PossibleValue::new(e.name).help(e.about)),
+    );
+    let parsed = Cli::command()
+        .mut_arg("method", |a| a.value_parser(methods))
+        .try_get_matches_from(argv)
+        .and_then(|m| Cli::from_arg_matches(&m));
+    let cli = match parsed {
         Ok(cli) => cli,
         Err(e) => {
             // Help and version are not errors; clap formats both kinds itself.
@@ -39,10 +61,12 @@ where
         Some(Command::Shoot(a)) => shoot(&a),
         Some(Command::World(a)) => print_world(&a),
         Some(Command::Parity(a)) => parity(&a),
-        Some(Command::Experiment(a)) => experiment(&a),
-        Some(Command::Report(a)) => report(&a.dirs, a.out.as_deref().unwrap_or(&a.dirs[0])),
+        Some(Command::Experiment(a)) => experiment(registry, &a),
+        Some(Command::Report(a)) => {
+            report(registry, &a.dirs, a.out.as_deref().unwrap_or(&a.dirs[0]))
+        }
         Some(Command::Recording(a)) => record::summary(&a.file),
-        None => main_run(&cli.world, &cli.run),
+        None => main_run(registry, &cli.world, &cli.run),
     }
 }
 
@@ -167,9 +191,7 @@ fn parity(a: &ParityArgs) -> Result<ExitCode> {
     let world = spec
         .check(&a.world.world, a.world.seed)
         .context("applying --dt-secs / --cell-m")?;
-    if a.launches == 0 {
-        bail!("--launches must be at least 1");
-    }
+    limits::PARITY_LAUNCHES.check("--launches", a.launches)?;
     let launches = random_launches(&world.launch, a.launches, a.launch_seed);
     let built = Instant::now();
     let rapier = Physics::Rapier.backend(&world);
@@ -232,24 +254,18 @@ fn parity(a: &ParityArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Most episodes a run accepts.
-const MAX_EPISODES: usize = 100_000;
-
 /// The main job: one learning run in one world, with a progress bar, a table and result files.
-fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
-    use crate::experiment::{self, Observer, RunConfig, results};
-    if a.episodes == 0 || a.episodes > MAX_EPISODES {
-        bail!(
-            "--episodes {} is out of range: allowed 1 to {MAX_EPISODES}",
-            a.episodes
-        );
-    }
+fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
+    use crate::experiment::{self, Observer, RunConfig, results, runner};
+    use crate::learner::method::MethodId;
+    limits::RUN_EPISODES.check("--episodes", a.episodes)?;
+    let settings = registry.settings_for(&a.method, a.settings)?;
     let record_options = record::options(a.record.posterior_every)?;
     let world = load(w)?;
     let seed = world.drawn_from.as_ref().map_or(w.seed, |d| d.seed);
     let config = RunConfig {
-        method: a.method,
-        settings: a.settings,
+        method: MethodId::new(&a.method),
+        settings,
         episodes: a.episodes,
         initial: 9,
         eval_every: 10,
@@ -259,26 +275,23 @@ fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
         learner_seed: a.learner_seed,
         overrides: Default::default(),
     };
+    let learner = config.learner(registry, &world)?;
     let oracle = if a.no_oracle {
         None
     } else {
-        let path = experiment::runner::oracle_path(&world, config.grid, a.physics, seed, &a.out);
-        match results::read_oracle(&path) {
-            Some(o) => Some(o),
-            None => {
-                if !a.quiet {
-                    eprintln!(
-                        "computing the oracle for {} grid targets (cached in {})",
-                        config.grid * config.grid,
-                        path.display()
-                    );
-                }
-                let o = experiment::oracle_for(&world, a.physics, config.grid, seed);
-                results::write_oracle(&path, &o)
-                    .with_context(|| format!("writing {}", path.display()))?;
-                Some(o)
+        let announce = |path: &std::path::Path| {
+            if !a.quiet {
+                eprintln!(
+                    "computing the oracle for {} grid targets (cached in {})",
+                    config.grid * config.grid,
+                    path.display()
+                );
             }
-        }
+        };
+        Some(
+            runner::cached_oracle(&world, config.grid, a.physics, seed, &a.out, &announce)
+                .context("the oracle")?,
+        )
     };
     struct Progress(indicatif::ProgressBar);
     impl Observer for Progress {
@@ -301,8 +314,8 @@ fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
         }
         b.set_prefix(format!(
             "{} {} in {} seed {seed}",
-            a.method.name(),
-            a.settings.name(),
+            config.method,
+            settings.name(),
             world.name
         ));
         b
@@ -312,6 +325,7 @@ fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
     let mut session = record::Session::open(
         &world,
         &config,
+        learner.surfaces(),
         sink,
         &record_options,
         oracle.as_deref(),
@@ -321,6 +335,7 @@ fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
     let result = experiment::run(
         &world,
         &config,
+        learner,
         oracle,
         &mut experiment::Tee(&mut progress, session.observer()),
     )?;
@@ -331,8 +346,8 @@ fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
     writeln!(
         out,
         "{} ({} settings) in world {} seed {seed}, {} physics, {} episodes in {:.1} s",
-        a.method.name(),
-        a.settings.name(),
+        config.method,
+        settings.name(),
         world.name,
         a.physics.name(),
         a.episodes,
@@ -367,24 +382,17 @@ fn main_run(w: &WorldArgs, a: &RunArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
-    use crate::experiment::file::arm_named;
+fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
     use crate::experiment::runner::{Arm, ExperimentSpec, Progress, run_experiment};
     let mut spec = match &a.file {
-        Some(path) => ExperimentSpec::from_file(path).map_err(anyhow::Error::msg)?,
-        None => a.preset.spec(),
+        Some(path) => ExperimentSpec::from_file(path, registry)?,
+        None => a.preset.spec(registry),
     };
     if let Some(n) = a.worlds {
-        if !(1..=10_000).contains(&n) {
-            bail!("--worlds {n} is out of range: allowed 1 to 10000");
-        }
-        spec.seeds = (1..=n).collect();
+        spec.seeds = (1..=limits::WORLDS.check("--worlds", n)?).collect();
     }
     if let Some(e) = a.episodes {
-        if !(10..=MAX_EPISODES).contains(&e) {
-            bail!("--episodes {e} is out of range: allowed 10 to {MAX_EPISODES}");
-        }
-        spec.episodes = e;
+        spec.episodes = limits::EXPERIMENT_EPISODES.check("--episodes", e)?;
     }
     if let Some(p) = a.physics {
         spec.physics = p;
@@ -393,7 +401,7 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
         spec.arms = a
             .methods
             .iter()
-            .map(|m| arm_named(m).map_err(|e| anyhow::anyhow!("--methods: {e}")))
+            .map(|m| Arm::named(registry, m).map_err(|e| anyhow::anyhow!("--methods: {e}")))
             .collect::<Result<_>>()?;
     }
     let record_options = record::options(a.posterior_every)?;
@@ -402,8 +410,8 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
             "--record needs the viewer: this fcps was built without the `viewer` cargo feature (rebuild with default features)"
         );
     }
-    if a.threads == Some(0) {
-        bail!("--threads must be at least 1");
+    if let Some(t) = a.threads {
+        limits::THREADS.check("--threads", t)?;
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(a.threads.unwrap_or(0))
@@ -420,6 +428,7 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
             &self,
             world: &'w crate::world::World,
             config: &crate::experiment::RunConfig,
+            surfaces: &'static [crate::learner::SurfaceSpec],
             oracle: &[crate::experiment::oracle::OracleTarget],
         ) -> Box<dyn crate::experiment::Observer + 'w> {
             #[cfg(feature = "viewer")]
@@ -429,6 +438,7 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
                 match crate::viewer::Recorder::open(
                     world,
                     config,
+                    surfaces,
                     &sink,
                     options.clone(),
                     Some(oracle),
@@ -440,7 +450,7 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
                 }
             }
             #[cfg(not(feature = "viewer"))]
-            let _ = (&self.record, world, config, oracle);
+            let _ = (&self.record, world, config, surfaces, oracle);
             Box::new(crate::experiment::NoObserver)
         }
         fn run_done(&self, arm: &Arm, _skipped: bool) {
@@ -473,7 +483,7 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
         record: a.record.clone().map(|d| (d, record_options)),
     };
     let started = Instant::now();
-    let outcome = pool.install(|| run_experiment(&spec, &a.out, a.shard, &progress))?;
+    let outcome = pool.install(|| run_experiment(registry, &spec, &a.out, a.shard, &progress))?;
     progress.bar.finish_and_clear();
     if !a.quiet {
         eprintln!(
@@ -490,7 +500,7 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
     for p in &outcome.problems {
         eprintln!("warning: {p}");
     }
-    let code = report(std::slice::from_ref(&a.out), &a.out)?;
+    let code = report(registry, std::slice::from_ref(&a.out), &a.out)?;
     if let Some(dir) = &a.record {
         let mut files: Vec<_> = std::fs::read_dir(dir)
             .map(|d| {
@@ -512,9 +522,12 @@ fn experiment(a: &ExperimentArgs) -> Result<ExitCode> {
     Ok(code)
 }
 
-fn report(dirs: &[std::path::PathBuf], out: &std::path::Path) -> Result<ExitCode> {
-    let mut loaded = crate::report::load(dirs);
-    crate::report::add_training_regret(&mut loaded, out);
+fn report(
+    registry: &Registry,
+    dirs: &[std::path::PathBuf],
+    out: &std::path::Path,
+) -> Result<ExitCode> {
+    let loaded = crate::report::load(dirs);
     for p in &loaded.problems {
         eprintln!("warning: not used: {p}");
     }
@@ -527,7 +540,7 @@ fn report(dirs: &[std::path::PathBuf], out: &std::path::Path) -> Result<ExitCode
                 .join(", ")
         );
     }
-    let summary = crate::report::write_report(&loaded, out)
+    let summary = crate::report::write_report(registry, &loaded, out)
         .with_context(|| format!("writing the report into {}", out.display()))?;
     println!("{summary}");
     println!(

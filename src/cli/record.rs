@@ -7,19 +7,13 @@ use anyhow::{Result, bail};
 use super::args::RecordArgs;
 use crate::experiment::oracle::OracleTarget;
 use crate::experiment::{NoObserver, Observer, RunConfig};
+use crate::learner::SurfaceSpec;
 use crate::viewer::{self, RecordOptions, Sink};
 use crate::world::World;
 
-/// Most episodes between posterior images.
-const MAX_POSTERIOR_EVERY: usize = 100_000;
-
 /// Checks `--posterior-every`.
 pub(super) fn options(posterior_every: usize) -> Result<RecordOptions> {
-    if posterior_every > MAX_POSTERIOR_EVERY {
-        bail!(
-            "--posterior-every {posterior_every} is out of range: allowed 0 (none) to {MAX_POSTERIOR_EVERY}"
-        );
-    }
+    crate::experiment::limits::POSTERIOR_EVERY.check("--posterior-every", posterior_every)?;
     Ok(RecordOptions {
         posterior_every,
         ..RecordOptions::default()
@@ -43,7 +37,7 @@ pub(super) fn sink(a: &RecordArgs, default_file: PathBuf) -> Result<Option<Sink>
     Ok(Some(if a.spawn {
         Sink::Spawn
     } else if let Some(addr) = &a.connect {
-        Sink::connect(Some(addr)).map_err(anyhow::Error::msg)?
+        Sink::connect(Some(addr))?
     } else {
         Sink::Save(a.save.clone().unwrap_or(default_file))
     }))
@@ -64,6 +58,7 @@ impl Session {
     pub(super) fn open(
         world: &World,
         config: &RunConfig,
+        surfaces: &'static [SurfaceSpec],
         sink: Option<Sink>,
         options: &RecordOptions,
         oracle: Option<&[OracleTarget]>,
@@ -71,7 +66,9 @@ impl Session {
     ) -> Session {
         #[cfg(feature = "viewer")]
         let recorder = sink.and_then(|sink| {
-            let open = |s: &Sink| viewer::Recorder::open(world, config, s, options.clone(), oracle);
+            let open = |s: &Sink| {
+                viewer::Recorder::open(world, config, surfaces, s, options.clone(), oracle)
+            };
             match open(&sink) {
                 Ok(r) => Some(r),
                 Err(e) if sink == Sink::Spawn || matches!(e, viewer::OpenError::NoViewer(_)) => {

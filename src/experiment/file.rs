@@ -2,19 +2,23 @@
 //! that make sweep points. Checked whole before anything runs.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use super::runner::{ARMS, Arm, ExperimentSpec, Preset};
+use super::episode::world_overrides;
+use super::limits::{EXPERIMENT_EPISODES, OutOfRange, WORLDS};
+use super::runner::{Arm, ExperimentSpec, Preset};
+use crate::learner::method::{LearnerOverrides, OverrideError};
+use crate::learner::registry::{Registry, RegistryError};
 use crate::sim::Physics;
-use crate::world::World;
+use crate::world::{World, WorldError};
 
 /// An experiment file (TOML): a preset to start from, any of its fields replaced, fixed parameters
 /// (`[set]`) and swept ones (`[sweep]`, each a list; every combination is a sweep point with its own
 /// curve per arm). Parameters are `world.<dotted path in the world file>` (e.g.
 /// `world.terrain.cell_m`, `world.hills.height_m`) or `learner.<name>` (see
-/// [`super::LEARNER_PARAMS`]).
+/// [`crate::learner::method::LEARNER_PARAMS`]).
 ///
 /// ```toml
 /// preset = "quick"
@@ -55,56 +59,86 @@ pub struct ExperimentFile {
     pub sweep: BTreeMap<String, Vec<toml::Value>>,
 }
 
-/// The arm named `method:settings`.
-pub fn arm_named(name: &str) -> Result<Arm, String> {
-    ARMS.iter()
-        .find(|a| a.label() == name.trim())
-        .copied()
-        .ok_or_else(|| {
-            format!(
-                "unknown arm `{name}`; allowed: {}",
-                ARMS.iter().map(Arm::label).collect::<Vec<_>>().join(", ")
-            )
-        })
+/// An experiment file that cannot be used: the file and what is wrong.
+#[derive(Debug, thiserror::Error)]
+#[error("experiment file {}: {problem}", path.display())]
+pub struct ExperimentFileError {
+    /// The file.
+    pub path: PathBuf,
+    /// What is wrong.
+    pub problem: FileProblem,
+}
+
+/// What is wrong with an experiment file.
+#[derive(Debug, thiserror::Error)]
+pub enum FileProblem {
+    /// It cannot be read.
+    #[error("cannot read: {0}")]
+    Read(std::io::Error),
+    /// It is not valid TOML of the expected shape.
+    #[error("{0}")]
+    Parse(Box<toml::de::Error>),
+    /// No such preset.
+    #[error("preset `{0}` is not allowed: paper or quick")]
+    Preset(String),
+    /// Both `worlds` and `seeds`.
+    #[error("give `worlds` or `seeds`, not both")]
+    WorldsAndSeeds,
+    /// `seeds = []`.
+    #[error("seeds is empty")]
+    NoSeeds,
+    /// A count out of range.
+    #[error(transparent)]
+    Range(#[from] OutOfRange),
+    /// An unknown arm.
+    #[error(transparent)]
+    Arm(#[from] RegistryError),
+    /// A sweep with no values.
+    #[error("sweep `{0}` has no values")]
+    EmptySweep(String),
+    /// A parameter that is neither `world.` nor `learner.`.
+    #[error("parameter `{0}` must start with `world.` or `learner.`")]
+    Prefix(String),
+    /// A refused `learner.*` parameter.
+    #[error(transparent)]
+    Learner(#[from] OverrideError),
+    /// The world does not load with a sweep point's `world.*` parameters.
+    #[error(transparent)]
+    World(#[from] WorldError),
 }
 
 impl ExperimentSpec {
-    /// Reads and checks an experiment file; errors name the file and the field.
-    pub fn from_file(path: &Path) -> Result<Self, String> {
-        let at = |m: String| format!("experiment file {}: {m}", path.display());
-        let text = std::fs::read_to_string(path).map_err(|e| at(format!("cannot read: {e}")))?;
-        let f: ExperimentFile = toml::from_str(&text).map_err(|e| at(e.to_string()))?;
+    /// Reads and checks an experiment file against `registry`; errors name the file and the
+    /// field.
+    pub fn from_file(path: &Path, registry: &Registry) -> Result<Self, ExperimentFileError> {
+        Self::read(path, registry).map_err(|problem| ExperimentFileError {
+            path: path.to_path_buf(),
+            problem,
+        })
+    }
+
+    fn read(path: &Path, registry: &Registry) -> Result<Self, FileProblem> {
+        let text = std::fs::read_to_string(path).map_err(FileProblem::Read)?;
+        let f: ExperimentFile =
+            toml::from_str(&text).map_err(|e| FileProblem::Parse(Box::new(e)))?;
         let mut spec = match f.preset.as_deref() {
-            None | Some("quick") => Preset::Quick.spec(),
-            Some("paper") => Preset::Paper.spec(),
-            Some(other) => {
-                return Err(at(format!(
-                    "preset `{other}` is not allowed: paper or quick"
-                )));
-            }
+            None => Preset::Quick.spec(registry),
+            Some(name) => Preset::from_name(name)
+                .ok_or_else(|| FileProblem::Preset(name.to_string()))?
+                .spec(registry),
         };
         if let Some(w) = f.world {
             spec.world = w;
         }
         match (f.worlds, f.seeds) {
-            (Some(_), Some(_)) => return Err(at("give `worlds` or `seeds`, not both".into())),
-            (Some(n), None) if (1..=10_000).contains(&n) => spec.seeds = (1..=n).collect(),
-            (Some(n), None) => {
-                return Err(at(format!(
-                    "worlds = {n} is out of range: allowed 1 to 10000"
-                )));
-            }
+            (Some(_), Some(_)) => return Err(FileProblem::WorldsAndSeeds),
+            (Some(n), None) => spec.seeds = (1..=WORLDS.check("worlds =", n)?).collect(),
             (None, Some(s)) if !s.is_empty() => spec.seeds = s,
-            (None, Some(_)) => return Err(at("seeds is empty".into())),
+            (None, Some(_)) => return Err(FileProblem::NoSeeds),
             (None, None) => {}
         }
         if let Some(e) = f.episodes {
-            if !(10..=100_000).contains(&e) {
-                return Err(at(format!(
-                    "episodes = {e} is out of range: allowed 10 to 100000"
-                )));
-            }
-            spec.episodes = e;
+            spec.episodes = EXPERIMENT_EPISODES.check("episodes =", e)?;
         }
         if let Some(p) = f.physics {
             spec.physics = p;
@@ -112,14 +146,13 @@ impl ExperimentSpec {
         if let Some(m) = f.methods {
             spec.arms = m
                 .iter()
-                .map(|n| arm_named(n))
-                .collect::<Result<_, _>>()
-                .map_err(at)?;
+                .map(|n| Arm::named(registry, n))
+                .collect::<Result<_, _>>()?;
         }
         let mut points = vec![f.set.clone()];
         for (k, values) in &f.sweep {
             if values.is_empty() {
-                return Err(at(format!("sweep `{k}` has no values")));
+                return Err(FileProblem::EmptySweep(k.clone()));
             }
             points = points
                 .into_iter()
@@ -133,17 +166,15 @@ impl ExperimentSpec {
                 .collect();
         }
         for p in &points {
-            for k in p.keys() {
-                if !k.starts_with("world.") && !k.starts_with("learner.") {
-                    return Err(at(format!(
-                        "parameter `{k}` must start with `world.` or `learner.`"
-                    )));
-                }
+            if let Some(k) = p
+                .keys()
+                .find(|k| !k.starts_with("world.") && !k.starts_with("learner."))
+            {
+                return Err(FileProblem::Prefix(k.clone()));
             }
-            super::LearnerOverrides::from_overrides(p).map_err(at)?;
+            LearnerOverrides::from_overrides(p)?;
             let seed = spec.seeds.first().copied().unwrap_or(1);
-            World::load_with(&spec.world, seed, &super::world_overrides(p))
-                .map_err(|e| at(e.to_string()))?;
+            World::load_with(&spec.world, seed, &world_overrides(p))?;
         }
         spec.points = points;
         Ok(spec)

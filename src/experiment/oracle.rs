@@ -1,17 +1,21 @@
 //! The oracle: for each evaluation target, the best launch found by direct global optimisation on
 //! the noise-free simulator — seeded random candidates on the analytic model, the best few polished
 //! by Nelder–Mead (argmin), the finalists re-scored in the run's physics and the winner polished
-//! there. Shared by every
-//! method of a world; regret = oracle reward − achieved reward.
+//! there. Shared by every method of a world; regret = oracle reward − achieved reward. The
+//! drivers ([`oracle_for`], [`oracle_for_contexts`]) solve many contexts in parallel.
 
 use argmin::core::{CostFunction, Executor, State};
 use argmin::solver::neldermead::NelderMead;
 use rand::Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::learner::optimise::{best_of, to_launch, uniform_points, wrap};
-use crate::sim::Ballistics;
+use super::seeds::stream;
+use crate::learner::Context;
+use crate::learner::optimise::{SearchBox, best_of, to_launch, uniform_points, wrap};
+use crate::sim::{Ballistics, Physics};
 use crate::task::{Launch, LaunchBounds, RewardWeights, TargetContext};
+use crate::world::World;
 
 /// The oracle's answer for one target.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -236,21 +240,34 @@ pub fn solve_target_with(
         }
     }
     let on = |sim| on(act, sim, reward, target, bounds);
-    let mut cands = uniform_points(bounds, None, 1.0, budget.candidates, rng);
+    let mut cands = uniform_points(
+        &SearchBox::launch(bounds),
+        None,
+        1.0,
+        budget.candidates,
+        rng,
+    );
     cands.extend(seeds.iter().flatten());
     let values: Vec<f64> = cands
         .chunks_exact(3)
         .map(|t| on(analytic).value(t))
         .collect();
-    let mut finalists: Vec<[f64; 3]> = best_of(&values, &cands, budget.finalists)
+    let mut finalists: Vec<[f64; 3]> = best_of(&values, &cands, 3, budget.finalists)
         .into_iter()
-        .map(|(p, _)| p)
+        .map(|(p, _)| [p[0], p[1], p[2]])
         .collect();
     // Polish the best starts, then restart Nelder–Mead from each end point (a fresh simplex
     // escapes the collapsed one's stall); the analytic model is cheap, so this is thorough.
-    let mut polished: Vec<([f64; 3], f64)> = best_of(&values, &cands, budget.polished)
+    let mut polished: Vec<([f64; 3], f64)> = best_of(&values, &cands, 3, budget.polished)
         .into_iter()
-        .map(|(start, v)| polish(on(analytic), start, v, budget.iters))
+        .map(|(start, v)| {
+            polish(
+                on(analytic),
+                [start[0], start[1], start[2]],
+                v,
+                budget.iters,
+            )
+        })
         .collect();
     polished.sort_by(|a, b| b.1.total_cmp(&a.1));
     for (p, v) in polished.iter_mut().take(budget.restarts) {
@@ -279,4 +296,72 @@ pub fn solve_target_with(
         reward_analytic: on(analytic).value(&p),
         reward: v,
     }
+}
+
+/// Launches of the landing family seeded per oracle target.
+pub const ORACLE_FAMILY: usize = 60;
+
+/// The oracle for every evaluation context of `world` (analytic search, decided in `physics`).
+/// Contexts are solved in parallel, each from its own stream (`oracle-K`), so the result does not
+/// depend on the thread count.
+pub fn oracle_for(
+    world: &World,
+    physics: Physics,
+    grid: usize,
+    world_seed: u64,
+) -> Vec<OracleTarget> {
+    oracle_for_contexts(
+        world,
+        physics,
+        &world.evaluation_contexts(grid),
+        world_seed,
+        "oracle",
+        &OracleBudget::GRID,
+    )
+}
+
+/// The oracle for any contexts of `world`, each from its own stream (`{stream_name}-K`), so the
+/// result does not depend on the thread count.
+pub fn oracle_for_contexts(
+    world: &World,
+    physics: Physics,
+    contexts: &[Context],
+    world_seed: u64,
+    stream_name: &str,
+    budget: &OracleBudget,
+) -> Vec<OracleTarget> {
+    let analytic = Physics::Analytic.backend(world);
+    let phys = physics.backend(world);
+    contexts
+        .par_iter()
+        .enumerate()
+        .map(|(k, c)| {
+            let mut rng = stream(world_seed, &format!("{stream_name}-{k}"));
+            let act = |l: &Launch| world.flown(l, &c.env);
+            let unit = Launch {
+                elevation_rad: 0.5,
+                azimuth_rad: 0.0,
+                speed_mps: 1.0,
+            };
+            let seeds = landing_family(
+                &world.launch,
+                &c.target,
+                world.gravity_mps2,
+                world.ball_start_in_world()[2],
+                world.terrain.height(c.target.x_m, c.target.y_m) + world.ball_radius_m,
+                world.flown(&unit, &c.env).speed_mps,
+                ORACLE_FAMILY,
+            );
+            let problem = OracleProblem {
+                analytic: analytic.as_ref(),
+                physics: phys.as_ref(),
+                bounds: &world.launch,
+                reward: &world.reward,
+                target: &c.target,
+                act: &act,
+                seeds: &seeds,
+            };
+            solve_target_with(&problem, budget, &mut rng)
+        })
+        .collect()
 }

@@ -39,7 +39,7 @@ pub fn run_dir(out: &Path, result: &RunResult) -> PathBuf {
         "{}-seed{}-{}-{}-{}",
         result.world,
         c.world_seed,
-        c.method.name(),
+        c.method.as_str(),
         c.settings.name(),
         c.physics.name()
     ))

@@ -15,17 +15,23 @@ use std::sync::Mutex;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::episode::{DrawnContexts, world_overrides};
+use super::oracle::{OracleBudget, OracleTarget, oracle_for, oracle_for_contexts};
 use super::results::{read_oracle, write_atomic, write_oracle};
-use super::{Method, NoObserver, Observer, RunConfig, RunResult, oracle::OracleTarget};
-use crate::learner::Settings;
+use super::seeds::stream_seed;
+use super::stored::{Provenance, RunIdentity, SCHEMA_VERSION, StoredResult, check_stored};
+use super::{NoObserver, Observer, RunConfig, RunResult};
+use crate::learner::method::{Chooses, MethodId};
+use crate::learner::registry::Registry;
+use crate::learner::{Context, Settings, SurfaceSpec};
 use crate::sim::Physics;
 use crate::world::{World, WorldError};
 
 /// One method under one settings: a curve.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Arm {
     /// Method.
-    pub method: Method,
+    pub method: MethodId,
     /// Settings.
     pub settings: Settings,
 }
@@ -33,152 +39,27 @@ pub struct Arm {
 impl Arm {
     /// `method:settings`.
     pub fn label(&self) -> String {
-        format!("{}:{}", self.method.name(), self.settings.name())
-    }
-}
-
-/// Every arm an experiment runs by default. Adding a method is one line here.
-pub const ARMS: &[Arm] = &[
-    Arm {
-        method: Method::Fcps,
-        settings: Settings::Authors,
-    },
-    Arm {
-        method: Method::Fcps,
-        settings: Settings::Tuned,
-    },
-    Arm {
-        method: Method::Bocps,
-        settings: Settings::Authors,
-    },
-    Arm {
-        method: Method::Bocps,
-        settings: Settings::Tuned,
-    },
-];
-
-/// Version of the result-file layout.
-pub const SCHEMA_VERSION: u32 = 1;
-
-/// What built this binary.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Provenance {
-    /// git commit of the source.
-    pub git_commit: String,
-    /// Whether tracked files differed from the commit ("true", "false" or "unknown").
-    pub git_dirty: String,
-    /// FNV-1a hash of Cargo.lock.
-    pub cargo_lock_hash: String,
-    /// `rustc --version`.
-    pub rustc_version: String,
-    /// [`SCHEMA_VERSION`].
-    pub schema_version: u32,
-}
-
-impl Provenance {
-    /// This binary's.
-    pub fn current() -> Self {
-        Self {
-            git_commit: env!("FCPS_GIT_COMMIT").to_string(),
-            git_dirty: env!("FCPS_GIT_DIRTY").to_string(),
-            cargo_lock_hash: env!("FCPS_CARGO_LOCK_HASH").to_string(),
-            rustc_version: env!("FCPS_RUSTC_VERSION").to_string(),
-            schema_version: SCHEMA_VERSION,
-        }
-    }
-}
-
-/// What makes two runs the same run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunIdentity {
-    /// Method.
-    pub method: Method,
-    /// Settings.
-    pub settings: Settings,
-    /// World name (the generator's).
-    pub world: String,
-    /// World seed.
-    pub world_seed: u64,
-    /// Episodes.
-    pub episodes: usize,
-    /// Physics.
-    pub physics: Physics,
-    /// Random initial launches.
-    pub initial: usize,
-    /// Checkpoint interval.
-    pub eval_every: usize,
-    /// Evaluation grid side.
-    pub grid: usize,
-    /// Learner seed.
-    pub learner_seed: u64,
-    /// Sweep-point parameters (empty for a plain run).
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    pub overrides: BTreeMap<String, toml::Value>,
-}
-
-/// `k=v, …` of a sweep point, in key order (empty for none).
-pub fn point_label(o: &BTreeMap<String, toml::Value>) -> String {
-    o.iter()
-        .map(|(k, v)| format!("{k}={v}"))
-        .collect::<Vec<_>>()
-        .join(",")
-}
-
-impl RunIdentity {
-    /// Of a run config in a world.
-    pub fn of(world: &str, c: &RunConfig) -> Self {
-        Self {
-            method: c.method,
-            settings: c.settings,
-            world: world.to_string(),
-            world_seed: c.world_seed,
-            episodes: c.episodes,
-            physics: c.physics,
-            initial: c.initial,
-            eval_every: c.eval_every,
-            grid: c.grid,
-            learner_seed: c.learner_seed,
-            overrides: c.overrides.clone(),
-        }
+        format!("{}:{}", self.method, self.settings.name())
     }
 
-    /// The file name of its result.
-    pub fn file_name(&self) -> String {
-        let point = if self.overrides.is_empty() {
-            String::new()
-        } else {
-            format!(
-                "-p{:016x}",
-                super::seeds::stream_seed(0, &point_label(&self.overrides))
-            )
-        };
-        format!(
-            "{}-seed{}-{}-{}-{}-e{}-i{}-x{}-g{}-l{}{point}.json",
-            self.world,
-            self.world_seed,
-            self.method.name(),
-            self.settings.name(),
-            self.physics.name(),
-            self.episodes,
-            self.initial,
-            self.eval_every,
-            self.grid,
-            self.learner_seed
-        )
+    /// Every arm of `registry` (each method under each of its settings), in order.
+    pub fn all(registry: &Registry) -> Vec<Arm> {
+        registry
+            .arms()
+            .into_iter()
+            .map(|(method, settings)| Arm { method, settings })
+            .collect()
     }
-}
 
-/// A result file.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StoredResult {
-    /// Layout version.
-    pub schema_version: u32,
-    /// The run's identity.
-    pub identity: RunIdentity,
-    /// What built the binary that ran it.
-    pub provenance: Provenance,
-    /// The run.
-    pub result: RunResult,
+    /// The arm named `method:settings` in `registry`.
+    pub fn named(
+        registry: &Registry,
+        label: &str,
+    ) -> Result<Arm, crate::learner::registry::RegistryError> {
+        registry
+            .arm(label)
+            .map(|(method, settings)| Arm { method, settings })
+    }
 }
 
 /// An experiment: arms × worlds of one generator.
@@ -206,7 +87,7 @@ pub struct ExperimentSpec {
 }
 
 /// The presets.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Preset {
     /// The paper: 50 worlds × 400 episodes, every arm.
     Paper,
@@ -215,8 +96,32 @@ pub enum Preset {
 }
 
 impl Preset {
-    /// The preset's spec.
-    pub fn spec(self) -> ExperimentSpec {
+    /// Every preset.
+    pub const ALL: [Preset; 2] = [Preset::Paper, Preset::Quick];
+
+    /// Name in flags and files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Paper => "paper",
+            Preset::Quick => "quick",
+        }
+    }
+
+    /// One line for help texts.
+    pub fn about(self) -> &'static str {
+        match self {
+            Preset::Paper => "the paper: 50 worlds × 400 episodes, every arm",
+            Preset::Quick => "a minute-long check: 4 worlds × 100 episodes, every arm",
+        }
+    }
+
+    /// The preset named `name`, if any.
+    pub fn from_name(name: &str) -> Option<Preset> {
+        Preset::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    /// The preset's spec, with every arm of `registry`.
+    pub fn spec(self, registry: &Registry) -> ExperimentSpec {
         let (n, episodes) = match self {
             Preset::Paper => (50, 400),
             Preset::Quick => (4, 100),
@@ -224,7 +129,7 @@ impl Preset {
         ExperimentSpec {
             world: "paper".into(),
             seeds: (1..=n).collect(),
-            arms: ARMS.to_vec(),
+            arms: Arm::all(registry),
             episodes,
             physics: Physics::Rapier,
             initial: 9,
@@ -281,62 +186,9 @@ pub fn work_list(spec: &ExperimentSpec, shard: Option<(usize, usize)>) -> Vec<(A
         .filter(|(i, _)| shard.is_none_or(|(k, n)| i % n == k - 1))
         .flat_map(|(_, &seed)| {
             (0..spec.points.len().max(1))
-                .flat_map(move |p| spec.arms.iter().map(move |a| (*a, seed, p)))
+                .flat_map(move |p| spec.arms.iter().map(move |a| (a.clone(), seed, p)))
         })
         .collect()
-}
-
-/// Reads a result file: it must parse, have this schema version, at least one checkpoint, and
-/// an identity that gives back its own file name (otherwise it is foreign).
-pub fn read_stored(path: &Path) -> Result<StoredResult, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: unreadable: {e}", path.display()))?;
-    let stored: StoredResult = serde_json::from_slice(&bytes)
-        .map_err(|e| format!("{}: corrupted (not a result file): {e}", path.display()))?;
-    if stored.schema_version != SCHEMA_VERSION {
-        return Err(format!(
-            "{}: schema version {} (this build reads {SCHEMA_VERSION})",
-            path.display(),
-            stored.schema_version
-        ));
-    }
-    if path.file_name().and_then(|n| n.to_str()) != Some(stored.identity.file_name().as_str()) {
-        return Err(format!(
-            "{}: foreign result: its identity names {}",
-            path.display(),
-            stored.identity.file_name()
-        ));
-    }
-    if stored.result.checkpoints.is_empty() {
-        return Err(format!("{}: no checkpoints", path.display()));
-    }
-    Ok(stored)
-}
-
-/// Why an existing result file cannot be used for `expected` by this build, if it cannot.
-pub fn check_stored(
-    path: &Path,
-    expected: &RunIdentity,
-    provenance: &Provenance,
-) -> Result<StoredResult, String> {
-    let stored = read_stored(path)?;
-    if &stored.identity != expected {
-        return Err(format!(
-            "{}: foreign result: identity {:?} is not the expected run",
-            path.display(),
-            stored.identity
-        ));
-    }
-    if &stored.provenance != provenance {
-        return Err(format!(
-            "{}: from another build (commit {} dirty {}), this is {} dirty {}",
-            path.display(),
-            stored.provenance.git_commit,
-            stored.provenance.git_dirty,
-            provenance.git_commit,
-            provenance.git_dirty
-        ));
-    }
-    Ok(stored)
 }
 
 /// Moves an unusable file aside so it is neither used nor lost.
@@ -350,11 +202,13 @@ fn reject(path: &Path) {
 pub trait Progress: Sync {
     /// A run of `arm` finished (or was skipped as complete).
     fn run_done(&self, _arm: &Arm, _skipped: bool) {}
-    /// The observer of one run about to start (default: none). A recorder plugs in here.
+    /// The observer of one run about to start (default: none), given the surfaces its learner
+    /// offers. A recorder plugs in here.
     fn observer<'w>(
         &self,
         _world: &'w World,
         _config: &RunConfig,
+        _surfaces: &'static [SurfaceSpec],
         _oracle: &[OracleTarget],
     ) -> Box<dyn Observer + 'w> {
         Box::new(NoObserver)
@@ -379,24 +233,97 @@ pub fn oracle_path(world: &World, grid: usize, physics: Physics, seed: u64, out:
     ))
 }
 
-/// The oracle of one world, cached under `out/oracle/`.
+/// The oracle of one world's evaluation grid, cached under `out/oracle/` ([`oracle_path`]);
+/// `computing` is told the path before a missing one is computed.
 pub fn cached_oracle(
     world: &World,
-    spec: &ExperimentSpec,
+    grid: usize,
+    physics: Physics,
     seed: u64,
     out: &Path,
+    computing: &dyn Fn(&Path),
 ) -> Result<Vec<OracleTarget>, ExperimentError> {
-    let path = oracle_path(world, spec.grid, spec.physics, seed, out);
+    let path = oracle_path(world, grid, physics, seed, out);
     if let Some(o) = read_oracle(&path) {
         return Ok(o);
     }
-    let o = super::oracle_for(world, spec.physics, spec.grid, seed);
+    computing(&path);
+    let o = oracle_for(world, physics, grid, seed);
     write_oracle(&path, &o).map_err(|source| ExperimentError::Io { path, source })?;
     Ok(o)
 }
 
-/// Runs the experiment into `out` (results under `out/runs/`), in parallel on the current rayon pool.
+/// The training oracle of `contexts` in `world` (the cheaper [`OracleBudget::TRAINING`] search),
+/// cached under `out/oracle/` by a hash of the concrete world, the physics and the contexts:
+/// every passive arm of a world trains in the same contexts and shares one.
+pub fn cached_training_oracle(
+    world: &World,
+    physics: Physics,
+    contexts: &[Context],
+    seed: u64,
+    out: &Path,
+) -> Result<Vec<OracleTarget>, ExperimentError> {
+    let contexts_json = serde_json::to_string(contexts).map_err(|e| ExperimentError::Io {
+        path: out.to_path_buf(),
+        source: std::io::Error::other(e),
+    })?;
+    let key = stream_seed(
+        0,
+        &format!(
+            "{}|{}|{contexts_json}",
+            world.to_spec().to_toml(),
+            physics.name()
+        ),
+    );
+    let path = out.join("oracle").join(format!(
+        "training-{}-seed{seed}-{}-{key:016x}.json",
+        world.name,
+        physics.name()
+    ));
+    match read_oracle(&path) {
+        Some(o) if o.len() == contexts.len() => Ok(o),
+        _ => {
+            let o = oracle_for_contexts(
+                world,
+                physics,
+                contexts,
+                seed,
+                "training-oracle",
+                &OracleBudget::TRAINING,
+            );
+            write_oracle(&path, &o).map_err(|source| ExperimentError::Io { path, source })?;
+            Ok(o)
+        }
+    }
+}
+
+/// Per episode, the oracle's reward minus the run's.
+fn training_regret(result: &RunResult, oracle: &[OracleTarget]) -> Vec<f64> {
+    oracle
+        .iter()
+        .zip(&result.episodes)
+        .map(|(o, e)| o.reward - e.reward)
+        .collect()
+}
+
+/// The contexts a run trained in.
+fn trained_in(result: &RunResult) -> Vec<Context> {
+    result
+        .episodes
+        .iter()
+        .map(|e| Context {
+            target: e.target,
+            env: e.env.clone(),
+        })
+        .collect()
+}
+
+/// Runs the experiment into `out` (results under `out/runs/`), in parallel on the current rayon
+/// pool, building each arm's learner from `registry`. Each run's result carries its training
+/// regret: the oracle of the contexts every passive arm of a world trains in is computed once,
+/// before the arms; a method that chooses its contexts gets the oracle of its own after its run.
 pub fn run_experiment(
+    registry: &Registry,
     spec: &ExperimentSpec,
     out: &Path,
     shard: Option<(usize, usize)>,
@@ -411,8 +338,7 @@ pub fn run_experiment(
     })?;
     let problems = Mutex::new(Vec::new());
     let counts = Mutex::new((0usize, 0usize));
-    // Worlds in parallel; each world's arms in parallel after its oracle.
-    // (world seed, sweep point) groups in parallel; each group's arms in parallel after its oracle.
+    // (world seed, sweep point) groups in parallel; each group's arms in parallel after its oracles.
     let mut groups: Vec<(u64, usize)> = work.iter().map(|(_, s, p)| (*s, *p)).collect();
     groups.dedup();
     let empty = BTreeMap::new();
@@ -420,17 +346,13 @@ pub fn run_experiment(
         .par_iter()
         .try_for_each(|&(seed, point)| -> Result<(), ExperimentError> {
             let overrides = spec.points.get(point).unwrap_or(&empty);
-            let world = World::load_with(&spec.world, seed, &super::world_overrides(overrides))?;
-            let arms: Vec<Arm> = work
+            let world = World::load_with(&spec.world, seed, &world_overrides(overrides))?;
+            let pending: Vec<(Arm, RunConfig, PathBuf)> = work
                 .iter()
                 .filter(|(_, s, p)| *s == seed && *p == point)
-                .map(|(a, _, _)| *a)
-                .collect();
-            let pending: Vec<(Arm, RunConfig, PathBuf)> = arms
-                .iter()
-                .filter_map(|arm| {
+                .filter_map(|(arm, _, _)| {
                     let config = RunConfig {
-                        method: arm.method,
+                        method: arm.method.clone(),
                         settings: arm.settings,
                         episodes: spec.episodes,
                         initial: spec.initial,
@@ -460,33 +382,67 @@ pub fn run_experiment(
                             }
                         }
                     }
-                    Some((*arm, config, path))
+                    Some((arm.clone(), config, path))
                 })
                 .collect();
             if pending.is_empty() {
                 return Ok(());
             }
-            let oracle = cached_oracle(&world, spec, seed, out)?;
+            let oracle = cached_oracle(&world, spec.grid, spec.physics, seed, out, &|_| {})?;
+            let passive = pending.iter().any(|(arm, _, _)| {
+                registry
+                    .get(arm.method.as_str())
+                    .is_ok_and(|e| e.chooses == Chooses::Nothing)
+            });
+            let drawn = DrawnContexts::first(&world, seed, spec.episodes);
+            let drawn_oracle = if passive {
+                Some(cached_training_oracle(
+                    &world,
+                    spec.physics,
+                    &drawn,
+                    seed,
+                    out,
+                )?)
+            } else {
+                None
+            };
             pending
                 .par_iter()
                 .try_for_each(|(arm, config, path)| -> Result<(), ExperimentError> {
-                    let mut observer = progress.observer(&world, config, &oracle);
-                    let result =
-                        super::run(&world, config, Some(oracle.clone()), observer.as_mut())
-                            .map_err(|source| ExperimentError::Run {
-                                name: path.display().to_string(),
-                                source,
-                            })?;
+                    let run_err = |source| ExperimentError::Run {
+                        name: path.display().to_string(),
+                        source,
+                    };
+                    let learner = config.learner(registry, &world).map_err(run_err)?;
+                    let mut observer =
+                        progress.observer(&world, config, learner.surfaces(), &oracle);
+                    let result = super::run(
+                        &world,
+                        config,
+                        learner,
+                        Some(oracle.clone()),
+                        observer.as_mut(),
+                    )
+                    .map_err(run_err)?;
                     if let Some(problem) = observer.on_finish()
                         && let Ok(mut p) = problems.lock()
                     {
                         p.push(problem);
                     }
+                    let contexts = trained_in(&result);
+                    let training_regret = match &drawn_oracle {
+                        Some(o) if contexts == drawn => training_regret(&result, o),
+                        _ => training_regret(
+                            &result,
+                            &cached_training_oracle(&world, spec.physics, &contexts, seed, out)?,
+                        ),
+                    };
                     let stored = StoredResult {
                         schema_version: SCHEMA_VERSION,
                         identity: RunIdentity::of(&world.name, config),
                         provenance: provenance.clone(),
                         result,
+                        training_regret,
                     };
                     let bytes = serde_json::to_vec(&stored).map_err(|e| ExperimentError::Io {
                         path: path.clone(),

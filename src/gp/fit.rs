@@ -57,8 +57,40 @@ pub struct FitSpec {
 pub enum Hyperparameters {
     /// Keep the spec's kernel and noise as they are (e.g. the authors' constants in raw units).
     Fixed,
-    /// Fit on the data.
-    Fit(FitSpec),
+    /// Fit on the data, on a schedule, each fit warm-started from the last.
+    Fit {
+        /// How to fit.
+        fit: FitSpec,
+        /// When.
+        schedule: RefitSchedule,
+    },
+}
+
+impl Hyperparameters {
+    /// The fit due with `n` data points, if one is.
+    pub fn due(&self, n: usize) -> Option<&FitSpec> {
+        match self {
+            Hyperparameters::Fit { fit, schedule } if schedule.due(n) => Some(fit),
+            _ => None,
+        }
+    }
+}
+
+/// When hyperparameters are refitted: after the n-th data point for n = first, 2·first, 4·first, …
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RefitSchedule {
+    /// Data points before the first refit (> 0).
+    pub first: usize,
+}
+
+impl RefitSchedule {
+    /// True when a refit is due with `n` data points.
+    pub fn due(&self, n: usize) -> bool {
+        self.first > 0
+            && n >= self.first
+            && n.is_multiple_of(self.first)
+            && (n / self.first).is_power_of_two()
+    }
 }
 
 /// The result of a fit.
@@ -342,4 +374,14 @@ pub fn fit_data(
         objective: -cost,
         evaluations: evaluations.get(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn refits_double() {
+        let s = super::RefitSchedule { first: 10 };
+        let due: Vec<usize> = (1..=400).filter(|n| s.due(*n)).collect();
+        assert_eq!(due, vec![10, 20, 40, 80, 160, 320]);
+    }
 }

@@ -5,11 +5,16 @@
 use nalgebra::DMatrix;
 use rand::Rng;
 
-use super::optimise::{Objective, Search, maximise, to_array, to_launch, ucb, ucb_with_grad};
+use super::acquisition::{Acquisition, AcquisitionSpec};
+use super::method::{Chooses, MethodEntry, Setup};
+use super::optimise::{Objective, Search, SearchBox, maximise, to_array, to_launch};
 use super::{
-    Context, Inspection, Learner, LearnerError, RefitSchedule, Settings, check_env, tuned_fit,
+    Choice, Context, Inspection, Learner, LearnerError, REWARD_SURFACES, Settings, SurfaceSpec,
+    check_env, tuned_fit,
 };
-use crate::gp::{Gp, GpSpec, Hyperparameters, InputScaling, PriorMean, Profile, Stationary};
+use crate::gp::{
+    Gp, GpSpec, Hyperparameters, InputScaling, PriorMean, Profile, RefitSchedule, Stationary,
+};
 use crate::sim::Shot;
 use crate::task::{Launch, LaunchBounds, TargetContext};
 
@@ -20,18 +25,10 @@ pub struct BocpsConfig {
     pub gp: GpSpec,
     /// Dimension of the environment context.
     pub env_dim: usize,
-    /// UCB κ.
-    pub kappa: f64,
-    /// Whether σ includes the observation noise.
-    pub sigma_with_noise: bool,
-    /// Training search.
-    pub propose_search: Search,
-    /// Greedy search.
-    pub greedy_search: Search,
-    /// Fixed hyperparameters (the spec's) or fitted on `refit`'s schedule, warm-started.
+    /// The training acquisition (UCB, the authors' κ = 1 with σ including noise) and the searches.
+    pub acquisition: AcquisitionSpec,
+    /// Fixed hyperparameters (the spec's) or fitted on a schedule, warm-started.
     pub hyper: Hyperparameters,
-    /// When to refit.
-    pub refit: RefitSchedule,
 }
 
 impl BocpsConfig {
@@ -81,7 +78,10 @@ impl BocpsConfig {
                 kernel.with_period(3 + env_dim, std::f64::consts::TAU),
                 polished,
                 polished,
-                Hyperparameters::Fit(tuned_fit(&authors_log, 23)),
+                Hyperparameters::Fit {
+                    fit: tuned_fit(&authors_log, 23),
+                    schedule: RefitSchedule { first: 10 },
+                },
             ),
         };
         Self {
@@ -92,21 +92,39 @@ impl BocpsConfig {
                 scaling,
             },
             env_dim,
-            kappa: 1.0,
-            sigma_with_noise: true,
-            propose_search,
-            greedy_search,
+            acquisition: AcquisitionSpec {
+                training: Acquisition::ucb(1.0),
+                training_search: propose_search,
+                greedy_search,
+            },
             hyper,
-            refit: RefitSchedule { first: 10 },
         }
     }
+}
+
+/// BO-CPS in the registry: the baseline of the report's comparisons.
+pub const ENTRY: MethodEntry = MethodEntry {
+    name: "bocps",
+    about: "BO-CPS: GP of reward over (target, s^e, θ)",
+    settings: &Settings::ALL,
+    default_settings: Settings::Authors,
+    baseline: None,
+    chooses: Chooses::Nothing,
+    build,
+};
+
+fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {
+    let mut c = BocpsConfig::new(s.settings, &s.world.env_length_scales());
+    s.overrides.apply(&mut c.acquisition, &mut c.gp);
+    Ok(Box::new(Bocps::new(c, s.world.launch)?))
 }
 
 /// The BO-CPS learner.
 #[derive(Clone)]
 pub struct Bocps {
     config: BocpsConfig,
-    bounds: LaunchBounds,
+    /// The launch box, azimuth periodic.
+    sbox: SearchBox,
     gp: Gp,
     warm: Option<Vec<f64>>,
     fit_failures: usize,
@@ -118,7 +136,7 @@ impl Bocps {
         let gp = Gp::new(config.gp.clone(), &[], DMatrix::zeros(0, 1))?;
         Ok(Self {
             config,
-            bounds,
+            sbox: SearchBox::launch(&bounds),
             gp,
             warm: None,
             fit_failures: 0,
@@ -145,12 +163,12 @@ fn input(target: &TargetContext, env: &[f64], theta: &[f64]) -> Vec<f64> {
     v
 }
 
-/// UCB (or the mean) over θ with the target pinned.
+/// An acquisition over θ with the target pinned.
 struct Acq<'a> {
     gp: &'a Gp,
     target: TargetContext,
     env: &'a [f64],
-    kappa: f64,
+    acq: Acquisition,
     noise_var: f64,
 }
 
@@ -160,8 +178,8 @@ impl Objective for Acq<'_> {
             .chunks_exact(3)
             .flat_map(|t| input(&self.target, self.env, t))
             .collect();
-        // The greedy search (κ = 0) needs no variance: the mean-only path, as FCPS-BO uses.
-        if self.kappa == 0.0 {
+        // The greedy search needs no variance: the mean-only path, as FCPS-BO uses.
+        if !self.acq.needs_variance() {
             return match self.gp.mean_for(self.gp.outputs_ref(), &xs) {
                 Ok(m) => m.row(0).iter().copied().collect(),
                 Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
@@ -169,63 +187,48 @@ impl Objective for Acq<'_> {
         }
         match self.gp.predict(&xs) {
             Ok(p) => (0..p.var_latent.len())
-                .map(|j| ucb(p.mean[(0, j)], p.var_latent[j], self.noise_var, self.kappa))
+                .map(|j| {
+                    self.acq
+                        .value(p.mean[(0, j)], p.var_latent[j], self.noise_var)
+                })
                 .collect(),
             Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
         }
     }
 
-    fn value_grad(&self, theta: &[f64; 3]) -> (f64, [f64; 3]) {
-        if self.kappa == 0.0 {
-            return match self.gp.mean_with_grad_for(
-                self.gp.outputs_ref(),
-                0,
-                &input(&self.target, self.env, theta),
-            ) {
-                Ok((m, g)) => {
-                    let o = 2 + self.env.len();
-                    (m, [g[o], g[o + 1], g[o + 2]])
-                }
-                Err(_) => (f64::NEG_INFINITY, [0.0; 3]),
+    fn value_grad(&self, theta: &[f64]) -> (f64, Vec<f64>) {
+        let o = 2 + self.env.len();
+        let x = input(&self.target, self.env, theta);
+        if !self.acq.needs_variance() {
+            return match self.gp.mean_with_grad_for(self.gp.outputs_ref(), 0, &x) {
+                Ok((m, g)) => (m, g[o..o + 3].to_vec()),
+                Err(_) => (f64::NEG_INFINITY, vec![0.0; 3]),
             };
         }
-        match self
-            .gp
-            .predict_with_grad(&input(&self.target, self.env, theta))
-        {
+        match self.gp.predict_with_grad(&x) {
             Ok(p) => {
-                let o = 2 + self.env.len();
-                ucb_with_grad(
+                let mean_grad: Vec<f64> = (o..o + 3).map(|k| p.mean_grad[(0, k)]).collect();
+                self.acq.value_grad(
                     p.mean[0],
-                    [
-                        p.mean_grad[(0, o)],
-                        p.mean_grad[(0, o + 1)],
-                        p.mean_grad[(0, o + 2)],
-                    ],
+                    &mean_grad,
                     p.var_latent,
-                    [p.var_grad[o], p.var_grad[o + 1], p.var_grad[o + 2]],
+                    &p.var_grad[o..o + 3],
                     self.noise_var,
-                    self.kappa,
                 )
             }
-            Err(_) => (f64::NEG_INFINITY, [0.0; 3]),
+            Err(_) => (f64::NEG_INFINITY, vec![0.0; 3]),
         }
     }
 }
 
 impl Bocps {
-    fn acq<'a>(&'a self, target: TargetContext, env: &'a [f64], kappa: f64) -> Acq<'a> {
-        let noise_var = if self.config.sigma_with_noise && kappa != 0.0 {
-            self.config.gp.noise_sd.powi(2)
-        } else {
-            0.0
-        };
+    fn acq<'a>(&'a self, target: TargetContext, env: &'a [f64], acq: Acquisition) -> Acq<'a> {
         Acq {
             gp: &self.gp,
             target,
             env,
-            kappa,
-            noise_var,
+            acq,
+            noise_var: self.config.gp.noise_sd.powi(2),
         }
     }
 }
@@ -235,9 +238,14 @@ impl Learner for Bocps {
         "bocps"
     }
 
-    fn propose(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch {
-        let acq = self.acq(ctx.target, &ctx.env.0, self.config.kappa);
-        to_launch(&maximise(&acq, &self.bounds, &self.config.propose_search, &[], rng).0)
+    fn choose(&mut self, drawn: &Context, rng: &mut dyn Rng) -> Result<Choice, LearnerError> {
+        let spec = self.config.acquisition;
+        let acq = self.acq(drawn.target, &drawn.env.0, spec.training);
+        let launch = to_launch(&maximise(&acq, &self.sbox, &spec.training_search, &[], rng).0);
+        Ok(Choice {
+            ctx: drawn.clone(),
+            launch,
+        })
     }
 
     fn observe(&mut self, ctx: &Context, shot: &Shot, reward: f64) -> Result<(), LearnerError> {
@@ -246,9 +254,7 @@ impl Learner for Bocps {
             &input(&ctx.target, &ctx.env.0, &to_array(&shot.commanded)),
             &[reward],
         )?;
-        if let Hyperparameters::Fit(fit) = &self.config.hyper
-            && self.config.refit.due(self.gp.len())
-        {
+        if let Some(fit) = self.config.hyper.due(self.gp.len()) {
             let warm = self
                 .warm
                 .clone()
@@ -268,29 +274,29 @@ impl Learner for Bocps {
     }
 
     fn greedy(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch {
-        let acq = self.acq(ctx.target, &ctx.env.0, 0.0);
-        to_launch(&maximise(&acq, &self.bounds, &self.config.greedy_search, &[], rng).0)
+        let acq = self.acq(ctx.target, &ctx.env.0, Acquisition::Mean);
+        let search = self.config.acquisition.greedy_search;
+        to_launch(&maximise(&acq, &self.sbox, &search, &[], rng).0)
     }
 
-    fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Inspection {
+    fn surfaces(&self) -> &'static [SurfaceSpec] {
+        REWARD_SURFACES
+    }
+
+    fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Result<Inspection, LearnerError> {
         let xs: Vec<f64> = thetas
             .chunks_exact(3)
             .flat_map(|t| input(&ctx.target, &ctx.env.0, t))
             .collect();
-        match self.gp.predict(&xs) {
-            Ok(p) => Inspection {
-                mean: p.mean.row(0).iter().copied().collect(),
-                sd: p.var_latent.iter().map(|v| v.sqrt()).collect(),
-                acquisition: self
-                    .acq(ctx.target, &ctx.env.0, self.config.kappa)
+        let p = self.gp.predict(&xs).map_err(LearnerError::Inspect)?;
+        Ok(Inspection {
+            values: vec![
+                p.mean.row(0).iter().copied().collect(),
+                p.var_latent.iter().map(|v| v.sqrt()).collect(),
+                self.acq(ctx.target, &ctx.env.0, self.config.acquisition.training)
                     .values(thetas),
-            },
-            Err(_) => Inspection {
-                mean: vec![],
-                sd: vec![],
-                acquisition: vec![],
-            },
-        }
+            ],
+        })
     }
 
     fn n_observed(&self) -> usize {

@@ -8,16 +8,18 @@
 use nalgebra::DMatrix;
 use rand::Rng;
 
+use super::acquisition::{Acquisition, AcquisitionSpec};
+use super::method::{Chooses, MethodEntry, Setup};
 use super::optimise::{
-    Objective, Search, best_of, maximise, polish_one, to_array, to_launch, ucb, ucb_with_grad,
-    uniform_points,
+    Objective, Search, SearchBox, maximise, polish_best, to_array, to_launch, uniform_points,
 };
 use super::{
-    Context, Inspection, Learner, LearnerError, RefitSchedule, Settings, check_env, prefixed,
-    tuned_fit,
+    Choice, Context, Inspection, Learner, LearnerError, REWARD_SURFACES, Settings, SurfaceSpec,
+    check_env, prefixed, tuned_fit,
 };
 use crate::gp::{
-    Gp, GpSpec, Hyperparameters, InputScaling, Outputs, PriorMean, Profile, Stationary,
+    Gp, GpSpec, Hyperparameters, InputScaling, Outputs, PriorMean, Profile, RefitSchedule,
+    Stationary,
 };
 use crate::sim::Shot;
 use crate::task::{Launch, LaunchBounds, RewardWeights, TargetContext};
@@ -41,18 +43,10 @@ pub struct FcpsConfig {
     pub gp: GpSpec,
     /// Dimension of the environment context (0 for the paper's cannon).
     pub env_dim: usize,
-    /// UCB exploration weight κ.
-    pub kappa: f64,
-    /// Whether σ in μ + κσ includes the observation noise (the authors': yes).
-    pub sigma_with_noise: bool,
-    /// Training acquisition search.
-    pub propose_search: Search,
-    /// Greedy search.
-    pub greedy_search: Search,
-    /// Fixed hyperparameters (the spec's) or fitted on `refit`'s schedule, warm-started.
+    /// The training acquisition (UCB, the authors' κ = 1 with σ including noise) and the searches.
+    pub acquisition: AcquisitionSpec,
+    /// Fixed hyperparameters (the spec's) or fitted on a schedule, warm-started.
     pub hyper: Hyperparameters,
-    /// When to refit.
-    pub refit: RefitSchedule,
     /// Side of the fixed target grid whose re-scored rewards the fit's summed marginal likelihood
     /// uses (target-independent, so one factor still serves every target).
     pub fit_grid: usize,
@@ -90,19 +84,19 @@ impl FcpsConfig {
             Settings::Authors => Self {
                 gp: spec(kernel),
                 env_dim,
-                kappa: 1.0,
-                sigma_with_noise: true,
-                propose_search: Search::Budget {
-                    first: 100,
-                    refine: 100,
-                },
-                greedy_search: Search::Polished {
-                    candidates: 200,
-                    polish: 1,
-                    iters: 20,
+                acquisition: AcquisitionSpec {
+                    training: Acquisition::ucb(1.0),
+                    training_search: Search::Budget {
+                        first: 100,
+                        refine: 100,
+                    },
+                    greedy_search: Search::Polished {
+                        candidates: 200,
+                        polish: 1,
+                        iters: 20,
+                    },
                 },
                 hyper: Hyperparameters::Fixed,
-                refit: RefitSchedule { first: 10 },
                 fit_grid: 4,
             },
             Settings::Tuned => Self {
@@ -113,23 +107,49 @@ impl FcpsConfig {
                     ..spec(kernel.with_period(env_dim + 1, std::f64::consts::TAU))
                 },
                 env_dim,
-                kappa: 1.0,
-                sigma_with_noise: true,
-                propose_search: polished,
-                greedy_search: polished,
-                hyper: Hyperparameters::Fit(tuned_fit(&authors_log, 17)),
-                refit: RefitSchedule { first: 40 },
+                acquisition: AcquisitionSpec {
+                    training: Acquisition::ucb(1.0),
+                    training_search: polished,
+                    greedy_search: polished,
+                },
+                hyper: Hyperparameters::Fit {
+                    fit: tuned_fit(&authors_log, 17),
+                    schedule: RefitSchedule { first: 40 },
+                },
                 fit_grid: 4,
             },
         }
     }
 }
 
+/// FCPS-BO in the registry: paired with BO-CPS in the report.
+pub const ENTRY: MethodEntry = MethodEntry {
+    name: "fcps",
+    about: "FCPS-BO: impact points re-scored per target, GP of reward over (s^e, θ)",
+    settings: &Settings::ALL,
+    default_settings: Settings::Authors,
+    baseline: Some("bocps"),
+    chooses: Chooses::Nothing,
+    build,
+};
+
+fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {
+    let mut c = FcpsConfig::new(s.settings, &s.world.env_length_scales());
+    s.overrides.apply(&mut c.acquisition, &mut c.gp);
+    Ok(Box::new(Fcps::new(
+        c,
+        s.world.launch,
+        s.world.targets,
+        s.world.reward,
+    )?))
+}
+
 /// The FCPS-BO learner.
 #[derive(Clone)]
 pub struct Fcps {
     config: FcpsConfig,
-    bounds: LaunchBounds,
+    /// The launch box, azimuth periodic.
+    sbox: SearchBox,
     targets: TargetBox,
     reward: RewardWeights,
     shots: Vec<StoredShot>,
@@ -152,7 +172,7 @@ impl Fcps {
         let gp = Gp::new(config.gp.clone(), &[], DMatrix::zeros(0, 0))?;
         Ok(Self {
             config,
-            bounds,
+            sbox: SearchBox::launch(&bounds),
             targets,
             reward,
             shots: Vec::new(),
@@ -223,20 +243,15 @@ impl Fcps {
         outputs: &'a Outputs,
         column: usize,
         env: &'a [f64],
-        kappa: f64,
+        acq: Acquisition,
     ) -> Acq<'a> {
-        let noise_var = if self.config.sigma_with_noise && kappa != 0.0 {
-            self.config.gp.noise_sd.powi(2)
-        } else {
-            0.0
-        };
         Acq {
             gp: &self.gp,
             outputs,
             column,
             env,
-            kappa,
-            noise_var,
+            acq,
+            noise_var: self.config.gp.noise_sd.powi(2),
         }
     }
 
@@ -252,59 +267,51 @@ impl Fcps {
             means: vec![outputs.means[c]],
             alpha_t: outputs.alpha_t.rows(c, 1).into_owned(),
         };
-        match self.config.greedy_search {
+        match self.config.acquisition.greedy_search {
             // One batched prediction scores the candidates for every target at once.
             Search::Polished {
                 candidates,
                 polish,
                 iters,
             } => {
-                let cands = uniform_points(&self.bounds, None, 1.0, candidates.max(1), rng);
+                let cands = uniform_points(&self.sbox, None, 1.0, candidates.max(1), rng);
                 let Ok(mean) = self.gp.mean_for(&outputs, &prefixed(env, &cands, 3)) else {
-                    return vec![to_launch(&[cands[0], cands[1], cands[2]]); targets.len()];
+                    return vec![to_launch(&cands); targets.len()];
                 };
                 (0..targets.len())
                     .map(|c| {
                         let values: Vec<f64> = mean.row(c).iter().copied().collect();
                         let single = column(c);
-                        let acq = self.acq(&single, 0, env, 0.0);
-                        let mut best = best_of(&values, &cands, 1)[0];
-                        for (start, _) in best_of(&values, &cands, polish) {
-                            let (p, v) = polish_one(&acq, &self.bounds, start, iters);
-                            if v > best.1 {
-                                best = (p, v);
-                            }
-                        }
-                        to_launch(&best.0)
+                        let acq = self.acq(&single, 0, env, Acquisition::Mean);
+                        to_launch(&polish_best(&acq, &self.sbox, &values, &cands, polish, iters).0)
                     })
                     .collect()
             }
             search @ Search::Budget { .. } => (0..targets.len())
                 .map(|c| {
                     let single = column(c);
-                    let acq = self.acq(&single, 0, env, 0.0);
-                    to_launch(&maximise(&acq, &self.bounds, &search, &[], rng).0)
+                    let acq = self.acq(&single, 0, env, Acquisition::Mean);
+                    to_launch(&maximise(&acq, &self.sbox, &search, &[], rng).0)
                 })
                 .collect(),
         }
     }
 }
 
-/// UCB or the mean of one output column over θ, the environment context pinned.
+/// An acquisition of one output column over θ, the environment context pinned.
 struct Acq<'a> {
     gp: &'a Gp,
     outputs: &'a Outputs,
     column: usize,
     env: &'a [f64],
-    /// κ, 0 for the posterior mean.
-    kappa: f64,
+    acq: Acquisition,
     noise_var: f64,
 }
 
 impl Objective for Acq<'_> {
     fn values(&self, thetas: &[f64]) -> Vec<f64> {
         let xs = prefixed(self.env, thetas, 3);
-        if self.kappa == 0.0 {
+        if !self.acq.needs_variance() {
             return match self.gp.mean_for(self.outputs, &xs) {
                 Ok(m) => m.row(self.column).iter().copied().collect(),
                 Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
@@ -313,44 +320,36 @@ impl Objective for Acq<'_> {
         match self.gp.predict_for(self.outputs, &xs) {
             Ok(p) => (0..p.var_latent.len())
                 .map(|j| {
-                    ucb(
-                        p.mean[(self.column, j)],
-                        p.var_latent[j],
-                        self.noise_var,
-                        self.kappa,
-                    )
+                    self.acq
+                        .value(p.mean[(self.column, j)], p.var_latent[j], self.noise_var)
                 })
                 .collect(),
             Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
         }
     }
 
-    fn value_grad(&self, theta: &[f64; 3]) -> (f64, [f64; 3]) {
+    fn value_grad(&self, theta: &[f64]) -> (f64, Vec<f64>) {
         let x = prefixed(self.env, theta, 3);
         let e = self.env.len();
-        if self.kappa == 0.0 {
+        if !self.acq.needs_variance() {
             return match self.gp.mean_with_grad_for(self.outputs, self.column, &x) {
-                Ok((m, g)) => (m, [g[e], g[e + 1], g[e + 2]]),
-                Err(_) => (f64::NEG_INFINITY, [0.0; 3]),
+                Ok((m, g)) => (m, g[e..e + 3].to_vec()),
+                Err(_) => (f64::NEG_INFINITY, vec![0.0; 3]),
             };
         }
         match self.gp.predict_with_grad_for(self.outputs, &x) {
             Ok(p) => {
                 let c = self.column;
-                ucb_with_grad(
+                let mean_grad: Vec<f64> = (e..e + 3).map(|k| p.mean_grad[(c, k)]).collect();
+                self.acq.value_grad(
                     p.mean[c],
-                    [
-                        p.mean_grad[(c, e)],
-                        p.mean_grad[(c, e + 1)],
-                        p.mean_grad[(c, e + 2)],
-                    ],
+                    &mean_grad,
                     p.var_latent,
-                    [p.var_grad[e], p.var_grad[e + 1], p.var_grad[e + 2]],
+                    &p.var_grad[e..e + 3],
                     self.noise_var,
-                    self.kappa,
                 )
             }
-            Err(_) => (f64::NEG_INFINITY, [0.0; 3]),
+            Err(_) => (f64::NEG_INFINITY, vec![0.0; 3]),
         }
     }
 }
@@ -360,10 +359,15 @@ impl Learner for Fcps {
         "fcps"
     }
 
-    fn propose(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch {
-        let outputs = self.outputs_for(std::slice::from_ref(&ctx.target));
-        let acq = self.acq(&outputs, 0, &ctx.env.0, self.config.kappa);
-        to_launch(&maximise(&acq, &self.bounds, &self.config.propose_search, &[], rng).0)
+    fn choose(&mut self, drawn: &Context, rng: &mut dyn Rng) -> Result<Choice, LearnerError> {
+        let outputs = self.outputs_for(std::slice::from_ref(&drawn.target));
+        let spec = self.config.acquisition;
+        let acq = self.acq(&outputs, 0, &drawn.env.0, spec.training);
+        let launch = to_launch(&maximise(&acq, &self.sbox, &spec.training_search, &[], rng).0);
+        Ok(Choice {
+            ctx: drawn.clone(),
+            launch,
+        })
     }
 
     fn observe(&mut self, ctx: &Context, shot: &Shot, _reward: f64) -> Result<(), LearnerError> {
@@ -376,9 +380,7 @@ impl Learner for Fcps {
             commanded: shot.commanded,
             impact_xy: shot.flight.impact_xy(),
         });
-        if let Hyperparameters::Fit(fit) = &self.config.hyper
-            && self.config.refit.due(self.shots.len())
-        {
+        if let Some(fit) = self.config.hyper.due(self.shots.len()) {
             let fit = fit.clone();
             self.refit(&fit)?;
         }
@@ -412,32 +414,26 @@ impl Learner for Fcps {
         out.into_iter().flatten().collect()
     }
 
-    fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Inspection {
+    fn surfaces(&self) -> &'static [SurfaceSpec] {
+        REWARD_SURFACES
+    }
+
+    fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Result<Inspection, LearnerError> {
         let outputs = self.outputs_for(std::slice::from_ref(&ctx.target));
-        match self
+        let p = self
             .gp
             .predict_for(&outputs, &prefixed(&ctx.env.0, thetas, 3))
-        {
-            Ok(p) => {
-                let noise = if self.config.sigma_with_noise {
-                    p.noise_var
-                } else {
-                    0.0
-                };
-                Inspection {
-                    mean: p.mean.row(0).iter().copied().collect(),
-                    sd: p.var_latent.iter().map(|v| v.sqrt()).collect(),
-                    acquisition: (0..p.var_latent.len())
-                        .map(|j| ucb(p.mean[(0, j)], p.var_latent[j], noise, self.config.kappa))
-                        .collect(),
-                }
-            }
-            Err(_) => Inspection {
-                mean: vec![],
-                sd: vec![],
-                acquisition: vec![],
-            },
-        }
+            .map_err(LearnerError::Inspect)?;
+        let acq = self.config.acquisition.training;
+        Ok(Inspection {
+            values: vec![
+                p.mean.row(0).iter().copied().collect(),
+                p.var_latent.iter().map(|v| v.sqrt()).collect(),
+                (0..p.var_latent.len())
+                    .map(|j| acq.value(p.mean[(0, j)], p.var_latent[j], p.noise_var))
+                    .collect(),
+            ],
+        })
     }
 
     fn n_observed(&self) -> usize {

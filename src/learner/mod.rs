@@ -1,39 +1,95 @@
-//! Learners: one ask/tell trait ([`Learner`]), BO-CPS ([`bocps`]) and FCPS-BO ([`fcps`]); the
-//! acquisition optimiser is apart from them ([`optimise`]).
+//! Learners: one ask/tell trait ([`Learner`]), BO-CPS ([`bocps`]) and FCPS-BO ([`fcps`]), the
+//! [`registry`] of methods; acquisition functions ([`acquisition`]) and their optimiser
+//! ([`optimise`]) apart from them, as the models ([`crate::gp`]) are.
 //!
-//! Fed by the episode loop (a context to act in, then the shot and its reward); feeds it launches.
-//! A learner never sees the hills: only contexts, launches, impact points and rewards.
+//! Fed by the episode loop (the context the world drew, then the shot and its reward); feeds it
+//! the context to train in and the launch. A learner never sees the hills: only contexts,
+//! launches, impact points and rewards.
 
+pub mod acquisition;
 pub mod bocps;
 pub mod fcps;
+pub mod method;
 pub mod optimise;
+pub mod registry;
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::gp::GpError;
 use crate::sim::Shot;
-use crate::task::{EnvContext, Launch, TargetContext};
+pub use crate::task::Context;
+use crate::task::Launch;
 
-/// The full context of one episode: where to land (target-type) and what the world is like
-/// (environment-type; empty for the paper's cannon).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Context {
-    /// Target-type context.
-    pub target: TargetContext,
-    /// Environment-type context.
-    pub env: EnvContext,
+/// What a learner chose for one training episode: the context to train in (the drawn one, for a
+/// passive learner) and the launch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Choice {
+    /// The context the shot is made and scored in.
+    pub ctx: Context,
+    /// The commanded launch.
+    pub launch: Launch,
 }
 
-/// What a learner shows of itself at a set of launches for a context (read-only).
+/// How a surface's values become colours: the viewer's panel convention (image, scale, title).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Scale {
+    /// From the smallest to the largest value of each image.
+    Auto,
+    /// A fixed range (e.g. `[0, 1]` for a probability); values outside are clamped.
+    Fixed {
+        /// The value drawn darkest.
+        lo: f64,
+        /// The value drawn brightest.
+        hi: f64,
+    },
+}
+
+/// A surface a learner offers for inspection: a named function of θ for a context.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfaceSpec {
+    /// Entity-path name (`posterior/NAME/…`): lower case, no `/`.
+    pub name: &'static str,
+    /// The panel's title.
+    pub title: &'static str,
+    /// Colour scale of its image.
+    pub scale: Scale,
+}
+
+/// The surfaces of a learner that models the reward with a GP: posterior mean and sd of the
+/// reward, and the training acquisition.
+pub const REWARD_SURFACES: &[SurfaceSpec] = &[
+    SurfaceSpec {
+        name: "mean",
+        title: "posterior mean of reward (azimuth → , elevation ↑)",
+        scale: Scale::Auto,
+    },
+    SurfaceSpec {
+        name: "sd",
+        title: "posterior sd of reward",
+        scale: Scale::Auto,
+    },
+    SurfaceSpec {
+        name: "acquisition",
+        title: "acquisition (UCB)",
+        scale: Scale::Auto,
+    },
+];
+
+/// What a learner shows of itself at a set of launches for a context: one value per θ for each
+/// of its [`Learner::surfaces`], in that order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Inspection {
-    /// Posterior mean of the reward at each θ.
-    pub mean: Vec<f64>,
-    /// Posterior sd of the reward at each θ (latent).
-    pub sd: Vec<f64>,
-    /// The training acquisition value at each θ.
-    pub acquisition: Vec<f64>,
+    /// Values per surface, each one per θ.
+    pub values: Vec<Vec<f64>>,
+}
+
+impl Inspection {
+    /// The values of the surface named `name` among `specs` (the learner's surfaces).
+    pub fn get<'a>(&'a self, specs: &[SurfaceSpec], name: &str) -> Option<&'a [f64]> {
+        let k = specs.iter().position(|s| s.name == name)?;
+        self.values.get(k).map(Vec::as_slice)
+    }
 }
 
 /// A learner failed (its model could not absorb a shot).
@@ -42,6 +98,9 @@ pub enum LearnerError {
     /// The GP refused the data.
     #[error("learner's GP: {0}")]
     Gp(#[from] GpError),
+    /// An inspection could not be computed.
+    #[error("inspecting the learner: {0}")]
+    Inspect(GpError),
     /// An environment context of the wrong dimension.
     #[error("environment context has {got} values, the learner was built for {expected}")]
     EnvDimension {
@@ -75,7 +134,7 @@ pub(crate) fn prefixed(prefix: &[f64], rows: &[f64], width: usize) -> Vec<f64> {
 }
 
 /// The two settings every method has.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Settings {
     /// The authors' settings (DESIGN.md): fixed hyperparameters in their raw units, zero prior
@@ -86,11 +145,34 @@ pub enum Settings {
 }
 
 impl Settings {
+    /// Every settings, in the order flags and reports list them.
+    pub const ALL: [Settings; 2] = [Settings::Authors, Settings::Tuned];
+
     /// Name in flags and files.
     pub fn name(self) -> &'static str {
         match self {
             Settings::Authors => "authors",
             Settings::Tuned => "tuned",
+        }
+    }
+
+    /// One line on what they are (for help texts).
+    pub fn about(self) -> &'static str {
+        match self {
+            Settings::Authors => {
+                "the authors' settings: fixed hyperparameters in their raw units, zero prior mean, UCB with κ = 1 and σ including noise, SE kernel, DIRECT-sized budgets"
+            }
+            Settings::Tuned => {
+                "this project's: periodic azimuth, gradient-polished acquisition, fitted hyperparameters"
+            }
+        }
+    }
+
+    /// The settings these are compared against in the report (tuned against the authors').
+    pub fn baseline(self) -> Option<Settings> {
+        match self {
+            Settings::Authors => None,
+            Settings::Tuned => Some(Settings::Authors),
         }
     }
 }
@@ -100,14 +182,11 @@ pub trait Learner: Send {
     /// Short name, e.g. `fcps`.
     fn name(&self) -> &'static str;
 
-    /// The environment context to train in. Passive learners (the default) take the one the
-    /// world drew; an active learner (ACES) may choose its own, as the active setting allows.
-    fn choose_env(&self, drawn: &EnvContext, _rng: &mut dyn Rng) -> EnvContext {
-        drawn.clone()
-    }
-
-    /// The launch to try next in `ctx` (training: exploration allowed).
-    fn propose(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch;
+    /// A training episode: the context to train in and the launch to try there (exploration
+    /// allowed). `drawn` is the context the world drew for the episode; a passive learner trains
+    /// in it, an active one may choose its own (ACES the whole context, active FCPS-BO the
+    /// environment part). Not called for the random initial shots.
+    fn choose(&mut self, drawn: &Context, rng: &mut dyn Rng) -> Result<Choice, LearnerError>;
 
     /// Absorbs the shot made in `ctx` and its reward.
     fn observe(&mut self, ctx: &Context, shot: &Shot, reward: f64) -> Result<(), LearnerError>;
@@ -120,31 +199,17 @@ pub trait Learner: Send {
         ctxs.iter().map(|c| self.greedy(c, rng)).collect()
     }
 
-    /// Posterior mean and sd of the reward and the acquisition at each θ (row-major m × 3).
-    fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Inspection;
+    /// The surfaces [`Learner::inspect`] computes, in its order (the viewer draws one panel each).
+    fn surfaces(&self) -> &'static [SurfaceSpec];
+
+    /// Each of [`Learner::surfaces`] at each θ (row-major m × 3) for `ctx`.
+    fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Result<Inspection, LearnerError>;
 
     /// Shots observed so far.
     fn n_observed(&self) -> usize;
 
     /// A copy of the learner as it is now (the viewer inspects copies off the loop's thread).
     fn snapshot(&self) -> Box<dyn Learner>;
-}
-
-/// When a learner refits its hyperparameters: after the n-th shot for n = first, 2·first, 4·first, …
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct RefitSchedule {
-    /// Shots before the first refit (> 0).
-    pub first: usize,
-}
-
-impl RefitSchedule {
-    /// True when a refit is due with `n` shots.
-    pub fn due(&self, n: usize) -> bool {
-        self.first > 0
-            && n >= self.first
-            && n.is_multiple_of(self.first)
-            && (n / self.first).is_power_of_two()
-    }
 }
 
 /// The fit used by the tuned settings: each log-parameter within ±1.2 (a factor of 3.3) of the
@@ -169,17 +234,5 @@ pub fn tuned_fit(authors_log_params: &[f64], seed: u64) -> crate::gp::FitSpec {
         starts: 1,
         max_iters: 30,
         seed,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::RefitSchedule;
-
-    #[test]
-    fn refits_double() {
-        let s = RefitSchedule { first: 10 };
-        let due: Vec<usize> = (1..=400).filter(|n| s.due(*n)).collect();
-        assert_eq!(due, vec![10, 20, 40, 80, 160, 320]);
     }
 }

@@ -1,10 +1,12 @@
-//! Maximising a function of θ over the launch box (azimuth periodic): batched scoring of many
-//! candidates, then gradient polish of the best few with argmin's L-BFGS.
+//! Maximising a function over a box of any dimension, periodic coordinates marked
+//! ([`SearchBox`]): batched scoring of many candidates, then gradient polish of the best few with
+//! argmin's L-BFGS. The learners' acquisition functions ([`super::acquisition`]) and the oracle
+//! are searched with it; the launch box θ = (elevation, azimuth, speed) is one such box.
 //!
-//! The box is mapped to unbounded coordinates for the polish: elevation and speed through a
-//! sigmoid, the azimuth left free and wrapped back into its turn afterwards (it is periodic, so no
-//! bound is needed). [`Search::Budget`] matches the authors' DIRECT budgets instead: `first` points
-//! over the box, then `refine` points in a ±10 % box around the best, no gradients.
+//! The box is mapped to unbounded coordinates for the polish: bounded coordinates through a
+//! sigmoid, periodic ones left free and wrapped back into their period afterwards (no bound is
+//! needed). [`Search::Budget`] matches the authors' DIRECT budgets instead: `first` points over the
+//! box, then `refine` points in a ±10 % box around the best, no gradients.
 
 use argmin::core::{CostFunction, Executor, Gradient, State};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
@@ -14,12 +16,60 @@ use serde::{Deserialize, Serialize};
 
 use crate::task::{Launch, LaunchBounds};
 
-/// A function of θ = [elevation, azimuth, speed] to maximise.
+/// A function to maximise over a [`SearchBox`] of any dimension d.
 pub trait Objective {
-    /// Values at m points (row-major m × 3).
-    fn values(&self, thetas: &[f64]) -> Vec<f64>;
-    /// Value and gradient at one point.
-    fn value_grad(&self, theta: &[f64; 3]) -> (f64, [f64; 3]);
+    /// Values at m points (row-major m × d).
+    fn values(&self, points: &[f64]) -> Vec<f64>;
+    /// Value and gradient (d values) at one point.
+    fn value_grad(&self, x: &[f64]) -> (f64, Vec<f64>);
+}
+
+/// A box of any dimension: per coordinate a closed interval, or one period of a periodic
+/// coordinate (an angle: `[lo, hi)` is one turn, and points outside wrap back in).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchBox {
+    /// Lower end of each coordinate.
+    pub lo: Vec<f64>,
+    /// Upper end of each coordinate.
+    pub hi: Vec<f64>,
+    /// Which coordinates are periodic.
+    pub periodic: Vec<bool>,
+}
+
+impl SearchBox {
+    /// The launch box θ = (elevation, azimuth, speed), the azimuth periodic.
+    pub fn launch(bounds: &LaunchBounds) -> Self {
+        let ivs = [bounds.elevation_rad, bounds.azimuth_rad, bounds.speed_mps];
+        Self {
+            lo: ivs.iter().map(|iv| iv.min).collect(),
+            hi: ivs.iter().map(|iv| iv.max).collect(),
+            periodic: vec![false, true, false],
+        }
+    }
+
+    /// Its dimension.
+    pub fn dim(&self) -> usize {
+        self.lo.len()
+    }
+
+    /// Width of coordinate `k`.
+    pub fn width(&self, k: usize) -> f64 {
+        self.hi[k] - self.lo[k]
+    }
+
+    /// `x` brought into the box: periodic coordinates wrapped, the others clamped.
+    pub fn contain(&self, x: &[f64]) -> Vec<f64> {
+        x.iter()
+            .enumerate()
+            .map(|(k, &v)| {
+                if self.periodic[k] {
+                    wrap(v, self.lo[k], self.width(k))
+                } else {
+                    v.clamp(self.lo[k], self.hi[k])
+                }
+            })
+            .collect()
+    }
 }
 
 /// How to search.
@@ -46,38 +96,13 @@ pub enum Search {
     },
 }
 
-/// UCB μ + κσ with σ² = the latent variance plus `noise_var` (the authors' σ includes the noise).
-pub fn ucb(mean: f64, var_latent: f64, noise_var: f64, kappa: f64) -> f64 {
-    mean + kappa * (var_latent + noise_var).sqrt()
-}
-
-/// [`ucb`] and its gradient in θ from the gradients of the mean and the latent variance:
-/// ∇ = ∇μ + κ∇σ²/(2σ).
-pub fn ucb_with_grad(
-    mean: f64,
-    mean_grad: [f64; 3],
-    var_latent: f64,
-    var_grad: [f64; 3],
-    noise_var: f64,
-    kappa: f64,
-) -> (f64, [f64; 3]) {
-    let sd = (var_latent + noise_var).sqrt();
-    let mut g = mean_grad;
-    if kappa != 0.0 && sd > 0.0 {
-        for (gk, vk) in g.iter_mut().zip(var_grad) {
-            *gk += kappa * vk / (2.0 * sd);
-        }
-    }
-    (mean + kappa * sd, g)
-}
-
 /// θ as an array.
 pub fn to_array(l: &Launch) -> [f64; 3] {
     [l.elevation_rad, l.azimuth_rad, l.speed_mps]
 }
 
-/// An array as θ.
-pub fn to_launch(t: &[f64; 3]) -> Launch {
+/// The first three values as θ.
+pub fn to_launch(t: &[f64]) -> Launch {
     Launch {
         elevation_rad: t[0],
         azimuth_rad: t[1],
@@ -85,27 +110,28 @@ pub fn to_launch(t: &[f64; 3]) -> Launch {
     }
 }
 
-/// `m` uniform points in the box (row-major m × 3), or in a box of `frac` of each width around
-/// `centre` (clipped; the azimuth wraps).
+/// `m` uniform points in the box (row-major m × d), or in a box of `frac` of each width around
+/// `centre` (clipped; periodic coordinates wrap).
 pub fn uniform_points(
-    bounds: &LaunchBounds,
-    centre: Option<&[f64; 3]>,
+    sbox: &SearchBox,
+    centre: Option<&[f64]>,
     frac: f64,
     m: usize,
     rng: &mut dyn Rng,
 ) -> Vec<f64> {
-    let ivs = [bounds.elevation_rad, bounds.azimuth_rad, bounds.speed_mps];
-    let mut out = Vec::with_capacity(3 * m);
+    let d = sbox.dim();
+    let mut out = Vec::with_capacity(d * m);
     for _ in 0..m {
-        for (k, iv) in ivs.iter().enumerate() {
+        for k in 0..d {
+            let (min, max, width) = (sbox.lo[k], sbox.hi[k], sbox.width(k));
             let (lo, hi) = match centre {
-                None => (iv.min, iv.max),
+                None => (min, max),
                 Some(c) => {
-                    let half = 0.5 * frac * iv.width();
-                    if k == 1 {
+                    let half = 0.5 * frac * width;
+                    if sbox.periodic[k] {
                         (c[k] - half, c[k] + half)
                     } else {
-                        ((c[k] - half).max(iv.min), (c[k] + half).min(iv.max))
+                        ((c[k] - half).max(min), (c[k] + half).min(max))
                     }
                 }
             };
@@ -114,8 +140,8 @@ pub fn uniform_points(
             } else {
                 lo
             };
-            out.push(if k == 1 {
-                wrap(v, iv.min, iv.width())
+            out.push(if sbox.periodic[k] {
+                wrap(v, min, width)
             } else {
                 v
             });
@@ -132,40 +158,36 @@ pub fn wrap(x: f64, min: f64, width: f64) -> f64 {
     min + (x - min).rem_euclid(width)
 }
 
-/// The `k` best (point, value) pairs.
-pub fn best_of(values: &[f64], points: &[f64], k: usize) -> Vec<([f64; 3], f64)> {
+/// The `k` best (point, value) pairs of `values` at `points` (row-major, `d` values a point).
+pub fn best_of(values: &[f64], points: &[f64], d: usize, k: usize) -> Vec<(Vec<f64>, f64)> {
     let mut idx: Vec<usize> = (0..values.len()).collect();
     idx.sort_by(|a, b| values[*b].total_cmp(&values[*a]));
     idx.into_iter()
         .take(k)
-        .map(|i| {
-            (
-                [points[3 * i], points[3 * i + 1], points[3 * i + 2]],
-                values[i],
-            )
-        })
+        .map(|i| (points[d * i..d * (i + 1)].to_vec(), values[i]))
         .collect()
 }
 
-/// Maximises `obj` over the box; returns the best θ and its value. `seeds` are extra points scored
-/// with the candidates (e.g. the last optimum).
+/// Maximises `obj` over the box; returns the best point and its value. `seeds` are extra points
+/// scored with the candidates (e.g. the last optimum).
 pub fn maximise(
     obj: &dyn Objective,
-    bounds: &LaunchBounds,
+    sbox: &SearchBox,
     search: &Search,
-    seeds: &[[f64; 3]],
+    seeds: &[Vec<f64>],
     rng: &mut dyn Rng,
-) -> ([f64; 3], f64) {
+) -> (Vec<f64>, f64) {
+    let d = sbox.dim();
     match *search {
         Search::Budget { first, refine } => {
-            let mut pts = uniform_points(bounds, None, 1.0, first.max(1), rng);
+            let mut pts = uniform_points(sbox, None, 1.0, first.max(1), rng);
             pts.extend(seeds.iter().flatten());
             let v = obj.values(&pts);
-            let (c, cv) = best_of(&v, &pts, 1)[0];
-            let local = uniform_points(bounds, Some(&c), 0.2, refine, rng);
+            let (c, cv) = best_of(&v, &pts, d, 1).swap_remove(0);
+            let local = uniform_points(sbox, Some(&c), 0.2, refine, rng);
             let lv = obj.values(&local);
-            match best_of(&lv, &local, 1).first() {
-                Some(&(p, pv)) if pv > cv => (p, pv),
+            match best_of(&lv, &local, d, 1).pop() {
+                Some((p, pv)) if pv > cv => (p, pv),
                 _ => (c, cv),
             }
         }
@@ -174,26 +196,39 @@ pub fn maximise(
             polish,
             iters,
         } => {
-            let mut pts = uniform_points(bounds, None, 1.0, candidates.max(1), rng);
+            let mut pts = uniform_points(sbox, None, 1.0, candidates.max(1), rng);
             pts.extend(seeds.iter().flatten());
             let v = obj.values(&pts);
-            let mut best = best_of(&v, &pts, 1)[0];
-            for (start, _) in best_of(&v, &pts, polish) {
-                let (p, pv) = polish_one(obj, bounds, start, iters);
-                if pv > best.1 {
-                    best = (p, pv);
-                }
-            }
-            best
+            polish_best(obj, sbox, &v, &pts, polish, iters)
         }
     }
 }
 
-/// The unbounded coordinates of the polish: u = logit for elevation and speed, the angle itself for
-/// the azimuth.
+/// The best of scored candidates after polishing the best `polish` of them with L-BFGS.
+pub fn polish_best(
+    obj: &dyn Objective,
+    sbox: &SearchBox,
+    values: &[f64],
+    points: &[f64],
+    polish: usize,
+    iters: u64,
+) -> (Vec<f64>, f64) {
+    let d = sbox.dim();
+    let mut best = best_of(values, points, d, 1).swap_remove(0);
+    for (start, _) in best_of(values, points, d, polish) {
+        let (p, pv) = polish_one(obj, sbox, start, iters);
+        if pv > best.1 {
+            best = (p, pv);
+        }
+    }
+    best
+}
+
+/// The unbounded coordinates of the polish: u = logit for bounded coordinates, the coordinate
+/// itself for periodic ones (wrapped back afterwards, so no bound is needed).
 struct Polish<'a> {
     obj: &'a dyn Objective,
-    bounds: &'a LaunchBounds,
+    sbox: &'a SearchBox,
 }
 
 fn sigmoid(u: f64) -> f64 {
@@ -201,21 +236,21 @@ fn sigmoid(u: f64) -> f64 {
 }
 
 impl Polish<'_> {
-    fn theta(&self, u: &[f64]) -> [f64; 3] {
-        let e = self.bounds.elevation_rad;
-        let s = self.bounds.speed_mps;
-        [
-            e.min + e.width() * sigmoid(u[0]),
-            wrap(
-                u[1],
-                self.bounds.azimuth_rad.min,
-                self.bounds.azimuth_rad.width(),
-            ),
-            s.min + s.width() * sigmoid(u[2]),
-        ]
+    fn x(&self, u: &[f64]) -> Vec<f64> {
+        let b = self.sbox;
+        (0..b.dim())
+            .map(|k| {
+                if b.periodic[k] {
+                    wrap(u[k], b.lo[k], b.width(k))
+                } else {
+                    b.lo[k] + b.width(k) * sigmoid(u[k])
+                }
+            })
+            .collect()
     }
 
-    fn u(&self, t: &[f64; 3]) -> Vec<f64> {
+    fn u(&self, x: &[f64]) -> Vec<f64> {
+        let b = self.sbox;
         let logit = |x: f64, lo: f64, w: f64| {
             let p = if w > 0.0 {
                 ((x - lo) / w).clamp(1e-6, 1.0 - 1e-6)
@@ -224,19 +259,15 @@ impl Polish<'_> {
             };
             (p / (1.0 - p)).ln()
         };
-        vec![
-            logit(
-                t[0],
-                self.bounds.elevation_rad.min,
-                self.bounds.elevation_rad.width(),
-            ),
-            t[1],
-            logit(
-                t[2],
-                self.bounds.speed_mps.min,
-                self.bounds.speed_mps.width(),
-            ),
-        ]
+        (0..b.dim())
+            .map(|k| {
+                if b.periodic[k] {
+                    x[k]
+                } else {
+                    logit(x[k], b.lo[k], b.width(k))
+                }
+            })
+            .collect()
     }
 }
 
@@ -244,7 +275,7 @@ impl CostFunction for Polish<'_> {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, u: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        Ok(-self.obj.values(&self.theta(u))[0])
+        Ok(-self.obj.values(&self.x(u))[0])
     }
 }
 
@@ -252,29 +283,33 @@ impl Gradient for Polish<'_> {
     type Param = Vec<f64>;
     type Gradient = Vec<f64>;
     fn gradient(&self, u: &Vec<f64>) -> Result<Vec<f64>, argmin::core::Error> {
-        let t = self.theta(u);
-        let (_, g) = self.obj.value_grad(&t);
-        let (se, ss) = (sigmoid(u[0]), sigmoid(u[2]));
-        Ok(vec![
-            -g[0] * self.bounds.elevation_rad.width() * se * (1.0 - se),
-            -g[1],
-            -g[2] * self.bounds.speed_mps.width() * ss * (1.0 - ss),
-        ])
+        let b = self.sbox;
+        let (_, g) = self.obj.value_grad(&self.x(u));
+        Ok((0..b.dim())
+            .map(|k| {
+                if b.periodic[k] {
+                    -g[k]
+                } else {
+                    let s = sigmoid(u[k]);
+                    -g[k] * b.width(k) * s * (1.0 - s)
+                }
+            })
+            .collect())
     }
 }
 
 /// L-BFGS from `start`; returns the better of the start and the end point.
 pub fn polish_one(
     obj: &dyn Objective,
-    bounds: &LaunchBounds,
-    start: [f64; 3],
+    sbox: &SearchBox,
+    start: Vec<f64>,
     iters: u64,
-) -> ([f64; 3], f64) {
-    let problem = Polish { obj, bounds };
+) -> (Vec<f64>, f64) {
+    let problem = Polish { obj, sbox };
     let u0 = problem.u(&start);
     let v0 = obj.values(&start)[0];
     let run = Executor::new(
-        Polish { obj, bounds },
+        Polish { obj, sbox },
         LBFGS::new(MoreThuenteLineSearch::new(), 5),
     )
     .configure(|s| s.param(u0).max_iters(iters))
@@ -283,7 +318,7 @@ pub fn polish_one(
     match run {
         Ok(res) => match res.state().get_best_param() {
             Some(u) if -res.state().get_best_cost() > v0 => {
-                (problem.theta(u), -res.state().get_best_cost())
+                (problem.x(u), -res.state().get_best_cost())
             }
             _ => (start, v0),
         },

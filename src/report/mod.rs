@@ -7,13 +7,22 @@ pub mod plot;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use crate::experiment::runner::{Provenance, StoredResult, read_stored};
+use crate::experiment::stored::{Provenance, StoredResult, read_stored};
+use crate::learner::Settings;
+use crate::learner::method::MethodId;
+use crate::learner::registry::Registry;
 
 /// One arm's curve: per checkpoint episode, the per-world mean grid rewards and regrets.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Curve {
-    /// `method:settings[@physics]`.
+    /// `method:settings@physics-eEPISODES[ [sweep point]]`.
     pub label: String,
+    /// The method.
+    pub method: MethodId,
+    /// Its settings.
+    pub settings: Settings,
+    /// The rest of the label (physics, episodes, sweep point): curves compared in pairs share it.
+    pub rest: String,
     /// Checkpoint episodes.
     pub episodes: Vec<usize>,
     /// rewards[k][w]: world w's mean grid reward at checkpoint k (worlds in seed order).
@@ -26,24 +35,11 @@ pub struct Curve {
     pub oracle: Vec<f64>,
     /// Σ −reward over training episodes, per world.
     pub training_cost: Vec<f64>,
-    /// Σ (oracle − reward) over training episodes, per world (NaN until [`add_training_regret`]).
+    /// Σ (oracle − reward) over training episodes, per world (NaN for a result written without
+    /// it).
     pub training_regret: Vec<f64>,
-    /// What the training regret needs, per world: the run's identity and its episodes'
-    /// contexts and rewards.
-    pub training: Vec<Training>,
     /// Wall time per world's run, seconds.
     pub wall_secs: Vec<f64>,
-}
-
-/// One run's training episodes, as the training regret needs them.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Training {
-    /// The run.
-    pub identity: crate::experiment::runner::RunIdentity,
-    /// Each episode's context.
-    pub contexts: Vec<crate::learner::Context>,
-    /// Each episode's reward.
-    pub rewards: Vec<f64>,
 }
 
 /// The loaded results.
@@ -91,7 +87,7 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
         {
             match read_stored(&path) {
                 Ok(stored) => valid.push((path, stored)),
-                Err(p) => problems.push(p),
+                Err(p) => problems.push(p.to_string()),
             }
         }
     }
@@ -144,14 +140,12 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
             }
         }
     }
-    let mut groups: BTreeMap<String, Vec<StoredResult>> = BTreeMap::new();
+    let mut groups: BTreeMap<String, Vec<(String, StoredResult)>> = BTreeMap::new();
     for s in by_id.into_values() {
         let id = &s.identity;
-        let point = crate::experiment::runner::point_label(&id.overrides);
-        let label = format!(
-            "{}:{}@{}-e{}{}",
-            id.method.name(),
-            id.settings.name(),
+        let point = crate::experiment::stored::point_label(&id.overrides);
+        let rest = format!(
+            "{}-e{}{}",
             id.physics.name(),
             id.episodes,
             if point.is_empty() {
@@ -160,11 +154,14 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
                 format!(" [{point}]")
             }
         );
-        groups.entry(label).or_default().push(s);
+        let label = format!("{}:{}@{rest}", id.method, id.settings.name());
+        groups.entry(label).or_default().push((rest, s));
     }
     let curves = groups
         .into_iter()
-        .map(|(label, mut runs)| {
+        .map(|(label, runs)| {
+            let rest = runs[0].0.clone();
+            let mut runs: Vec<StoredResult> = runs.into_iter().map(|(_, s)| s).collect();
             runs.sort_by_key(|s| s.identity.world_seed);
             let episodes: Vec<usize> = runs[0]
                 .result
@@ -175,6 +172,9 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
             let k = episodes.len();
             Curve {
                 label,
+                method: runs[0].identity.method.clone(),
+                settings: runs[0].identity.settings,
+                rest,
                 rewards: (0..k)
                     .map(|i| {
                         runs.iter()
@@ -202,21 +202,14 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
                     .iter()
                     .map(|r| -r.result.episodes.iter().map(|e| e.reward).sum::<f64>())
                     .collect(),
-                training_regret: vec![f64::NAN; runs.len()],
-                training: runs
+                training_regret: runs
                     .iter()
-                    .map(|r| Training {
-                        identity: r.identity.clone(),
-                        contexts: r
-                            .result
-                            .episodes
-                            .iter()
-                            .map(|e| crate::learner::Context {
-                                target: e.target,
-                                env: e.env.clone(),
-                            })
-                            .collect(),
-                        rewards: r.result.episodes.iter().map(|e| e.reward).collect(),
+                    .map(|r| {
+                        if r.training_regret.is_empty() {
+                            f64::NAN
+                        } else {
+                            r.training_regret.iter().sum()
+                        }
                     })
                     .collect(),
                 wall_secs: runs.iter().map(|r| r.result.wall_secs).collect(),
@@ -225,71 +218,6 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
         })
         .collect();
     Loaded { curves, problems }
-}
-
-/// Fills in each run's cumulative training regret: an oracle (the cheaper
-/// [`crate::experiment::oracle::OracleBudget::TRAINING`] search) for every training context, cached
-/// under `cache/oracle/` and shared by all runs of a world with the same contexts (the paired design
-/// gives every arm the same targets). A world that cannot be rebuilt leaves NaN and a problem.
-pub fn add_training_regret(loaded: &mut Loaded, cache: &Path) {
-    use crate::experiment::{
-        oracle::OracleBudget, oracle_for_contexts, results, seeds::stream_seed, world_overrides,
-    };
-    let mut problems = Vec::new();
-    for curve in &mut loaded.curves {
-        for (w, t) in curve.training.iter().enumerate() {
-            let id = &t.identity;
-            let world = match crate::world::World::load_with(
-                &id.world,
-                id.world_seed,
-                &world_overrides(&id.overrides),
-            ) {
-                Ok(w) => w,
-                Err(e) => {
-                    problems.push(format!("training regret of {}: {e}", id.file_name()));
-                    continue;
-                }
-            };
-            let contexts_json = serde_json::to_string(&t.contexts).unwrap_or_default();
-            let key = stream_seed(
-                0,
-                &format!(
-                    "{}|{}|{contexts_json}",
-                    world.to_spec().to_toml(),
-                    id.physics.name()
-                ),
-            );
-            let path = cache.join("oracle").join(format!(
-                "training-{}-seed{}-{}-{key:016x}.json",
-                world.name,
-                id.world_seed,
-                id.physics.name()
-            ));
-            let oracle = match results::read_oracle(&path) {
-                Some(o) if o.len() == t.contexts.len() => o,
-                _ => {
-                    let o = oracle_for_contexts(
-                        &world,
-                        id.physics,
-                        &t.contexts,
-                        id.world_seed,
-                        "training-oracle",
-                        &OracleBudget::TRAINING,
-                    );
-                    if let Err(e) = results::write_oracle(&path, &o) {
-                        problems.push(format!("{}: {e}", path.display()));
-                    }
-                    o
-                }
-            };
-            curve.training_regret[w] = oracle
-                .iter()
-                .zip(&t.rewards)
-                .map(|(o, r)| o.reward - r)
-                .sum();
-        }
-    }
-    loaded.problems.extend(problems);
 }
 
 /// Two-sided 97.5 % quantile of Student's t with `df` degrees of freedom.
@@ -338,8 +266,8 @@ fn first_below(c: &Curve, threshold: f64) -> String {
         .map_or("not reached".into(), |(e, _)| e.to_string())
 }
 
-/// `summary.md`.
-pub fn summary_md(loaded: &Loaded) -> String {
+/// `summary.md`; the paired comparisons are those `registry` names ([`Registry::paired`]).
+pub fn summary_md(registry: &Registry, loaded: &Loaded) -> String {
     let mut s = String::from("# Summary\n\n");
     s.push_str("| method | worlds | final mean reward | ± sd | ± se | regret < 0.1 at | regret < 0.05 at | training regret Σ | training cost Σ(−R) | wall s (sum) |\n");
     s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
@@ -387,14 +315,12 @@ pub fn summary_md(loaded: &Loaded) -> String {
     for a in &loaded.curves {
         for b in &loaded.curves {
             let (la, lb) = (&a.label, &b.label);
-            let (ma, sa) = la.split_once(':').unwrap_or((la, ""));
-            let (mb, sb) = lb.split_once(':').unwrap_or((lb, ""));
-            let (seta, resta) = sa.split_once('@').unwrap_or((sa, ""));
-            let (setb, restb) = sb.split_once('@').unwrap_or((sb, ""));
-            let fcps_vs_bocps = ma == "fcps" && mb == "bocps" && seta == setb && resta == restb;
-            let tuned_vs_authors =
-                ma == mb && seta == "tuned" && setb == "authors" && resta == restb;
-            if !(fcps_vs_bocps || tuned_vs_authors) {
+            if a.rest != b.rest
+                || !registry.paired(
+                    (a.method.as_str(), a.settings),
+                    (b.method.as_str(), b.settings),
+                )
+            {
                 continue;
             }
             let (Some(ra), Some(rb)) = (a.rewards.last(), b.rewards.last()) else {
@@ -429,13 +355,13 @@ pub fn summary_md(loaded: &Loaded) -> String {
 }
 
 /// Writes `curves.csv`, `summary.md`, `curves.png`, `curves.svg` into `out`; returns the summary.
-pub fn write_report(loaded: &Loaded, out: &Path) -> std::io::Result<String> {
+pub fn write_report(registry: &Registry, loaded: &Loaded, out: &Path) -> std::io::Result<String> {
     use crate::experiment::results::write_atomic;
     write_atomic(
         &out.join("curves.csv"),
         curves_csv(&loaded.curves).as_bytes(),
     )?;
-    let summary = summary_md(loaded);
+    let summary = summary_md(registry, loaded);
     write_atomic(&out.join("summary.md"), summary.as_bytes())?;
     plot::write_plots(&loaded.curves, out).map_err(std::io::Error::other)?;
     Ok(summary)

@@ -32,8 +32,32 @@ const COLOURS: [RGBColor; 6] = [
     RGBColor(140, 86, 75),
 ];
 
-fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, curves: &[Curve]) -> Result<(), String> {
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+/// A plot that could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The drawing backend failed.
+    #[error("drawing the plot: {message}")]
+    Draw {
+        /// The backend's message.
+        message: String,
+    },
+    /// A file could not be made or renamed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or directory.
+        path: std::path::PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+}
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    curves: &[Curve],
+) -> Result<(), PlotError> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::Draw {
+        message: e.to_string(),
+    };
     root.fill(&WHITE).map_err(err)?;
     let (top, bottom) = root.split_vertically(480);
     let max_ep = curves
@@ -183,9 +207,13 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, curves: &[Curve]) -> R
 }
 
 /// Writes `curves.png` and `curves.svg` into `out`.
-pub fn write_plots(curves: &[Curve], out: &Path) -> Result<(), String> {
+pub fn write_plots(curves: &[Curve], out: &Path) -> Result<(), PlotError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| PlotError::Io { path, source }
+    };
     register_font();
-    std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(out).map_err(io(out))?;
     let size = (1100, 960);
     let png = out.join("curves.png");
     let svg = out.join("curves.svg");
@@ -197,6 +225,6 @@ pub fn write_plots(curves: &[Curve], out: &Path) -> Result<(), String> {
         curves,
     )?;
     draw(SVGBackend::new(&svg_tmp, size).into_drawing_area(), curves)?;
-    std::fs::rename(&png_tmp, &png).map_err(|e| e.to_string())?;
-    std::fs::rename(&svg_tmp, &svg).map_err(|e| e.to_string())
+    std::fs::rename(&png_tmp, &png).map_err(io(&png))?;
+    std::fs::rename(&svg_tmp, &svg).map_err(io(&svg))
 }

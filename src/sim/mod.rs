@@ -20,47 +20,10 @@ pub mod parity;
 pub mod rapier;
 
 use rand::Rng;
-use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use crate::task::Launch;
+use crate::task::{Launch, LaunchNoise};
 use crate::world::World;
-
-/// Gaussian launch noise, standard deviation per parameter (0 = none).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LaunchNoise {
-    /// Elevation noise sd, radians (paper: 1° = 0.01745).
-    pub elevation_sd_rad: f64,
-    /// Azimuth noise sd, radians (paper: 0).
-    #[serde(default)]
-    pub azimuth_sd_rad: f64,
-    /// Speed noise sd, m/s (paper: 0).
-    #[serde(default)]
-    pub speed_sd_mps: f64,
-}
-
-impl LaunchNoise {
-    /// No noise (evaluation shots).
-    pub const NONE: LaunchNoise = LaunchNoise {
-        elevation_sd_rad: 0.0,
-        azimuth_sd_rad: 0.0,
-        speed_sd_mps: 0.0,
-    };
-
-    /// The launch that actually happens when `commanded` is asked for. Always draws three standard
-    /// normals (elevation, azimuth, speed, in that order) so a stream stays aligned whatever the sds;
-    /// the realised launch is not clamped to the bounds (noise is physical).
-    pub fn realise<R: Rng + ?Sized>(&self, commanded: &Launch, rng: &mut R) -> Launch {
-        let mut z = || -> f64 { StandardNormal.sample(rng) };
-        let (ze, za, zv) = (z(), z(), z());
-        Launch {
-            elevation_rad: commanded.elevation_rad + self.elevation_sd_rad * ze,
-            azimuth_rad: commanded.azimuth_rad + self.azimuth_sd_rad * za,
-            speed_mps: commanded.speed_mps + self.speed_sd_mps * zv,
-        }
-    }
-}
 
 /// How a flight ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -210,7 +173,7 @@ pub trait Ballistics: Send + Sync {
 }
 
 /// Which backend to use.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Physics {
     /// rapier3d rigid body over a heightfield collider.
@@ -231,12 +194,24 @@ impl Physics {
         }
     }
 
+    /// Every backend.
+    pub const ALL: [Physics; 3] = [Physics::Rapier, Physics::Analytic, Physics::Authors];
+
     /// The name used in flags and files.
     pub fn name(self) -> &'static str {
         match self {
             Physics::Rapier => "rapier",
             Physics::Analytic => "analytic",
             Physics::Authors => "authors",
+        }
+    }
+
+    /// One line for help texts.
+    pub fn about(self) -> &'static str {
+        match self {
+            Physics::Rapier => "rapier3d rigid body over a heightfield collider",
+            Physics::Analytic => "closed-form parabola against the smooth surface",
+            Physics::Authors => "the authors' 0.1 m marching",
         }
     }
 }

@@ -31,34 +31,12 @@ use rapier3d::prelude::{
     Array2, ColliderBuilder, InteractionGroups, PhysicsWorld, Pose, QueryFilter, RigidBodyBuilder,
     SharedShape, Vector,
 };
-use serde::{Deserialize, Serialize};
 
 use super::{
     Ballistics, Flight, Outcome, Record, SimError, TrajectorySample, check_flyable, incidence,
 };
 use crate::task::Launch;
-use crate::world::{Terrain, World};
-
-/// rapier's integration settings.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RapierParams {
-    /// Step length, seconds (default 1/60, rapier's own default). The impact error it causes is
-    /// sub-millimetre once the integrator bias is corrected; the heightfield dominates.
-    pub dt_secs: f64,
-    /// Solver substeps per step (default 1: the free ball has no constraints, and more substeps
-    /// only add f32 round-off).
-    pub substeps: usize,
-}
-
-impl Default for RapierParams {
-    fn default() -> Self {
-        Self {
-            dt_secs: 1.0 / 60.0,
-            substeps: 1,
-        }
-    }
-}
+use crate::world::{RapierParams, Terrain, World};
 
 /// Most a sweep chord may stray from the true arc, metres.
 const CHORD_SAG_M: f64 = 1e-5;

@@ -9,8 +9,8 @@ use re_sdk_types::datatypes::{Angle, RotationAxisAngle, TensorBuffer, TensorData
 
 use super::scene::{self, colour, f32x3, target_point};
 use super::{RecordOptions, colormap, paths};
-use crate::experiment::{Checkpoint, EpisodeRecord, RunConfig, flown};
-use crate::learner::{Context, Learner};
+use crate::experiment::{Checkpoint, EpisodeRecord, RunConfig};
+use crate::learner::{Context, Learner, Scale};
 use crate::sim::{Ballistics, Record, TrajectorySample};
 use crate::task::Launch;
 use crate::world::World;
@@ -116,18 +116,21 @@ impl Logger {
         let grid = self.options.grid;
         let bounds = &self.world.launch;
         let thetas = grid.thetas(bounds, commanded.speed_mps);
-        let ins = learner.inspect(ctx, &thetas);
         let n = grid.width * grid.height;
-        if ins.mean.len() != n || ins.sd.len() != n || ins.acquisition.len() != n {
+        let specs = learner.surfaces();
+        let Ok(ins) = learner.inspect(ctx, &thetas) else {
+            return Ok(());
+        };
+        if ins.values.len() != specs.len() || ins.values.iter().any(|v| v.len() != n) {
             return Ok(());
         }
         let [cx, cy] = grid.pixel_of(bounds, commanded);
-        for (name, values) in paths::SURFACES
-            .iter()
-            .zip([&ins.mean, &ins.sd, &ins.acquisition])
-        {
-            let range = colormap::value_range(values);
-            let base = format!("{}/{name}", paths::POSTERIOR);
+        for (spec, values) in specs.iter().zip(&ins.values) {
+            let range = match spec.scale {
+                Scale::Auto => colormap::value_range(values),
+                Scale::Fixed { lo, hi } => [lo, hi],
+            };
+            let base = format!("{}/{}", paths::POSTERIOR, spec.name);
             rec.log(
                 format!("{base}/image"),
                 &Image::from_rgb24(
@@ -204,7 +207,7 @@ impl Logger {
                 .with_radii([0.12])
                 .with_labels([format!("reward {:.3}", r.reward)]),
         )?;
-        let intended = flown(world, &r.commanded, &r.env);
+        let intended = world.flown(&r.commanded, &r.env);
         if let Ok(f) = self.analytic.fly(&intended, Record::Trajectory) {
             let mut line = vec![start];
             line.extend(

@@ -10,12 +10,19 @@
 //! - each episode: the target, the flown trajectory (and the ball along it on `sim_time`), the
 //!   impact point, the reward, the noise-free intended shot (flown by the analytic model), the
 //!   cannon turned to the commanded launch;
-//! - every [`RecordOptions::posterior_every`] episodes the learner chose in: the posterior mean
-//!   and sd of reward and the acquisition over an azimuth × elevation grid at the chosen speed
-//!   ([`PosteriorGrid`]), each as a colour-mapped image (with its values as a tensor beside it)
-//!   and the chosen θ marked on it;
+//! - every [`RecordOptions::posterior_every`] episodes the learner chose in: each surface the
+//!   learner offers ([`crate::learner::Learner::surfaces`]; for the GP learners the posterior mean
+//!   and sd of reward and the acquisition) over an azimuth × elevation grid at the chosen speed
+//!   ([`PosteriorGrid`]), by the panel convention below;
 //! - each checkpoint: the grid targets coloured by achieved reward, the greedy launches' impact
 //!   points, and the learning curves (mean grid reward, regret, the oracle) as scalar series.
+//!
+//! The panel convention: a learner-defined surface named `NAME` becomes
+//! `posterior/NAME/image` (viridis, coloured over its [`crate::learner::Scale`]: each image's own
+//! range, or a fixed one), `posterior/NAME/values` (the values as an f32 tensor, dimensions
+//! elevation × azimuth, with the colour range) and `posterior/NAME/chosen` (the chosen θ's pixel),
+//! in a 2-D panel titled with the surface's title in the default layout. A new learner adds
+//! panels by declaring surfaces; the viewer needs no change.
 //!
 //! Without the `viewer` cargo feature only the sink choice and the colour map exist here.
 
@@ -64,26 +71,55 @@ pub enum Sink {
 
 impl Sink {
     /// `--connect [ADDR]`: a full `rerun+http://…` URL, or `HOST:PORT`, or nothing (the default).
-    pub fn connect(addr: Option<&str>) -> Result<Sink, String> {
+    pub fn connect(addr: Option<&str>) -> Result<Sink, ConnectError> {
         let Some(a) = addr.map(str::trim).filter(|a| !a.is_empty()) else {
             return Ok(Sink::Connect(DEFAULT_CONNECT_URL.to_string()));
         };
         if a.starts_with("rerun+http://") || a.starts_with("rerun+https://") {
             return Ok(Sink::Connect(a.to_string()));
         }
-        let (host, port) = a.rsplit_once(':').ok_or_else(|| {
-            format!("--connect `{a}`: expected HOST:PORT or a rerun+http://HOST:PORT/proxy URL")
-        })?;
+        let addr = || a.to_string();
+        let (host, port) = a
+            .rsplit_once(':')
+            .ok_or_else(|| ConnectError::Form { addr: addr() })?;
         let port: u16 = port
             .parse()
             .ok()
             .filter(|p| *p > 0)
-            .ok_or_else(|| format!("--connect `{a}`: port `{port}` is not 1 to 65535"))?;
+            .ok_or_else(|| ConnectError::Port {
+                addr: addr(),
+                port: port.to_string(),
+            })?;
         if host.is_empty() {
-            return Err(format!("--connect `{a}`: the host is empty"));
+            return Err(ConnectError::EmptyHost { addr: addr() });
         }
         Ok(Sink::Connect(format!("rerun+http://{host}:{port}/proxy")))
     }
+}
+
+/// A `--connect` address that is refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ConnectError {
+    /// Neither `HOST:PORT` nor a URL.
+    #[error("--connect `{addr}`: expected HOST:PORT or a rerun+http://HOST:PORT/proxy URL")]
+    Form {
+        /// As given.
+        addr: String,
+    },
+    /// The port is not 1 to 65535.
+    #[error("--connect `{addr}`: port `{port}` is not 1 to 65535")]
+    Port {
+        /// As given.
+        addr: String,
+        /// The port part.
+        port: String,
+    },
+    /// Nothing before the `:`.
+    #[error("--connect `{addr}`: the host is empty")]
+    EmptyHost {
+        /// As given.
+        addr: String,
+    },
 }
 
 /// The azimuth × elevation grid of the posterior images, at the episode's chosen speed.
@@ -169,7 +205,7 @@ pub fn recording_name(world: &str, config: &RunConfig) -> String {
     format!(
         "{world}-seed{}-{}-{}-{}",
         config.world_seed,
-        config.method.name(),
+        config.method.as_str(),
         config.settings.name(),
         config.physics.name()
     )
@@ -209,10 +245,9 @@ pub mod paths {
     pub const EVAL_IMPACTS: &str = "world/eval/impacts";
     /// Target-to-impact segments of the greedy launches.
     pub const EVAL_MISSES: &str = "world/eval/misses";
-    /// Posterior images: `posterior/{mean,sd,acquisition}/{image,values,chosen}`.
+    /// Posterior images: `posterior/NAME/{image,values,chosen}` for each surface the learner
+    /// offers.
     pub const POSTERIOR: &str = "posterior";
-    /// The three posterior surfaces.
-    pub const SURFACES: [&str; 3] = ["mean", "sd", "acquisition"];
     /// Training reward per episode.
     pub const TRAINING_REWARD: &str = "curves/training_reward";
     /// Mean grid reward per checkpoint.

@@ -8,10 +8,8 @@ use super::logger::{Logger, Msg};
 use super::scene;
 use super::{RecordOptions, Sink};
 use crate::experiment::oracle::OracleTarget;
-use crate::experiment::{
-    Checkpoint, EpisodeRecord, Observer, Proposal, RunConfig, evaluation_contexts,
-};
-use crate::learner::Learner;
+use crate::experiment::{Checkpoint, EpisodeRecord, Observer, Proposal, RunConfig};
+use crate::learner::{Learner, SurfaceSpec};
 use crate::sim::{Physics, TrajectorySample};
 use crate::world::World;
 
@@ -80,10 +78,12 @@ pub enum OpenError {
 }
 
 impl Recorder {
-    /// Opens `sink`; the logging thread starts with the static scene.
+    /// Opens `sink` for a run whose learner offers `surfaces` (one panel each in the default
+    /// layout); the logging thread starts with the static scene.
     pub fn open(
         world: &World,
         config: &RunConfig,
+        surfaces: &'static [SurfaceSpec],
         sink: &Sink,
         options: RecordOptions,
         oracle: Option<&[OracleTarget]>,
@@ -92,7 +92,7 @@ impl Recorder {
         let builder = RecordingStreamBuilder::new("fcps")
             .recording_id(name.clone())
             .recording_name(name)
-            .with_default_blueprint(scene::blueprint());
+            .with_default_blueprint(scene::blueprint(surfaces));
         let sink_err = |e: re_sdk::RecordingStreamError| OpenError::Sink(e.to_string());
         let (rec, output) = match sink {
             Sink::Save(path) => {
@@ -135,7 +135,8 @@ impl Recorder {
             world: world.clone(),
             options: options.clone(),
             analytic: Physics::Analytic.backend(world),
-            eval_points: evaluation_contexts(world, config.grid)
+            eval_points: world
+                .evaluation_contexts(config.grid)
                 .iter()
                 .map(|c| scene::target_point(world, &c.target))
                 .collect(),

@@ -10,6 +10,7 @@ use re_sdk_types::components::MediaType;
 
 use super::{TERRAIN_MESH_CELL_M, TERRAIN_MESH_MARGIN_M, colormap, paths};
 use crate::experiment::RunConfig;
+use crate::learner::SurfaceSpec;
 use crate::task::TargetContext;
 use crate::world::World;
 
@@ -142,7 +143,7 @@ fn info(world: &World, config: &RunConfig, grid: &super::PosteriorGrid, every: u
          World frame: metres, right-handed, Z up; the cannon at the origin.\n",
         world.name,
         config.world_seed,
-        config.method.name(),
+        config.method.as_str(),
         config.settings.name(),
         config.physics.name(),
         config.episodes,
@@ -226,7 +227,7 @@ pub(super) fn log_static(
 /// The default layout: the 3-D scene and the learning curves on the left; the three posterior
 /// images and the run's notes on the right; the `episode` timeline, following the latest data;
 /// the blueprint and selection panels folded away (the viewer's menu opens them).
-pub(super) fn blueprint() -> re_sdk::blueprint::Blueprint {
+pub(super) fn blueprint(surfaces: &[SurfaceSpec]) -> re_sdk::blueprint::Blueprint {
     use re_sdk::blueprint::components::{PanelState, PlayState};
     use re_sdk::blueprint::{
         Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial2DView,
@@ -260,12 +261,12 @@ pub(super) fn blueprint() -> re_sdk::blueprint::Blueprint {
             ])
             .with_row_shares([3.0, 1.4])
             .into(),
-            Vertical::new([
-                posterior("mean", "posterior mean of reward (azimuth → , elevation ↑)"),
-                posterior("sd", "posterior sd of reward"),
-                posterior("acquisition", "acquisition (UCB)"),
-                notes.into(),
-            ])
+            Vertical::new(
+                surfaces
+                    .iter()
+                    .map(|s| posterior(s.name, s.title))
+                    .chain([notes.into()]),
+            )
             .into(),
         ])
         .with_column_shares([2.0, 1.0]),

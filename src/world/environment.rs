@@ -36,6 +36,15 @@ impl Environment {
         }
     }
 
+    /// True when `env` is a context of this environment (right dimension, inside the range).
+    pub fn contains(&self, env: &EnvContext) -> bool {
+        match *self {
+            Environment::SpeedFactor { range } => {
+                env.0.len() == self.dim() && env.0.iter().all(|v| range.contains(*v))
+            }
+        }
+    }
+
     /// What the launch becomes in context `env`.
     pub fn act(&self, launch: &Launch, env: &EnvContext) -> Launch {
         match *self {

@@ -15,16 +15,16 @@ pub mod terrain;
 pub use environment::Environment;
 pub use error::WorldError;
 pub use spec::{
-    BallSpec, DrawnFrom, FlightSpec, HillsSpec, MAX_GRID_SIDE, RandomHills, TargetBox, TerrainSpec,
-    WorldSpec,
+    BallSpec, DrawnFrom, FlightSpec, HillsSpec, MAX_GRID_SIDE, RandomHills, RapierParams,
+    TargetBox, TerrainSpec, WorldSpec,
 };
 pub use terrain::{Hill, Terrain};
 
 use std::path::Path;
 
-use crate::sim::LaunchNoise;
-use crate::sim::rapier::RapierParams;
-use crate::task::{LaunchBounds, RewardWeights, TargetContext};
+use crate::task::{
+    Context, EnvContext, Launch, LaunchBounds, LaunchNoise, RewardWeights, TargetContext,
+};
 
 impl TargetBox {
     /// `n × n` targets at linspace(min, max, n) in x and y, row-major by y (n = 1: the centre).
@@ -223,11 +223,29 @@ impl World {
     }
 
     /// The environment contexts of evaluation: one empty context without an environment.
-    pub fn evaluation_envs(&self) -> Vec<crate::task::EnvContext> {
-        self.environment.map_or_else(
-            || vec![crate::task::EnvContext::default()],
-            |e| e.evaluation_contexts(),
-        )
+    pub fn evaluation_envs(&self) -> Vec<EnvContext> {
+        self.environment
+            .map_or_else(|| vec![EnvContext::default()], |e| e.evaluation_contexts())
+    }
+
+    /// The evaluation contexts: every grid target (`n × n`, [`World::target_grid`]) in every
+    /// evaluation environment (environment-major; just the grid for the paper's cannon).
+    pub fn evaluation_contexts(&self, n: usize) -> Vec<Context> {
+        let targets = self.target_grid(n);
+        self.evaluation_envs()
+            .into_iter()
+            .flat_map(|env| {
+                targets.iter().map(move |t| Context {
+                    target: *t,
+                    env: env.clone(),
+                })
+            })
+            .collect()
+    }
+
+    /// The launch this world flies for `launch` in `env` (its environment acts, if it has one).
+    pub fn flown(&self, launch: &Launch, env: &EnvContext) -> Launch {
+        self.environment.map_or(*launch, |e| e.act(launch, env))
     }
 
     /// Length scales of the environment dimensions for the learners (empty without one).

@@ -11,9 +11,7 @@ use serde::{Deserialize, Serialize};
 use super::World;
 use super::error::WorldError;
 use super::terrain::{Hill, Terrain};
-use crate::sim::LaunchNoise;
-use crate::sim::rapier::RapierParams;
-use crate::task::{Interval, LaunchBounds, RewardWeights};
+use crate::task::{Interval, LaunchBounds, LaunchNoise, RewardWeights};
 
 /// A world file, as written.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -459,5 +457,26 @@ impl WorldSpec {
         c.interval_within("hills.height_m", generator.height_m, -100.0, 100.0)?;
         c.interval_within("hills.spread_m2", generator.spread_m2, 1e-3, 1e6)?;
         Ok(())
+    }
+}
+
+/// rapier's integration settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RapierParams {
+    /// Step length, seconds (default 1/60, rapier's own default). The impact error it causes is
+    /// sub-millimetre once the integrator bias is corrected; the heightfield dominates.
+    pub dt_secs: f64,
+    /// Solver substeps per step (default 1: the free ball has no constraints, and more substeps
+    /// only add f32 round-off).
+    pub substeps: usize,
+}
+
+impl Default for RapierParams {
+    fn default() -> Self {
+        Self {
+            dt_secs: 1.0 / 60.0,
+            substeps: 1,
+        }
     }
 }

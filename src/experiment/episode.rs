@@ -1,0 +1,319 @@
+//! One run = one method in one world: episodes 1–`initial` are uniform random launches (as the
+//! authors count them; the learner is not asked), every later one asks the learner for its
+//! context and launch; each episode draws a target (and an environment), realises the launch
+//! noise, flies the shot in the chosen physics and tells the learner. Checkpoints follow the
+//! evaluation [`protocol`](super::protocol).
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+use super::oracle::OracleTarget;
+use super::protocol::{Checkpoint, evaluate};
+use super::seeds::{self, stream};
+use super::{Observer, Proposal};
+use crate::learner::method::{LearnerOverrides, MethodId, OverrideError};
+use crate::learner::optimise::to_launch;
+use crate::learner::registry::{Registry, RegistryError};
+use crate::learner::{Context, Learner, LearnerError, Settings};
+use crate::sim::{Outcome, Physics, Record, SimError};
+use crate::task::{EnvContext, Launch, TargetContext};
+use crate::world::World;
+
+/// What defines a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunConfig {
+    /// Method.
+    pub method: MethodId,
+    /// Settings.
+    pub settings: Settings,
+    /// Episodes in all (initial ones included).
+    pub episodes: usize,
+    /// Random initial launches (authors: 9).
+    pub initial: usize,
+    /// Evaluate every this many episodes (paper: 10).
+    pub eval_every: usize,
+    /// Evaluation grid side (paper: 8).
+    pub grid: usize,
+    /// Physics of training and evaluation shots.
+    pub physics: Physics,
+    /// Seed of the world's hills (also the root of every stream).
+    pub world_seed: u64,
+    /// Extra seed mixed into the learner's own stream.
+    pub learner_seed: u64,
+    /// Sweep-point parameters (`world.<path>` and `learner.<name>`), empty for a plain run.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub overrides: BTreeMap<String, toml::Value>,
+}
+
+impl RunConfig {
+    /// A fresh learner for this run from `registry`, its `learner.*` overrides applied.
+    pub fn learner(
+        &self,
+        registry: &Registry,
+        world: &World,
+    ) -> Result<Box<dyn Learner>, RunError> {
+        let overrides = LearnerOverrides::from_overrides(&self.overrides)?;
+        Ok(registry.build(self.method.as_str(), self.settings, world, &overrides)?)
+    }
+}
+
+/// The `world.*` entries of a sweep point as (path in the world file, value).
+pub fn world_overrides(o: &BTreeMap<String, toml::Value>) -> Vec<(String, toml::Value)> {
+    o.iter()
+        .filter_map(|(k, v)| k.strip_prefix("world.").map(|p| (p.to_string(), v.clone())))
+        .collect()
+}
+
+/// One training episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    /// 1-based episode number.
+    pub episode: usize,
+    /// True for the random initial launches.
+    pub initial: bool,
+    /// The episode's target.
+    pub target: TargetContext,
+    /// The episode's environment context (empty for the paper's cannon).
+    pub env: EnvContext,
+    /// Commanded launch.
+    pub commanded: Launch,
+    /// Realised launch.
+    pub realised: Launch,
+    /// Outcome.
+    pub outcome: Outcome,
+    /// Impact point, world frame.
+    pub impact_in_world: [f64; 3],
+    /// Flight time, s.
+    pub flight_secs: f64,
+    /// Reward for the episode's target.
+    pub reward: f64,
+}
+
+/// A failed run.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The simulator refused a launch.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// The learner failed.
+    #[error(transparent)]
+    Learner(#[from] LearnerError),
+    /// A sweep parameter is not allowed.
+    #[error("sweep parameter: {0}")]
+    Override(#[from] OverrideError),
+    /// The method or its settings are not registered.
+    #[error(transparent)]
+    Registry(#[from] RegistryError),
+    /// The learner handed in is not the configured method's.
+    #[error("the run is configured for method `{configured}`, the learner is `{given}`")]
+    WrongLearner {
+        /// The config's method.
+        configured: String,
+        /// The learner's name.
+        given: &'static str,
+    },
+    /// A learner chose a context the world does not have.
+    #[error(
+        "episode {episode}: the learner chose target ({x_m}, {y_m}) m, environment {env:?}; allowed: targets in the world's square, environments in its range"
+    )]
+    ChosenContext {
+        /// The episode.
+        episode: usize,
+        /// Target x, m.
+        x_m: f64,
+        /// Target y, m.
+        y_m: f64,
+        /// Environment context.
+        env: Vec<f64>,
+    },
+}
+
+/// A finished run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunResult {
+    /// Its configuration.
+    pub config: RunConfig,
+    /// World name.
+    pub world: String,
+    /// Every training episode.
+    pub episodes: Vec<EpisodeRecord>,
+    /// Every checkpoint.
+    pub checkpoints: Vec<Checkpoint>,
+    /// Oracle per grid target, if computed.
+    pub oracle: Option<Vec<OracleTarget>>,
+    /// Wall time of the episodes and checkpoints, seconds.
+    pub wall_secs: f64,
+}
+
+/// The contexts a world draws for a run's episodes, in order: the `targets` and `env` streams of
+/// the world seed (every method sees the same ones; a passive learner trains in exactly these).
+pub struct DrawnContexts {
+    targets: rand_chacha::ChaCha8Rng,
+    env: rand_chacha::ChaCha8Rng,
+}
+
+impl DrawnContexts {
+    /// The stream of a world seed.
+    pub fn new(world_seed: u64) -> Self {
+        Self {
+            targets: stream(world_seed, "targets"),
+            env: stream(world_seed, "env"),
+        }
+    }
+
+    /// The next episode's context in `world`.
+    pub fn next(&mut self, world: &World) -> Context {
+        let target = TargetContext {
+            x_m: self
+                .targets
+                .random_range(world.targets.x_m.min..=world.targets.x_m.max),
+            y_m: self
+                .targets
+                .random_range(world.targets.y_m.min..=world.targets.y_m.max),
+        };
+        let env = world
+            .environment
+            .map_or_else(EnvContext::default, |e| e.draw(&mut self.env));
+        Context { target, env }
+    }
+
+    /// The first `n` contexts of `world_seed` in `world`.
+    pub fn first(world: &World, world_seed: u64, n: usize) -> Vec<Context> {
+        let mut s = Self::new(world_seed);
+        (0..n).map(|_| s.next(world)).collect()
+    }
+}
+
+/// Checks a context a learner chose against the world.
+fn check_chosen(world: &World, episode: usize, ctx: &Context) -> Result<(), RunError> {
+    let t = &ctx.target;
+    let env_ok = match world.environment {
+        Some(e) => e.contains(&ctx.env),
+        None => ctx.env.0.is_empty(),
+    };
+    if world.targets.x_m.contains(t.x_m) && world.targets.y_m.contains(t.y_m) && env_ok {
+        Ok(())
+    } else {
+        Err(RunError::ChosenContext {
+            episode,
+            x_m: t.x_m,
+            y_m: t.y_m,
+            env: ctx.env.0.clone(),
+        })
+    }
+}
+
+/// Runs one method in one world with `learner` (fresh, of the configured method: see
+/// [`RunConfig::learner`]).
+pub fn run(
+    world: &World,
+    config: &RunConfig,
+    mut learner: Box<dyn Learner>,
+    oracle: Option<Vec<OracleTarget>>,
+    observer: &mut dyn Observer,
+) -> Result<RunResult, RunError> {
+    let started = Instant::now();
+    if learner.name() != config.method.as_str() {
+        return Err(RunError::WrongLearner {
+            configured: config.method.to_string(),
+            given: learner.name(),
+        });
+    }
+    let sim = config.physics.backend(world);
+    let seed = config.world_seed;
+    let mut drawn_contexts = DrawnContexts::new(seed);
+    let (mut initial_rng, mut noise_rng) = (stream(seed, "initial"), stream(seed, "noise"));
+    let mut learner_rng = stream(
+        seed ^ seeds::stream_seed(config.learner_seed, "learner-seed"),
+        "learner",
+    );
+    let mut eval_rng = stream(seed, "eval");
+    let contexts = world.evaluation_contexts(config.grid);
+    let mut episodes = Vec::with_capacity(config.episodes);
+    let mut checkpoints = Vec::new();
+    let b = world.launch;
+    let record_as = if observer.wants_trajectories() {
+        Record::Trajectory
+    } else {
+        Record::ImpactOnly
+    };
+    for episode in 1..=config.episodes {
+        let drawn = drawn_contexts.next(world);
+        // The initial stream is drawn every episode, so every method's initial shots coincide.
+        let random = to_launch(&[
+            initial_rng.random_range(b.elevation_rad.min..=b.elevation_rad.max),
+            initial_rng.random_range(b.azimuth_rad.min..b.azimuth_rad.max),
+            initial_rng.random_range(b.speed_mps.min..=b.speed_mps.max),
+        ]);
+        let initial = episode <= config.initial;
+        let (ctx, commanded) = if initial {
+            (drawn, random)
+        } else {
+            let choice = learner.choose(&drawn, &mut learner_rng)?;
+            check_chosen(world, episode, &choice.ctx)?;
+            (choice.ctx, choice.launch)
+        };
+        observer.on_proposal(
+            &Proposal {
+                episode,
+                initial,
+                ctx: &ctx,
+                commanded: &commanded,
+            },
+            learner.as_ref(),
+        );
+        // Noise, then the environment, act on the commanded launch; the shot records the result.
+        let realised = world.flown(&world.noise.realise(&commanded, &mut noise_rng), &ctx.env);
+        let mut flight = sim.fly(&realised, record_as)?;
+        if let Some(samples) = flight.trajectory.take() {
+            observer.on_trajectory(episode, &samples);
+        }
+        let shot = crate::sim::Shot {
+            commanded,
+            realised,
+            flight,
+        };
+        let reward = world
+            .reward
+            .reward(&ctx.target, shot.flight.impact_xy(), &commanded);
+        learner.observe(&ctx, &shot, reward)?;
+        let record = EpisodeRecord {
+            episode,
+            initial,
+            target: ctx.target,
+            env: ctx.env.clone(),
+            commanded,
+            realised: shot.realised,
+            outcome: shot.flight.outcome,
+            impact_in_world: shot.flight.impact_in_world,
+            flight_secs: shot.flight.flight_secs,
+            reward,
+        };
+        observer.on_shot(&record, learner.as_ref());
+        episodes.push(record);
+        if config.eval_every > 0 && episode % config.eval_every == 0 {
+            let cp = evaluate(
+                learner.as_ref(),
+                sim.as_ref(),
+                world,
+                &contexts,
+                oracle.as_deref(),
+                episode,
+                &mut eval_rng,
+            )?;
+            observer.on_checkpoint(&cp, learner.as_ref());
+            checkpoints.push(cp);
+        }
+    }
+    Ok(RunResult {
+        config: config.clone(),
+        world: world.name.clone(),
+        episodes,
+        checkpoints,
+        oracle,
+        wall_secs: started.elapsed().as_secs_f64(),
+    })
+}

@@ -1,0 +1,159 @@
+//! A method as the registry knows it: its id, what it chooses, how it is built ([`MethodEntry`]),
+//! and the `learner.*` parameters a sweep may replace ([`LearnerOverrides`]). Each learner file
+//! declares its own entry; [`super::registry`] lists them.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use super::acquisition::AcquisitionSpec;
+use super::{Learner, LearnerError, Settings};
+use crate::gp::GpSpec;
+use crate::world::World;
+
+/// A method's name as written in flags, file names and result files (e.g. `fcps`).
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct MethodId(String);
+
+impl MethodId {
+    /// The id of a registered method's name.
+    pub fn new(name: &str) -> Self {
+        Self(name.to_string())
+    }
+
+    /// The name.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Display for MethodId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// What part of a training episode's context a method chooses itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Chooses {
+    /// Nothing: it trains in the drawn context (passive).
+    Nothing,
+    /// The environment-type part (active FCPS-BO: the target is irrelevant when rewards are
+    /// re-scored).
+    Environment,
+    /// The whole context, target and environment (ACES).
+    Context,
+}
+
+/// What a method's constructor gets.
+pub struct Setup<'a> {
+    /// The settings to build.
+    pub settings: Settings,
+    /// The world (launch box, target square, reward, environment); never its hills.
+    pub world: &'a World,
+    /// Sweep-point replacements of learner parameters.
+    pub overrides: &'a LearnerOverrides,
+}
+
+/// One method.
+#[derive(Debug, Clone, Copy)]
+pub struct MethodEntry {
+    /// Name in flags and files: lower case letters, digits and `-`.
+    pub name: &'static str,
+    /// One line for help texts.
+    pub about: &'static str,
+    /// The settings it supports (at least one).
+    pub settings: &'static [Settings],
+    /// The settings used when none is asked for (one of `settings`).
+    pub default_settings: Settings,
+    /// The method the report compares it with (paired per world, same settings), if any.
+    pub baseline: Option<&'static str>,
+    /// What it chooses of its training contexts.
+    pub chooses: Chooses,
+    /// A fresh learner.
+    pub build: fn(&Setup<'_>) -> Result<Box<dyn Learner>, LearnerError>,
+}
+
+/// Learner settings a sweep may replace (`learner.kappa`, `learner.noise_sd`, `learner.signal_sd`,
+/// `learner.length_scale_scale` — a factor on every length scale).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LearnerOverrides {
+    /// UCB κ.
+    pub kappa: Option<f64>,
+    /// GP noise sd.
+    pub noise_sd: Option<f64>,
+    /// GP signal sd.
+    pub signal_sd: Option<f64>,
+    /// Factor on every length scale.
+    pub length_scale_scale: Option<f64>,
+}
+
+/// The learner parameters a sweep accepts.
+pub const LEARNER_PARAMS: [&str; 4] = ["kappa", "noise_sd", "signal_sd", "length_scale_scale"];
+
+/// A `learner.*` sweep parameter that is refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OverrideError {
+    /// Not a finite number > 0.
+    #[error("`{key}` = {value}: allowed a finite number > 0")]
+    NotPositive {
+        /// The parameter.
+        key: String,
+        /// Its value as written.
+        value: String,
+    },
+    /// No such parameter.
+    #[error("unknown learner parameter `{key}`; allowed: learner.{}", LEARNER_PARAMS.join(", learner."))]
+    Unknown {
+        /// The parameter.
+        key: String,
+    },
+}
+
+impl LearnerOverrides {
+    /// From the `learner.*` entries of a sweep point; an unknown name or a value that is not a
+    /// finite positive number is an error naming it.
+    pub fn from_overrides(o: &BTreeMap<String, toml::Value>) -> Result<Self, OverrideError> {
+        let mut out = Self::default();
+        for (k, v) in o {
+            let Some(name) = k.strip_prefix("learner.") else {
+                continue;
+            };
+            let x = v
+                .as_float()
+                .or_else(|| v.as_integer().map(|i| i as f64))
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .ok_or_else(|| OverrideError::NotPositive {
+                    key: k.clone(),
+                    value: v.to_string(),
+                })?;
+            match name {
+                "kappa" => out.kappa = Some(x),
+                "noise_sd" => out.noise_sd = Some(x),
+                "signal_sd" => out.signal_sd = Some(x),
+                "length_scale_scale" => out.length_scale_scale = Some(x),
+                _ => return Err(OverrideError::Unknown { key: k.clone() }),
+            }
+        }
+        Ok(out)
+    }
+
+    /// Replaces the configured values by the overridden ones.
+    pub fn apply(&self, acquisition: &mut AcquisitionSpec, gp: &mut GpSpec) {
+        if let Some(k) = self.kappa {
+            acquisition.set_kappa(k);
+        }
+        if let Some(n) = self.noise_sd {
+            gp.noise_sd = n;
+        }
+        if let Some(sd) = self.signal_sd {
+            gp.kernel.signal_sd = sd;
+        }
+        if let Some(f) = self.length_scale_scale {
+            for l in &mut gp.kernel.length_scales {
+                *l *= f;
+            }
+        }
+    }
+}
