@@ -2,27 +2,158 @@
 //! random paper worlds, rapier (heightfield collider, rigid body, default 1/60 s step, 0.05 m cells)
 //! and the analytic model (smooth surface, exact to 1e-9 m) agree:
 //! - every launch has the same outcome in both (measured: 0 mismatches in 2,000);
-//! - over landings both make at an incidence ≥ 0.1 rad, the impact points are within 1 mm (measured
-//!   max 0.68 mm, p95 ≤ 0.15 mm, median 0.03 mm: f32 round-off plus the heightfield's sag);
-//! - the median over all landings is within 0.1 mm;
-//! - at most 15 % of the landings are grazing (< 0.1 rad; measured 7–8 %). There a surface
-//!   difference δz moves the impact by δz / tan(incidence), and a graze one surface touches and the
-//!   other clears by microns sends the ball on: no tolerance is claimed there.
+//! - every landing both make, grazing ones included, is within 2 mm (measured max 1.3 mm over paper
+//!   seeds 1–5 × 300 launches, 0.8 mm over 1,000 on `fixed-hills`), except a launch whose analytic
+//!   path passes within 1 mm of the surface before it lands (one surface may touch there and the
+//!   other clear by microns): those are counted and printed, and must stay rare;
+//! - over landings at an incidence ≥ 0.1 rad, within 1 mm (measured max 0.55 mm, p95 ≤ 0.16 mm);
+//!   the median over all landings within 0.1 mm;
+//! - every flight of either backend keeps the physics invariants: a landing has a positive time
+//!   (zero only for a launch the ground blocks at the muzzle, and then in both), lies ahead of the
+//!   muzzle along the launch's direction, and its flight time agrees within 2 ms.
+//!
+//! A sweep of 1,000 low launches (elevation ≤ 0.15 rad, where the grazing landings are) holds the
+//! same invariants and outcomes, every landing within 6 mm and 5 ms with no exemption (measured max
+//! 5.0 mm and 4.1 ms: at grazing incidence a surface difference δz moves the impact by
+//! δz / tan(incidence)); before the contact fix about 3 % of them landed behind the cannon at a
+//! negative time. Two such launches now land where the analytic model (which agrees with an
+//! independent oracle there) says.
 //!
 //! On `flat`, both match the textbook range v² sin 2θ / g and flight time 2 v sin θ / g: analytic to
 //! 1e-6 m and 1e-9 s, rapier to 0.5 mm and 5e-5 s (measured 0.12 mm and 1.4e-5 s).
 
 use fcps::sim::parity::{compare, random_launches, summarise};
-use fcps::sim::{Outcome, Physics};
+use fcps::sim::{Flight, Outcome, Physics};
+use fcps::task::Launch;
+use fcps::world::World;
 
 use crate::common::world;
 
 const LAUNCHES: usize = 200;
 const STEEP_RAD: f64 = 0.1;
+/// Every landing both backends make, grazing included, within this (measured max 1.3 mm).
+const LANDED_BOUND_M: f64 = 2e-3;
+/// ... and their flight times within this (measured max 0.9 ms).
+const LANDED_BOUND_SECS: f64 = 2e-3;
+/// Low launches (elevation ≤ 0.15 rad) land at grazing incidence, where a surface difference δz
+/// moves the impact by δz / tan(incidence): every one within this (measured max 5.0 mm over 1,000).
+const LOW_BOUND_M: f64 = 6e-3;
+/// ... and its flight time within this (measured max 4.1 ms).
+const LOW_BOUND_SECS: f64 = 5e-3;
+/// A launch whose analytic path comes this close to the surface before it lands is exempt.
+const NEAR_GRAZE_M: f64 = 1e-3;
+
+/// The closest the analytic path of `l` comes to the smooth surface (ball clearance: centre distance
+/// minus radius) between leaving the muzzle and its final approach to the landing at `t_land`,
+/// from 2 ms samples: the departure (clearance rising from the muzzle) and the approach (falling
+/// to the landing) are left out, so what is left are the dips of a pass over the ground.
+fn near_graze_m(w: &World, l: &Launch, t_land: f64) -> f64 {
+    let start = w.ball_start_in_world();
+    let v = l.velocity_in_world();
+    let g = w.gravity_mps2;
+    let n = ((t_land / 2e-3).ceil() as usize).max(2);
+    let c: Vec<f64> = (0..=n)
+        .map(|i| {
+            let t = t_land * i as f64 / n as f64;
+            let p = [
+                start[0] + v[0] * t,
+                start[1] + v[1] * t,
+                start[2] + v[2] * t - 0.5 * g * t * t,
+            ];
+            w.terrain.project(p).signed_distance_m - w.ball_radius_m
+        })
+        .collect();
+    let mut i0 = 0;
+    while i0 < n && c[i0 + 1] >= c[i0] {
+        i0 += 1;
+    }
+    let mut i1 = n;
+    while i1 > i0 && c[i1 - 1] >= c[i1] {
+        i1 -= 1;
+    }
+    c[i0..=i1].iter().copied().fold(f64::INFINITY, f64::min)
+}
+
+/// The physics invariants of one flight of `l` (see the module doc).
+fn check_invariants(w: &World, l: &Launch, f: &Flight, label: &str) {
+    if f.outcome != Outcome::Landed {
+        assert!(f.flight_secs > 0.0, "{label}: {l:?} {f:?}");
+        return;
+    }
+    assert!(
+        f.flight_secs >= 0.0,
+        "{label}: landing at a negative time: {l:?} {f:?}"
+    );
+    let start = w.ball_start_in_world();
+    let (sa, ca) = l.azimuth_rad.sin_cos();
+    let along = (f.impact_in_world[0] - start[0]) * ca + (f.impact_in_world[1] - start[1]) * sa;
+    // The contact point may sit up to one radius behind the centre on a slope.
+    assert!(
+        along >= -w.ball_radius_m,
+        "{label}: landing behind the muzzle ({along} m along): {l:?} {f:?}"
+    );
+}
+
+/// Flies `launches` through both backends and holds them to the contract; returns how many
+/// landings were exempt as near grazes.
+fn check_launches(
+    w: &World,
+    launches: &[Launch],
+    label: &str,
+    bound_m: f64,
+    bound_secs: f64,
+) -> usize {
+    let rapier = Physics::Rapier.backend(w);
+    let analytic = Physics::Analytic.backend(w);
+    let mut exempt = 0;
+    for l in launches {
+        let (fr, fa) = match (rapier.impact(l), analytic.impact(l)) {
+            (Ok(r), Ok(a)) => (r, a),
+            (r, a) => panic!("{label}: {l:?}: rapier {r:?}, analytic {a:?}"),
+        };
+        check_invariants(w, l, &fr, &format!("{label} rapier"));
+        check_invariants(w, l, &fa, &format!("{label} analytic"));
+        assert_eq!(fr.outcome, fa.outcome, "{label}: {l:?}: {fr:?} vs {fa:?}");
+        if fr.outcome != Outcome::Landed {
+            continue;
+        }
+        // Blocked at the muzzle: in both or in neither.
+        assert_eq!(
+            fr.flight_secs == 0.0,
+            fa.flight_secs == 0.0,
+            "{label}: {l:?}"
+        );
+        let [xr, yr] = fr.impact_xy();
+        let [xa, ya] = fa.impact_xy();
+        let gap = (xr - xa).hypot(yr - ya);
+        let dt = (fr.flight_secs - fa.flight_secs).abs();
+        if gap > bound_m || dt > bound_secs {
+            let near = near_graze_m(w, l, fa.flight_secs);
+            assert!(
+                near < NEAR_GRAZE_M,
+                "{label}: {l:?}: impact gap {gap} m, time gap {dt} s, closest pass {near} m"
+            );
+            exempt += 1;
+            println!(
+                "{label}: exempt {l:?}: impact gap {gap:.2e} m, time gap {dt:.2e} s, closest pass {near:.2e} m"
+            );
+        }
+    }
+    if exempt > 0 {
+        println!(
+            "{label}: {exempt} of {} launches exempt as near grazes",
+            launches.len()
+        );
+    }
+    exempt
+}
 
 fn check_world(name: &str, seed: u64) {
     let w = world(name, seed);
     let launches = random_launches(&w.launch, LAUNCHES, 1000 + seed);
+    let label = format!("{name} seed {seed}");
+    let exempt = check_launches(&w, &launches, &label, LANDED_BOUND_M, LANDED_BOUND_SECS);
+    assert!(exempt <= LAUNCHES / 100, "{label}: {exempt} exempt");
     let rapier = Physics::Rapier.backend(&w);
     let analytic = Physics::Analytic.backend(&w);
     let cases = match compare(rapier.as_ref(), analytic.as_ref(), &launches) {
@@ -30,16 +161,55 @@ fn check_world(name: &str, seed: u64) {
         Err(e) => panic!("{name}: {e}"),
     };
     let stats = summarise(&cases, STEEP_RAD);
-    let label = format!("{name} seed {seed}: {stats:?}");
+    let label = format!("{label}: {stats:?}");
     assert_eq!(stats.outcome_mismatches, 0, "{label}");
     assert!(stats.steep.max_m <= 1e-3, "{label}");
     assert!(stats.landed.median_m <= 1e-4, "{label}");
-    let grazing = stats.landed.count - stats.steep.count;
-    assert!(
-        grazing as f64 <= 0.15 * stats.landed.count as f64,
-        "{label}"
-    );
     assert!(stats.steep.count >= LAUNCHES / 2, "{label}");
+}
+
+#[test]
+fn low_launches_agree_on_outcome_time_and_direction() {
+    let mut exempt = 0;
+    for seed in 1..=5 {
+        let w = world("random", seed);
+        let mut low = w.launch;
+        low.elevation_rad.max = 0.15;
+        let launches = random_launches(&low, 200, 77 + seed);
+        let label = format!("low launches, paper seed {seed}");
+        exempt += check_launches(&w, &launches, &label, LOW_BOUND_M, LOW_BOUND_SECS);
+    }
+    assert_eq!(exempt, 0, "{exempt} of 1000 low launches exempt");
+}
+
+/// Two launches that once landed behind the cannon after a negative time (the contact's Newton
+/// step left its bracket): now where the analytic model lands them.
+#[test]
+fn launches_that_once_landed_at_a_negative_time() {
+    for (name, seed, elevation_rad, azimuth_rad, speed_mps, x_m, t_secs) in [
+        ("random", 3, 0.023463, 2.765519, 3.503515, -0.4005, 0.1231),
+        ("fixed-hills", 1, 0.5, 0.0, 0.1, 0.0088, 0.0873),
+    ] {
+        let w = world(name, seed);
+        let l = Launch {
+            elevation_rad,
+            azimuth_rad,
+            speed_mps,
+        };
+        for physics in [Physics::Rapier, Physics::Analytic] {
+            let f = physics
+                .backend(&w)
+                .impact(&l)
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(f.outcome, Outcome::Landed);
+            assert!(
+                (f.impact_in_world[0] - x_m).abs() < 1e-3,
+                "{physics:?} {f:?}"
+            );
+            assert!((f.flight_secs - t_secs).abs() < 1e-3, "{physics:?} {f:?}");
+            check_invariants(&w, &l, &f, name);
+        }
+    }
 }
 
 #[test]

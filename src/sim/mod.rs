@@ -120,6 +120,23 @@ pub enum SimError {
         /// Speed given.
         speed_mps: f64,
     },
+    /// A backend found a landing that cannot be: outside the step that found it, at a time ≤ 0,
+    /// or behind the muzzle along the flight. A bug of the backend, reported instead of a shot.
+    #[error(
+        "impossible landing after {t_secs} s, {along_m} m along the flight, for launch elevation {} rad, azimuth {} rad, speed {} m/s (a simulator bug: please report it)",
+        launch.elevation_rad,
+        launch.azimuth_rad,
+        launch.speed_mps
+    )]
+    ImpossibleLanding {
+        /// The time it reported.
+        t_secs: f64,
+        /// How far ahead of the muzzle the ball centre was, along the launch's horizontal
+        /// direction, metres.
+        along_m: f64,
+        /// The realised launch.
+        launch: Launch,
+    },
     /// A negative speed.
     #[error("launch speed {speed_mps} m/s is negative; allowed: >= 0")]
     NegativeSpeed {

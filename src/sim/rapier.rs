@@ -83,6 +83,8 @@ pub struct RapierBallistics {
     start: [f64; 3],
     max_secs: f64,
     params: RapierParams,
+    /// √(1 + max slope²) of the smooth terrain.
+    slope_factor: f64,
 }
 
 impl std::fmt::Debug for RapierBallistics {
@@ -107,12 +109,21 @@ impl RapierBallistics {
             start: world.ball_start_in_world(),
             max_secs: world.flight_max_secs,
             params: world.rapier,
+            slope_factor: (1.0 + world.terrain.max_slope().powi(2)).sqrt(),
         }
     }
 
     /// The settings in use.
     pub fn params(&self) -> RapierParams {
         self.params
+    }
+
+    /// True when a ball centred at `c` is certainly clear of the heightfield, by the smooth
+    /// terrain: its height above the surface, over √(1 + max slope²), bounds the distance below
+    /// (1 mm of margin covers the heightfield's departure from the smooth surface). Spares the
+    /// exact distance query far from the ground.
+    fn surely_clear(&self, c: [f64; 3]) -> bool {
+        (c[2] - self.terrain.height(c[0], c[1])) / self.slope_factor > self.radius_m + 1e-3
     }
 
     fn ground_below(&self, x: f64, y: f64) -> [f64; 3] {
@@ -129,38 +140,121 @@ fn signed_distance(pw: &PhysicsWorld, p: Vector, filter: QueryFilter<'_>) -> Opt
         })
 }
 
-/// Polishes a shape cast's time of impact. parry's cast stops within its own tolerance of the touch
-/// (measured: up to ~0.4 mm early, with the witness up to ~1.5 mm off along the path), so the
-/// contact is solved again on the exact ball–heightfield distance: Newton steps in the step fraction
-/// u on F(u) = dist(arc(u), heightfield) − r, with F'(u) = n·arc'(u). Returns (u, centre, foot).
-fn refine_contact(
+/// The gap F(u) = dist(arc(u), heightfield) − r at step fraction `u`, and the foot point.
+fn gap(
+    pw: &PhysicsWorld,
+    filter: QueryFilter<'_>,
+    arc: &dyn Fn(f32) -> Vector,
+    u: f32,
+    r: f64,
+) -> Option<(f64, Vector)> {
+    signed_distance(pw, arc(u), filter).map(|(d, foot)| (d - r, foot))
+}
+
+/// Path length between two samples of the scan that looks for the touch after a shape cast's
+/// hit, metres (well under the cast's ~0.4 mm tolerance).
+const SCAN_M: f64 = 2e-4;
+
+/// The first step fraction in `[u0, hi]` where the ball touches (F ≤ 0), scanned every
+/// [`SCAN_M`] of path: a shape cast's hit at `u0` may be a near miss within its tolerance, so the
+/// touch is confirmed on the exact distance.
+fn touching_after(
     pw: &PhysicsWorld,
     filter: QueryFilter<'_>,
     arc: &dyn Fn(f32) -> Vector,
     u0: f32,
+    hi: f32,
     r: f64,
-) -> (f32, Vector, Vector) {
+) -> Option<f32> {
+    let len_per_u = f64::from((arc(hi) - arc(u0)).length()) / f64::from(hi - u0).max(1e-9);
+    let du = ((SCAN_M / len_per_u.max(1e-9)) as f32).max(1e-6);
     let mut u = u0;
-    let mut best = (u0, arc(u0), arc(u0) - Vector::new(0.0, r as f32, 0.0));
-    for _ in 0..6 {
-        let c = arc(u);
-        let Some((d, foot)) = signed_distance(pw, c, filter) else {
-            break;
-        };
-        best = (u, c, foot);
-        let f = d - r;
-        if f.abs() < 1e-7 {
-            break;
+    loop {
+        if gap(pw, filter, arc, u, r)?.0 <= 0.0 {
+            return Some(u);
         }
-        let n = (c - foot).normalize_or_zero();
-        let du = 1e-3_f32;
-        let slope = f64::from(n.dot(arc(u + du) - arc(u - du)) / (2.0 * du));
-        if slope.abs() < 1e-9 {
-            break;
+        if u >= hi {
+            return None;
         }
-        u = (f64::from(u) - f / slope) as f32;
+        u = (u + du).min(hi);
     }
-    best
+}
+
+/// Solves the contact F(u) = 0 on a bracket `[lo, hi]` of step fractions with F(lo) > 0 ≥ F(hi)
+/// (see [`gap`]): parry's cast stops within its own tolerance of the touch (measured: up to
+/// ~0.4 mm early, the witness up to ~1.5 mm off along the path), so the contact is solved again
+/// on the exact ball–heightfield distance. Safeguarded Newton (F'(u) = n·arc'(u)): a Newton step
+/// that would leave the bracket bisects instead, and every evaluation shrinks the bracket by its
+/// sign, so the contact cannot leave the chord that holds it — an unguarded Newton step from a
+/// grazing start can run to a root of the step's parabola extended back before the launch.
+/// Returns (u, centre, foot) of the touching end, within 1e-7 m or 1e-7 of a step of the touch.
+fn refine_contact(
+    pw: &PhysicsWorld,
+    filter: QueryFilter<'_>,
+    arc: &dyn Fn(f32) -> Vector,
+    lo: f32,
+    hi: f32,
+    r: f64,
+) -> Option<(f32, Vector, Vector)> {
+    let (mut lo, mut hi) = (lo, hi);
+    let (f_hi, foot_hi) = gap(pw, filter, arc, hi, r)?;
+    let mut best = (hi, arc(hi), foot_hi);
+    let (mut u, mut fu, mut foot) = (hi, f_hi, foot_hi);
+    for _ in 0..80 {
+        if fu.abs() < 1e-7 || hi - lo < 1e-7 {
+            break;
+        }
+        let c = arc(u);
+        let n = (c - foot).normalize_or_zero();
+        let du = 1e-4_f32.min(0.25 * (hi - lo));
+        let slope = f64::from(n.dot(arc(u + du) - arc(u - du)) / (2.0 * du));
+        let newton = (f64::from(u) - fu / slope) as f32;
+        u = if slope.is_finite() && slope.abs() > 1e-12 && newton > lo && newton < hi {
+            newton
+        } else {
+            0.5 * (lo + hi)
+        };
+        (fu, foot) = gap(pw, filter, arc, u, r)?;
+        if fu > 0.0 {
+            lo = u;
+            if fu < 1e-7 {
+                best = (u, arc(u), foot);
+            }
+        } else {
+            hi = u;
+            best = (u, arc(u), foot);
+        }
+    }
+    Some(best)
+}
+
+/// Checks what every landing must satisfy: inside the step that found it, at a positive time,
+/// and ahead of the muzzle along the launch's horizontal direction (for a launch that has one).
+fn check_landing(
+    u: f32,
+    t_secs: f64,
+    start: [f64; 3],
+    centre: [f64; 3],
+    launch: &Launch,
+) -> Result<(), SimError> {
+    let (sa, ca) = launch.azimuth_rad.sin_cos();
+    let horizontal = launch.speed_mps * launch.elevation_rad.cos();
+    let along_m = (centre[0] - start[0]) * ca + (centre[1] - start[1]) * sa;
+    let ahead = horizontal.abs() < 1e-9 || along_m * horizontal.signum() > -1e-6;
+    let ok = (0.0..=1.0).contains(&u) && t_secs > 0.0 && ahead;
+    debug_assert!(
+        ok,
+        "impossible landing: step fraction {u}, t {t_secs} s, {along_m} m along the flight"
+    );
+    if ok {
+        Ok(())
+    } else {
+        Err(SimError::ImpossibleLanding {
+            t_secs,
+            along_m,
+            launch: *launch,
+        })
+    }
 }
 
 impl Ballistics for RapierBallistics {
@@ -262,35 +356,57 @@ impl Ballistics for RapierBallistics {
                         prev_distance = d;
                         continue;
                     }
-                    if let Some((_, hit)) = pw.cast_shape(
-                        &Pose::from_translation(a),
-                        b - a,
-                        &sweep,
-                        cast_options,
-                        filter,
-                    ) {
-                        let u0 = ta + hit.time_of_impact / n_chords as f32;
-                        let (u, centre, foot) = refine_contact(&pw, filter, &arc, u0, r);
-                        let du = 1e-3_f32;
-                        let velocity =
-                            from_rapier((arc(u + du) - arc(u - du)) / (2.0 * du * dt as f32));
-                        let normal = from_rapier((centre - foot).normalize_or_zero());
-                        let incidence_rad = incidence(normal, velocity);
-                        // A touch while moving away from the ground is the muzzle contact the ball
-                        // is still leaving (it starts touching), not a landing.
-                        if incidence_rad.is_none_or(|i| i <= 0.0) {
-                            continue;
-                        }
-                        let t = t0 + f64::from(u) * dt;
-                        push(t, from_rapier(centre));
-                        return Ok(finish(
-                            Outcome::Landed,
-                            t,
-                            from_rapier(foot),
-                            incidence_rad,
-                            samples,
-                        ));
+                    // A touch in this chord: its end is in the ground, or the sweep meets the
+                    // surface on the way (a ridge passed within the chord) and the exact distance
+                    // confirms it. The chord's start is clear (the previous chord's end was).
+                    let end_gap = if self.surely_clear(from_rapier(b)) {
+                        None
+                    } else {
+                        gap(&pw, filter, &arc, tb, r)
+                    };
+                    let bracket = match end_gap {
+                        Some((f_b, _)) if f_b <= 0.0 => Some((ta, tb)),
+                        _ => pw
+                            .cast_shape(
+                                &Pose::from_translation(a),
+                                b - a,
+                                &sweep,
+                                cast_options,
+                                filter,
+                            )
+                            .and_then(|(_, hit)| {
+                                let u0 = ta + hit.time_of_impact / n_chords as f32;
+                                touching_after(&pw, filter, &arc, u0.clamp(ta, tb), tb, r)
+                                    .map(|hi| (ta, hi))
+                            }),
+                    };
+                    let Some((lo, hi)) = bracket else {
+                        continue;
+                    };
+                    let Some((u, centre, foot)) = refine_contact(&pw, filter, &arc, lo, hi, r)
+                    else {
+                        continue;
+                    };
+                    let du = 1e-3_f32;
+                    let velocity =
+                        from_rapier((arc(u + du) - arc(u - du)) / (2.0 * du * dt as f32));
+                    let normal = from_rapier((centre - foot).normalize_or_zero());
+                    let incidence_rad = incidence(normal, velocity);
+                    // A touch while moving away from the ground is the muzzle contact the ball
+                    // is still leaving (it starts touching), not a landing.
+                    if incidence_rad.is_none_or(|i| i <= 0.0) {
+                        continue;
                     }
+                    let t = t0 + f64::from(u) * dt;
+                    check_landing(u, t, self.start, from_rapier(centre), realised)?;
+                    push(t, from_rapier(centre));
+                    return Ok(finish(
+                        Outcome::Landed,
+                        t,
+                        from_rapier(foot),
+                        incidence_rad,
+                        samples,
+                    ));
                 }
             }
             let c = from_rapier(cur);
