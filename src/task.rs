@@ -105,12 +105,30 @@ pub struct Context {
 
 /// A closed interval `[min, max]`, in the unit its field name states.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(from = "[f64; 2]", into = "[f64; 2]")]
+#[serde(try_from = "Vec<f64>", into = "[f64; 2]")]
 pub struct Interval {
     /// Lower end.
     pub min: f64,
     /// Upper end.
     pub max: f64,
+}
+
+/// An interval written with other than two values.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("expected an interval [min, max] of 2 numbers, got {got} value(s)")]
+pub struct IntervalLength {
+    /// How many values were given.
+    pub got: usize,
+}
+
+impl TryFrom<Vec<f64>> for Interval {
+    type Error = IntervalLength;
+    fn try_from(v: Vec<f64>) -> Result<Self, IntervalLength> {
+        match v.as_slice() {
+            &[min, max] => Ok(Self { min, max }),
+            _ => Err(IntervalLength { got: v.len() }),
+        }
+    }
 }
 
 impl From<[f64; 2]> for Interval {

@@ -1,5 +1,5 @@
 //! Contract: a malformed world file, a missing field, a negative spread, bounds with min > max, a
-//! NaN, a cell size that does not divide the terrain, an unknown world, and a launch outside the
+//! NaN, an interval of other than two values, a cell size that does not divide the terrain, an unknown world, and a launch outside the
 //! bounds (or NaN) on the command line each give an error — never a panic — that names the file or
 //! flag, the field, and what is allowed.
 
@@ -39,6 +39,23 @@ fn missing_field_is_named() {
     let (e, msg) = load_error("missing.toml", &replace("gravity_mps2 = 0.981\n", ""));
     assert!(matches!(e, WorldError::Parse { .. }), "{msg}");
     assert!(msg.contains("gravity_mps2"), "{msg}");
+}
+
+/// An interval of three values was once cut to its first two without a word.
+#[test]
+fn interval_of_three_values_is_rejected() {
+    let line = PAPER
+        .lines()
+        .find(|l| l.starts_with("speed_mps"))
+        .unwrap_or_else(|| panic!("fixture has a speed_mps line"));
+    let (e, msg) = load_error("three.toml", &replace(line, "speed_mps = [0.1, 2.0, 5.0]"));
+    assert!(matches!(e, WorldError::Parse { .. }), "{msg}");
+    assert!(
+        msg.contains("speed_mps") && msg.contains("2 numbers") && msg.contains("got 3"),
+        "{msg}"
+    );
+    let (_, msg) = load_error("one.toml", &replace(line, "speed_mps = [0.1]"));
+    assert!(msg.contains("got 1"), "{msg}");
 }
 
 #[test]

@@ -2,7 +2,8 @@
 //! - a resumed run (some results lost as if killed, a half-written temporary left behind) gives
 //!   exactly the curves of an uninterrupted one;
 //! - shards merged by the report equal the unsharded run; the thread count changes nothing;
-//! - a corrupted or foreign result file is reported and not used, by the report and by a rerun;
+//! - a corrupted or foreign result file is reported and not used, by the report and by a rerun,
+//!   and moved aside without ever replacing an earlier rejected file;
 //! - end to end, `fcps experiment --preset quick` writes the report files, FCPS-BO's curve ends
 //!   above BO-CPS's under both settings, and the cumulative training regret is consistent with the
 //!   training cost and the oracle.
@@ -170,6 +171,22 @@ fn corrupted_and_foreign_files_are_reported_not_used() {
         .unwrap_or(0);
     assert_eq!(rejected, 3, "nothing is deleted");
     assert!(load(std::slice::from_ref(&dir)).problems.is_empty());
+    // The same run rejected a second time keeps the first rejected file beside the second.
+    let first = std::fs::read(files[0].with_extension("json.rejected")).unwrap_or_default();
+    std::fs::write(&files[0], b"{ not json again").unwrap_or_else(|e| panic!("{e}"));
+    let out = pool
+        .install(|| run_experiment(&Registry::builtin(), &spec(), &dir, None, &Silent))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((out.ran, out.skipped), (1, 5));
+    assert_eq!(
+        std::fs::read(files[0].with_extension("json.rejected")).unwrap_or_default(),
+        first,
+        "the first rejection is kept"
+    );
+    assert_eq!(
+        std::fs::read(files[0].with_extension("json.rejected.2")).unwrap_or_default(),
+        b"{ not json again"
+    );
 }
 
 #[test]

@@ -102,6 +102,63 @@ pub fn write_oracle(path: &Path, oracle: &[OracleTarget]) -> std::io::Result<()>
 
 #[cfg(test)]
 mod tests {
+    /// Floats read back bit-identical (serde_json's default parser can be 1 ulp off, and a
+    /// warm-cache run then differed in the last bit from a cold one).
+    #[test]
+    fn oracle_floats_round_trip_bit_for_bit() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut draw = || -> f64 {
+            let m: f64 = rng.random_range(-1.0..1.0);
+            m * 10f64.powi(rng.random_range(-20..20))
+        };
+        let oracle: Vec<super::OracleTarget> = (0..2000)
+            .map(|_| super::OracleTarget {
+                target: crate::task::TargetContext {
+                    x_m: draw(),
+                    y_m: draw(),
+                },
+                launch: crate::task::Launch {
+                    elevation_rad: draw(),
+                    azimuth_rad: draw(),
+                    speed_mps: draw(),
+                },
+                reward_analytic: draw(),
+                reward: draw(),
+            })
+            .collect();
+        let dir = std::env::temp_dir().join(format!("fcps-roundtrip-{}", std::process::id()));
+        let path = dir.join("oracle.json");
+        assert!(super::write_oracle(&path, &oracle).is_ok());
+        let back = super::read_oracle(&path).unwrap_or_default();
+        let bits = |o: &[super::OracleTarget]| -> Vec<u64> {
+            o.iter()
+                .flat_map(|t| {
+                    [
+                        t.target.x_m,
+                        t.target.y_m,
+                        t.launch.elevation_rad,
+                        t.launch.azimuth_rad,
+                        t.launch.speed_mps,
+                        t.reward_analytic,
+                        t.reward,
+                    ]
+                })
+                .map(f64::to_bits)
+                .collect()
+        };
+        let (a, b) = (bits(&back), bits(&oracle));
+        assert_eq!(a.len(), b.len());
+        let changed = a.iter().zip(&b).filter(|(x, y)| x != y).count();
+        assert_eq!(
+            changed,
+            0,
+            "{changed} of {} floats read back changed",
+            a.len()
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn parallel_writers_of_one_path_all_succeed() {
         let dir = std::env::temp_dir().join(format!("fcps-atomic-{}", std::process::id()));

@@ -191,11 +191,21 @@ pub fn work_list(spec: &ExperimentSpec, shard: Option<(usize, usize)>) -> Vec<(A
         .collect()
 }
 
-/// Moves an unusable file aside so it is neither used nor lost.
+/// Moves an unusable file aside so it is neither used nor lost: to `NAME.rejected`, or
+/// `NAME.rejected.2`, `.3`, … when an earlier rejection holds that name.
 fn reject(path: &Path) {
-    let mut aside = path.as_os_str().to_owned();
-    aside.push(".rejected");
-    let _ = std::fs::rename(path, PathBuf::from(aside));
+    let aside = |k: usize| {
+        let mut a = path.as_os_str().to_owned();
+        a.push(if k == 1 {
+            ".rejected".to_string()
+        } else {
+            format!(".rejected.{k}")
+        });
+        PathBuf::from(a)
+    };
+    if let Some(free) = (1..).map(aside).find(|p| !p.exists()) {
+        let _ = std::fs::rename(path, free);
+    }
 }
 
 /// Progress callbacks of an experiment.
