@@ -189,9 +189,20 @@ impl LaunchField {
     }
 }
 
+/// `x` for a message: as Rust writes it, or in scientific notation when that would take more than
+/// 16 characters (`1e300`, not 301 digits).
+pub fn compact(x: f64) -> String {
+    let plain = x.to_string();
+    if plain.len() > 16 && x.is_finite() {
+        format!("{x:e}")
+    } else {
+        plain
+    }
+}
+
 /// A commanded launch outside its bounds (or not a number).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("launch {field} = {value} is outside the allowed range [{min}, {max}]", field = .field.name())]
+#[error("launch {field} = {value} is outside the allowed range [{min}, {max}]", field = .field.name(), value = compact(*.value))]
 pub struct LaunchOutOfBounds {
     /// Which parameter.
     pub field: LaunchField,

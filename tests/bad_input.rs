@@ -1,7 +1,9 @@
 //! Contract: a malformed world file, a missing field, a negative spread, bounds with min > max, a
 //! NaN, an interval of other than two values, a cell size that does not divide the terrain, an unknown world, and a launch outside the
-//! bounds (or NaN) on the command line each give an error — never a panic — that names the file or
-//! flag, the field, and what is allowed.
+//! bounds (or NaN) on the command line, a count out of range or not a whole number, a target too
+//! far to score, a flag that would be ignored, an experiment parameter both fixed and swept, a
+//! shard with no world and an output that is not a directory each give an error — never a panic,
+//! and before any work — that names the file or flag, the field, and what is allowed.
 
 use fcps::world::{World, WorldError};
 
@@ -203,4 +205,155 @@ fn malformed_target_is_rejected() {
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("X,Y"), "{err}");
+}
+
+/// Exits with status 2 and a message containing every one of `needles`.
+fn refused(args: &[&str], needles: &[&str]) {
+    let out = fcps(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{args:?}: `{n}` missing in: {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+/// Counts out of range, negative or not whole say what is allowed (they once said "unexpected
+/// argument" or "invalid digit", or spawned 100000 threads).
+#[test]
+fn counts_say_what_is_allowed() {
+    refused(
+        &["--episodes", "-5"],
+        &["--episodes", "a whole number from 1 to 100000"],
+    );
+    refused(&["--episodes", "1e12"], &["1e12", "from 1 to 100000"]);
+    refused(&["--episodes", "0"], &["from 1 to 100000"]);
+    refused(&["--seed", "-1"], &["--seed", "a whole number from 0 to"]);
+    refused(
+        &["experiment", "--threads", "100000"],
+        &["--threads", "from 1 to 1024"],
+    );
+    refused(
+        &["experiment", "--worlds", "0"],
+        &["--worlds", "from 1 to 10000"],
+    );
+    refused(
+        &["parity", "--launches", "100000000000"],
+        &["--launches", "from 1 to 10000000"],
+    );
+}
+
+/// A huge number is shown as 1e300, not in 301 digits; a gravity so large that the simulator
+/// would never finish a shot (it once hung) is refused with its range.
+#[test]
+fn huge_numbers_are_shown_short_and_refused() {
+    let shot = |world: &str, speed: &str| {
+        let args = [
+            "shoot",
+            "--world",
+            world,
+            "--elevation-rad",
+            "0.5",
+            "--azimuth-rad",
+            "0",
+            "--speed-mps",
+            speed,
+        ];
+        let out = fcps(&args);
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).to_string(),
+        )
+    };
+    let (code, err) = shot("flat", "1e300");
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("1e300") && !err.contains("0000000000"),
+        "{err}"
+    );
+    let line = PAPER
+        .lines()
+        .find(|l| l.starts_with("gravity_mps2"))
+        .unwrap_or_else(|| panic!("fixture has gravity"));
+    let (e, msg) = load_error("heavy.toml", &replace(line, "gravity_mps2 = 1e300"));
+    assert!(matches!(e, WorldError::Invalid { .. }), "{msg}");
+    assert!(
+        msg.contains("gravity_mps2") && msg.contains("1e300") && msg.contains("[0.001, 1000]"),
+        "{msg}"
+    );
+}
+
+/// A target so far that the reward overflows, and `--trajectory` without `--json` (once silently
+/// ignored), are refused.
+#[test]
+fn shoot_refuses_what_it_cannot_honour() {
+    let shot = [
+        "shoot",
+        "--world",
+        "flat",
+        "--elevation-rad",
+        "0.5",
+        "--azimuth-rad",
+        "0",
+        "--speed-mps",
+        "3",
+    ];
+    let with = |extra: &[&'static str]| -> Vec<&'static str> {
+        shot.iter().copied().chain(extra.iter().copied()).collect()
+    };
+    refused(
+        &with(&["--target", "1e308,1e308"]),
+        &["--target", "1000000"],
+    );
+    refused(&with(&["--trajectory"]), &["--json"]);
+}
+
+/// A parameter both fixed and swept (the sweep once won silently), a shard that selects no world
+/// (once "no usable results" after the run) and an output that is a file are refused before any
+/// work.
+#[test]
+fn experiment_inputs_are_checked_first() {
+    let f = scratch_file(
+        "set-and-sweep.toml",
+        "worlds = 1\n[set]\n\"learner.kappa\" = 1.0\n[sweep]\n\"learner.kappa\" = [0.5, 2.0]\n",
+    );
+    refused(
+        &["experiment", "--file", &f.to_string_lossy()],
+        &["learner.kappa", "[set]", "[sweep]"],
+    );
+    refused(
+        &["experiment", "--worlds", "2", "--shard", "3/4", "--quiet"],
+        &["--shard 3/4", "selects no world"],
+    );
+    let file = scratch_file("not-a-dir", "x");
+    let out = file.to_string_lossy().to_string();
+    refused(
+        &[
+            "experiment",
+            "--worlds",
+            "1",
+            "--episodes",
+            "10",
+            "--out",
+            &out,
+            "--quiet",
+        ],
+        &["--out", "not a directory"],
+    );
+    refused(
+        &[
+            "--world",
+            "flat",
+            "--episodes",
+            "10",
+            "--out",
+            &out,
+            "--quiet",
+        ],
+        &["--out", "not a directory"],
+    );
+    refused(
+        &["report", "runs", "--out", &out],
+        &["--out", "not a directory"],
+    );
 }

@@ -6,7 +6,8 @@
 //!   and moved aside without ever replacing an earlier rejected file;
 //! - end to end, `fcps experiment --preset quick` writes the report files, FCPS-BO's curve ends
 //!   above BO-CPS's under both settings, and the cumulative training regret is consistent with the
-//!   training cost and the oracle.
+//!   training cost and the oracle;
+//! - an edited world file that keeps its name gets its runs and oracle redone and its own curve.
 
 use std::path::{Path, PathBuf};
 
@@ -302,5 +303,55 @@ fn experiment_file_sweeps_parameters() {
             err.contains(needle) && err.contains("bad-sweep.toml"),
             "{bad}: {err}"
         );
+    }
+}
+
+/// An edited world file that keeps its name is another world: its runs are redone, its oracle is
+/// solved again, and the report keeps the two apart (it once served the old results).
+#[test]
+fn an_edited_world_of_the_same_name_is_never_served_old_results() {
+    let dir = fresh("exp-edited-world");
+    let base = include_str!("../worlds/fixed-hills.toml");
+    assert!(base.contains("gravity_mps2 = 0.981"), "fixture");
+    let file = crate::common::scratch_file("edited-world.toml", base);
+    let mut s = spec();
+    s.world = file.to_string_lossy().to_string();
+    s.seeds = vec![1];
+    s.arms.truncate(1);
+    s.grid = 2;
+    s.episodes = 10;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let run = |s: &ExperimentSpec| {
+        pool.install(|| run_experiment(&Registry::builtin(), s, &dir, None, &Silent))
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let first = run(&s);
+    assert_eq!((first.ran, first.skipped), (1, 0));
+    assert_eq!((run(&s).ran, run(&s).skipped), (0, 1), "unchanged: reused");
+    std::fs::write(
+        &file,
+        base.replacen("gravity_mps2 = 0.981", "gravity_mps2 = 1.5", 1),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let second = run(&s);
+    assert_eq!((second.ran, second.skipped), (1, 0), "edited: redone");
+    let oracles = std::fs::read_dir(dir.join("oracle"))
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .filter(|e| !e.file_name().to_string_lossy().starts_with("training-"))
+                .count()
+        })
+        .unwrap_or(0);
+    assert_eq!(oracles, 2, "one grid oracle per world content");
+    let loaded = load(std::slice::from_ref(&dir));
+    assert!(loaded.problems.is_empty(), "{:?}", loaded.problems);
+    assert_eq!(loaded.curves.len(), 2, "two sources, two curves");
+    assert_ne!(loaded.curves[0].label, loaded.curves[1].label);
+    for c in &loaded.curves {
+        assert_eq!(c.seeds, vec![1]);
+        assert!(c.label.contains("{world fixed-hills "), "{}", c.label);
     }
 }

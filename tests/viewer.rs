@@ -416,8 +416,12 @@ fn recording_flags_out_of_range_are_refused() {
         "100001",
     ]);
     assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
     assert!(
-        String::from_utf8_lossy(&o.stderr).contains("--posterior-every 100001 is out of range")
+        err.contains("--posterior-every")
+            && err.contains("100001")
+            && err.contains("from 0 to 100000"),
+        "{err}"
     );
     let o = fcps(&["--world", "flat", "--episodes", "12", "--connect", "nohost"]);
     assert!(!o.status.success());

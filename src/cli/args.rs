@@ -3,6 +3,9 @@
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand};
 
+use crate::experiment::limits::{
+    self, EXPERIMENT_EPISODES, Limit, PARITY_LAUNCHES, POSTERIOR_EVERY, RUN_EPISODES, THREADS,
+};
 use crate::experiment::runner::Preset;
 use crate::learner::Settings;
 use crate::sim::Physics;
@@ -23,6 +26,31 @@ fn named<T: Copy + Send + Sync + 'static>(
             .find(|t| name(*t) == s)
             .ok_or_else(|| format!("`{s}` is not one of the possible values"))
     })
+}
+
+/// A whole number in `[min, max]`; anything else (negative, fractional, an exponent, too large)
+/// is refused with what is allowed — clap's own parser says "invalid digit" or takes `-5` for a
+/// flag. Long inputs are shown cut.
+fn whole(s: &str, min: u64, max: u64) -> Result<u64, String> {
+    let t = s.trim();
+    match t.parse::<u64>() {
+        Ok(v) if (min..=max).contains(&v) => Ok(v),
+        _ => {
+            let shown: String = t.chars().take(24).collect();
+            let cut = if t.chars().count() > 24 { "…" } else { "" };
+            Err(format!(
+                "`{shown}{cut}` is not allowed: a whole number from {min} to {max}"
+            ))
+        }
+    }
+}
+
+fn limit(l: Limit) -> impl Fn(&str) -> Result<usize, String> + Clone + Send + Sync + 'static {
+    move |s| whole(s, l.min, l.max).map(|v| v as usize)
+}
+
+fn seed(s: &str) -> Result<u64, String> {
+    whole(s, 0, u64::MAX)
 }
 
 fn physics() -> impl TypedValueParser<Value = Physics> {
@@ -63,7 +91,7 @@ pub struct RunArgs {
     #[arg(long, value_parser = settings())]
     pub settings: Option<Settings>,
     /// Episodes in all, the 9 random initial ones included (1 to 100000).
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, allow_negative_numbers = true, value_parser = limit(RUN_EPISODES))]
     pub episodes: usize,
     /// Simulator of training and evaluation shots.
     #[arg(long, value_parser = physics(), default_value = "rapier")]
@@ -71,8 +99,8 @@ pub struct RunArgs {
     /// Directory for results (created if missing).
     #[arg(long, default_value = "runs")]
     pub out: std::path::PathBuf,
-    /// Extra seed of the learner's own random choices.
-    #[arg(long, default_value_t = 0)]
+    /// Extra seed of the learner's own random choices (0 to 2^64 − 1).
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = seed)]
     pub learner_seed: u64,
     /// Skip the oracle (no regret column).
     #[arg(long)]
@@ -104,7 +132,7 @@ pub struct RecordArgs {
     #[arg(long, group = "sink")]
     pub no_record: bool,
     /// Posterior images every N episodes the learner chose in (0: none; 1 to 100000 otherwise).
-    #[arg(long, default_value_t = 10, value_name = "N")]
+    #[arg(long, default_value_t = 10, value_name = "N", allow_negative_numbers = true, value_parser = limit(POSTERIOR_EVERY))]
     pub posterior_every: usize,
 }
 
@@ -144,10 +172,10 @@ pub struct ExperimentArgs {
     #[arg(long)]
     pub file: Option<std::path::PathBuf>,
     /// Number of worlds (seeds 1..=N), overriding the preset (1 to 10000).
-    #[arg(long)]
-    pub worlds: Option<u64>,
+    #[arg(long, allow_negative_numbers = true, value_parser = limit(limits::WORLDS))]
+    pub worlds: Option<usize>,
     /// Episodes per run, overriding the preset (10 to 100000).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = limit(EXPERIMENT_EPISODES))]
     pub episodes: Option<usize>,
     /// Arms to run, e.g. `fcps:authors,bocps:tuned` (default: every registered arm).
     #[arg(long, value_delimiter = ',')]
@@ -158,8 +186,8 @@ pub struct ExperimentArgs {
     /// Output directory.
     #[arg(long, default_value = "runs/experiment")]
     pub out: std::path::PathBuf,
-    /// Worker threads (default: all cores). Results do not depend on it.
-    #[arg(long)]
+    /// Worker threads (default: all cores; 1 to 1024). Results do not depend on it.
+    #[arg(long, allow_negative_numbers = true, value_parser = limit(THREADS))]
     pub threads: Option<usize>,
     /// Run only shard K of N (`K/N`, 1 ≤ K ≤ N): worlds whose index ≡ K − 1 (mod N).
     #[arg(long, value_parser = parse_shard)]
@@ -171,7 +199,7 @@ pub struct ExperimentArgs {
     #[arg(long, value_name = "DIR")]
     pub record: Option<std::path::PathBuf>,
     /// With --record: posterior images every N learner-chosen episodes (0: none).
-    #[arg(long, default_value_t = 10, value_name = "N", requires = "record")]
+    #[arg(long, default_value_t = 10, value_name = "N", requires = "record", allow_negative_numbers = true, value_parser = limit(POSTERIOR_EVERY))]
     pub posterior_every: usize,
 }
 
@@ -212,8 +240,8 @@ pub struct WorldArgs {
     /// TOML file.
     #[arg(long, default_value = "random")]
     pub world: String,
-    /// Seed of a generator world's hills (ignored by concrete worlds).
-    #[arg(long, default_value_t = 1)]
+    /// Seed of a generator world's hills (ignored by concrete worlds; 0 to 2^64 − 1).
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = seed)]
     pub seed: u64,
 }
 
@@ -239,13 +267,13 @@ pub struct ShootArgs {
     #[arg(long, value_parser = physics(), default_value = "rapier")]
     pub physics: Physics,
     /// Apply the world's training launch noise, drawn from this seed (default: no noise).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = seed)]
     pub noise_seed: Option<u64>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Include the sampled trajectory (JSON only).
-    #[arg(long)]
+    /// Include the sampled trajectory (JSON only: needs --json).
+    #[arg(long, requires = "json")]
     pub trajectory: bool,
 }
 
@@ -255,11 +283,11 @@ pub struct ParityArgs {
     #[command(flatten)]
     /// The world.
     pub world: WorldArgs,
-    /// Number of random launches.
-    #[arg(long, default_value_t = 200)]
+    /// Number of random launches (1 to 10000000).
+    #[arg(long, default_value_t = 200, allow_negative_numbers = true, value_parser = limit(PARITY_LAUNCHES))]
     pub launches: usize,
     /// Seed of the launch draws.
-    #[arg(long, default_value_t = 7)]
+    #[arg(long, default_value_t = 7, allow_negative_numbers = true, value_parser = seed)]
     pub launch_seed: u64,
     /// Override rapier's step length, seconds.
     #[arg(long)]
@@ -273,13 +301,17 @@ pub struct ParityArgs {
     /// Landings at an incidence below this are reported apart as grazing, radians.
     #[arg(long, default_value_t = 0.1)]
     pub steep_incidence_rad: f64,
-    /// Also list the N launches with the largest gaps.
-    #[arg(long, default_value_t = 0)]
+    /// Also list the N launches with the largest gaps (0 to 10000000).
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = limit(PARITY_LAUNCHES.with_min(0)))]
     pub worst: usize,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
 }
+
+/// Largest target coordinate `--target` takes, metres (a reward of a point this far is still a
+/// finite number).
+const MAX_TARGET_M: f64 = 1e6;
 
 /// Parses `X,Y`.
 fn parse_xy(s: &str) -> Result<[f64; 2], String> {
@@ -290,8 +322,11 @@ fn parse_xy(s: &str) -> Result<[f64; 2], String> {
     let num = |v: &str| {
         v.parse::<f64>()
             .ok()
-            .filter(|f| f.is_finite())
-            .ok_or_else(|| format!("`{v}` is not a finite number of metres"))
+            .filter(|f| f.abs() <= MAX_TARGET_M)
+            .ok_or_else(|| {
+                let shown: String = v.chars().take(24).collect();
+                format!("`{shown}` is not allowed: a number of metres from -{MAX_TARGET_M} to {MAX_TARGET_M}")
+            })
     };
     Ok([num(x)?, num(y)?])
 }

@@ -276,6 +276,7 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
         overrides: Default::default(),
     };
     let learner = config.learner(registry, &world)?;
+    writable_dir(&a.out, "--out")?;
     let oracle = if a.no_oracle {
         None
     } else {
@@ -389,7 +390,7 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
         None => a.preset.spec(registry),
     };
     if let Some(n) = a.worlds {
-        spec.seeds = (1..=limits::WORLDS.check("--worlds", n)?).collect();
+        spec.seeds = (1..=limits::WORLDS.check("--worlds", n)? as u64).collect();
     }
     if let Some(e) = a.episodes {
         spec.episodes = limits::EXPERIMENT_EPISODES.check("--episodes", e)?;
@@ -418,6 +419,16 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
         .build()
         .context("starting the worker threads")?;
     let total = crate::experiment::runner::work_list(&spec, a.shard).len();
+    if let Some((k, n)) = a.shard
+        && total == 0
+    {
+        bail!(
+            "--shard {k}/{n} selects no world: the experiment has {} world(s), so K is allowed up to {}",
+            spec.seeds.len(),
+            spec.seeds.len().min(n)
+        );
+    }
+    writable_dir(&a.out, "--out")?;
     struct Bar {
         bar: indicatif::ProgressBar,
         done: std::sync::Mutex<std::collections::BTreeMap<String, usize>>,
@@ -522,11 +533,24 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
     Ok(code)
 }
 
+/// Makes `dir` (with its parents) if missing; refuses a path that is not a directory, before any
+/// work is done.
+fn writable_dir(dir: &std::path::Path, flag: &str) -> Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        bail!(
+            "{flag} {}: not a directory (allowed: a directory, made if missing)",
+            dir.display()
+        );
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("{flag} {}", dir.display()))
+}
+
 fn report(
     registry: &Registry,
     dirs: &[std::path::PathBuf],
     out: &std::path::Path,
 ) -> Result<ExitCode> {
+    writable_dir(out, "--out")?;
     let loaded = crate::report::load(dirs);
     for p in &loaded.problems {
         eprintln!("warning: not used: {p}");

@@ -93,6 +93,9 @@ pub enum FileProblem {
     /// An unknown arm.
     #[error(transparent)]
     Arm(#[from] RegistryError),
+    /// One parameter both fixed and swept.
+    #[error("parameter `{0}` is in both [set] and [sweep]; give it in one of them")]
+    SetAndSwept(String),
     /// A sweep with no values.
     #[error("sweep `{0}` has no values")]
     EmptySweep(String),
@@ -148,6 +151,9 @@ impl ExperimentSpec {
                 .iter()
                 .map(|n| Arm::named(registry, n))
                 .collect::<Result<_, _>>()?;
+        }
+        if let Some(k) = f.sweep.keys().find(|k| f.set.contains_key(*k)) {
+            return Err(FileProblem::SetAndSwept(k.clone()));
         }
         let mut points = vec![f.set.clone()];
         for (k, values) in &f.sweep {

@@ -25,6 +25,11 @@ pub struct OutOfRange {
 }
 
 impl Limit {
+    /// The same limit from `min`.
+    pub const fn with_min(self, min: u64) -> Limit {
+        Limit { min, ..self }
+    }
+
     /// `value` if it is within the limit; otherwise an error naming it as `name`.
     pub fn check<T: Copy + TryInto<u64>>(&self, name: &str, value: T) -> Result<T, OutOfRange> {
         let v = value.try_into().unwrap_or(u64::MAX);

@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::episode::{DrawnContexts, world_overrides};
-use super::oracle::{OracleBudget, OracleTarget, oracle_for, oracle_for_contexts};
+use super::oracle::{ORACLE_FAMILY, OracleBudget, OracleTarget, oracle_for, oracle_for_contexts};
 use super::results::{read_oracle, write_atomic, write_oracle};
 use super::seeds::stream_seed;
 use super::stored::{Provenance, RunIdentity, SCHEMA_VERSION, StoredResult, check_stored};
@@ -25,7 +25,7 @@ use crate::learner::method::{Chooses, MethodId};
 use crate::learner::registry::Registry;
 use crate::learner::{Context, Settings, SurfaceSpec};
 use crate::sim::Physics;
-use crate::world::{World, WorldError};
+use crate::world::{World, WorldError, text_hash};
 
 /// One method under one settings: a curve.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -229,12 +229,29 @@ pub trait Progress: Sync {
 pub struct Silent;
 impl Progress for Silent {}
 
+/// What an oracle cache's key covers besides the world, the grid or contexts and the physics: the
+/// search (its budget and landing family) and the build (a fix of the search or the simulators
+/// changes the answer).
+fn oracle_key_extra(budget: &OracleBudget) -> String {
+    let p = Provenance::current();
+    format!(
+        "{budget:?}|family {ORACLE_FAMILY}|{} {}|{}",
+        p.git_commit, p.git_dirty, p.cargo_lock_hash
+    )
+}
+
 /// Where the oracle of `world` (drawn with `seed`) for a grid and a physics is cached under `out`:
-/// the name carries a hash of the concrete world, so a changed world never reuses a stale oracle.
+/// the name carries a hash of the concrete world, the grid, the physics, the search and the build,
+/// so a changed world or a new build never reuses a stale oracle.
 pub fn oracle_path(world: &World, grid: usize, physics: Physics, seed: u64, out: &Path) -> PathBuf {
-    let key = super::seeds::stream_seed(
+    let key = stream_seed(
         0,
-        &format!("{}|{grid}|{}", world.to_spec().to_toml(), physics.name()),
+        &format!(
+            "{}|{grid}|{}|{}",
+            world.to_spec().to_toml(),
+            physics.name(),
+            oracle_key_extra(&OracleBudget::GRID)
+        ),
     );
     out.join("oracle").join(format!(
         "{}-seed{seed}-{}-{key:016x}.json",
@@ -280,9 +297,10 @@ pub fn cached_training_oracle(
     let key = stream_seed(
         0,
         &format!(
-            "{}|{}|{contexts_json}",
+            "{}|{}|{contexts_json}|{}",
             world.to_spec().to_toml(),
-            physics.name()
+            physics.name(),
+            oracle_key_extra(&OracleBudget::TRAINING)
         ),
     );
     let path = out.join("oracle").join(format!(
@@ -356,7 +374,10 @@ pub fn run_experiment(
         .par_iter()
         .try_for_each(|&(seed, point)| -> Result<(), ExperimentError> {
             let overrides = spec.points.get(point).unwrap_or(&empty);
-            let world = World::load_with(&spec.world, seed, &world_overrides(overrides))?;
+            let (world_spec, source_name) =
+                World::spec_with(&spec.world, &world_overrides(overrides))?;
+            let world_source = format!("{:016x}", text_hash(&world_spec.to_toml()));
+            let world = world_spec.check(&source_name, seed)?;
             let pending: Vec<(Arm, RunConfig, PathBuf)> = work
                 .iter()
                 .filter(|(_, s, p)| *s == seed && *p == point)
@@ -373,7 +394,7 @@ pub fn run_experiment(
                         learner_seed: 0,
                         overrides: overrides.clone(),
                     };
-                    let id = RunIdentity::of(&world.name, &config);
+                    let id = RunIdentity::of(&world, &world_source, &config);
                     let path = runs_dir.join(id.file_name());
                     if path.exists() {
                         match check_stored(&path, &id, &provenance) {
@@ -449,7 +470,7 @@ pub fn run_experiment(
                     };
                     let stored = StoredResult {
                         schema_version: SCHEMA_VERSION,
-                        identity: RunIdentity::of(&world.name, config),
+                        identity: RunIdentity::of(&world, &world_source, config),
                         provenance: provenance.clone(),
                         result,
                         training_regret,

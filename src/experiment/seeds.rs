@@ -10,12 +10,7 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-/// FNV-1a, 64-bit.
-fn fnv1a64(s: &str) -> u64 {
-    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-    })
-}
+use crate::world::text_hash as fnv1a64;
 
 /// SplitMix64's finaliser.
 fn splitmix64(mut z: u64) -> u64 {

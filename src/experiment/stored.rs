@@ -11,9 +11,11 @@ use super::{RunConfig, RunResult};
 use crate::learner::Settings;
 use crate::learner::method::MethodId;
 use crate::sim::Physics;
+use crate::world::World;
 
 /// Version of the result-file layout.
-pub const SCHEMA_VERSION: u32 = 1;
+/// (2: the identity carries the world's source and content hashes.)
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// What built this binary.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -52,6 +54,12 @@ pub struct RunIdentity {
     pub settings: Settings,
     /// World name (the generator's).
     pub world: String,
+    /// Hash of the spec the world was made from, after overrides (a generator's is shared by
+    /// every world it draws; any edit of the file changes it): the report never puts runs of
+    /// different sources into one curve.
+    pub world_source: String,
+    /// Hash of the world's concrete content (hills, settings, generator and seed).
+    pub world_content: String,
     /// World seed.
     pub world_seed: u64,
     /// Episodes.
@@ -80,12 +88,14 @@ pub fn point_label(o: &BTreeMap<String, toml::Value>) -> String {
 }
 
 impl RunIdentity {
-    /// Of a run config in a world.
-    pub fn of(world: &str, c: &RunConfig) -> Self {
+    /// Of a run config in a world made from a spec whose hash is `world_source`.
+    pub fn of(world: &World, world_source: &str, c: &RunConfig) -> Self {
         Self {
             method: c.method.clone(),
             settings: c.settings,
-            world: world.to_string(),
+            world: world.name.clone(),
+            world_source: world_source.to_string(),
+            world_content: world.content_hash(),
             world_seed: c.world_seed,
             episodes: c.episodes,
             physics: c.physics,
@@ -108,9 +118,10 @@ impl RunIdentity {
             )
         };
         format!(
-            "{}-seed{}-{}-{}-{}-e{}-i{}-x{}-g{}-l{}{point}.json",
+            "{}-seed{}-w{}-{}-{}-{}-e{}-i{}-x{}-g{}-l{}{point}.json",
             self.world,
             self.world_seed,
+            self.world_content.get(..8).unwrap_or(&self.world_content),
             self.method,
             self.settings.name(),
             self.physics.name(),

@@ -140,18 +140,41 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
             }
         }
     }
+    // Runs of one world name made from different sources (an edited world file) are never one
+    // curve: their labels then name the source.
+    let mut sources: BTreeMap<&str, std::collections::BTreeSet<&str>> = BTreeMap::new();
+    for s in by_id.values() {
+        sources
+            .entry(&s.identity.world)
+            .or_default()
+            .insert(&s.identity.world_source);
+    }
+    let several: std::collections::BTreeSet<String> = sources
+        .iter()
+        .filter(|(_, v)| v.len() > 1)
+        .map(|(k, _)| k.to_string())
+        .collect();
     let mut groups: BTreeMap<String, Vec<(String, StoredResult)>> = BTreeMap::new();
     for s in by_id.into_values() {
         let id = &s.identity;
         let point = crate::experiment::stored::point_label(&id.overrides);
         let rest = format!(
-            "{}-e{}{}",
+            "{}-e{}{}{}",
             id.physics.name(),
             id.episodes,
             if point.is_empty() {
                 String::new()
             } else {
                 format!(" [{point}]")
+            },
+            if several.contains(&id.world) {
+                format!(
+                    " {{world {} {}}}",
+                    id.world,
+                    id.world_source.get(..8).unwrap_or(&id.world_source)
+                )
+            } else {
+                String::new()
             }
         );
         let label = format!("{}:{}@{rest}", id.method, id.settings.name());

@@ -47,6 +47,13 @@ impl TargetBox {
     }
 }
 
+/// FNV-1a (64-bit) of a text: the content hashes of worlds and caches, and the stream seeds.
+pub fn text_hash(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
 /// The worlds shipped inside the binary: (name, TOML text).
 pub const SHIPPED: [(&str, &str); 4] = [
     ("paper", include_str!("../../worlds/paper.toml")),
@@ -90,21 +97,7 @@ impl World {
     /// Loads `--world ARG` with `--seed SEED`: `random` (alias of the shipped `paper` generator), a
     /// shipped name, or a file path.
     pub fn load(arg: &str, seed: u64) -> Result<World, WorldError> {
-        let name = if arg == "random" { "paper" } else { arg };
-        if let Some((_, text)) = SHIPPED.iter().find(|(n, _)| *n == name) {
-            return WorldSpec::from_toml(text, name)?.check(name, seed);
-        }
-        let path = Path::new(arg);
-        if path.exists() {
-            return Self::from_file(path, seed);
-        }
-        Err(WorldError::Unknown {
-            name: arg.to_string(),
-            known: std::iter::once("random")
-                .chain(SHIPPED.iter().map(|(n, _)| *n))
-                .collect::<Vec<_>>()
-                .join(", "),
-        })
+        Self::load_with(arg, seed, &[])
     }
 
     /// Loads `--world ARG` like [`World::load`], with fields of its file replaced first: each
@@ -115,14 +108,31 @@ impl World {
         seed: u64,
         overrides: &[(String, toml::Value)],
     ) -> Result<World, WorldError> {
-        if overrides.is_empty() {
-            return Self::load(arg, seed);
-        }
+        let (spec, source) = Self::spec_with(arg, overrides)?;
+        spec.check(&source, seed)
+    }
+
+    /// The spec `--world ARG` names, with `overrides` applied (see [`World::load_with`]), and the
+    /// name its errors give its source: what a world is before its seed draws the hills (a
+    /// generator's spec is shared by every world it draws).
+    pub fn spec_with(
+        arg: &str,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<(WorldSpec, String), WorldError> {
         let name = if arg == "random" { "paper" } else { arg };
         let (text, source) = match SHIPPED.iter().find(|(n, _)| *n == name) {
             Some((_, t)) => (t.to_string(), name.to_string()),
             None => {
                 let path = Path::new(arg);
+                if !path.exists() {
+                    return Err(WorldError::Unknown {
+                        name: arg.to_string(),
+                        known: std::iter::once("random")
+                            .chain(SHIPPED.iter().map(|(n, _)| *n))
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                    });
+                }
                 let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io {
                     path: path.to_path_buf(),
                     source,
@@ -130,6 +140,9 @@ impl World {
                 (text, path.display().to_string())
             }
         };
+        if overrides.is_empty() {
+            return Ok((WorldSpec::from_toml(&text, &source)?, source));
+        }
         let parse_err = |message: String| WorldError::Parse {
             source_name: source.clone(),
             message,
@@ -163,7 +176,7 @@ impl World {
         let spec: WorldSpec = toml::Value::Table(table)
             .try_into()
             .map_err(|e: toml::de::Error| parse_err(format!("after overrides: {e}")))?;
-        spec.check(&source, seed)
+        Ok((spec, source))
     }
 
     /// Loads a world file.
@@ -174,6 +187,13 @@ impl World {
         })?;
         let source_name = path.display().to_string();
         WorldSpec::from_toml(&text, &source_name)?.check(&source_name, seed)
+    }
+
+    /// A hash of everything that defines this world (its concrete spec: hills, settings, the
+    /// generator and seed it was drawn with), as 16 hex digits: two worlds with the same name and
+    /// seed but any other difference have different ones.
+    pub fn content_hash(&self) -> String {
+        format!("{:016x}", text_hash(&self.to_spec().to_toml()))
     }
 
     /// The world's height of the ground at the cannon, metres.

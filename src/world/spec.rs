@@ -193,10 +193,15 @@ struct Checker<'a> {
 
 impl Checker<'_> {
     fn fail(&self, field: &str, value: impl std::fmt::Display, allowed: &str) -> WorldError {
+        let value = value.to_string();
+        let value = match value.parse::<f64>() {
+            Ok(x) => crate::task::compact(x),
+            Err(_) => value,
+        };
         WorldError::Invalid {
             source_name: self.source_name.to_string(),
             field: field.to_string(),
-            value: value.to_string(),
+            value,
             allowed: allowed.to_string(),
         }
     }
@@ -229,7 +234,7 @@ impl Checker<'_> {
         if x.is_finite() && x >= lo && x <= hi {
             Ok(x)
         } else {
-            Err(self.fail(field, x, &format!("a number in [{lo}, {hi}]")))
+            Err(self.fail(field, x, &format!("a finite number in [{lo}, {hi}]")))
         }
     }
 
@@ -292,7 +297,8 @@ impl WorldSpec {
     /// concrete world).
     pub fn check(&self, source_name: &str, seed: u64) -> Result<World, WorldError> {
         let c = Checker { source_name };
-        let gravity_mps2 = c.positive("gravity_mps2", self.gravity_mps2)?;
+        // Bounded: the rapier backend sweeps each step in chords whose number grows with √g.
+        let gravity_mps2 = c.range("gravity_mps2", self.gravity_mps2, 1e-3, 1e3)?;
         let half_pi = std::f64::consts::FRAC_PI_2;
         let tau = std::f64::consts::TAU;
         let launch = LaunchBounds {
