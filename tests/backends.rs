@@ -1,7 +1,7 @@
 //! Contract: the authors' backend marches as their simulator does (0.1 m steps, the first step
 //! below ground, a stop past 24 m); a shot that leaves the terrain or outlasts the time limit ends
-//! as an explicit outcome carrying a point that scores like any other; the README's documented shot
-//! lands at v²/g.
+//! as an explicit outcome carrying a point that scores like any other (the authors' marching too,
+//! and with no horizontal speed); the README's documented shot lands at v²/g.
 
 use fcps::sim::{Outcome, Physics, Record};
 use fcps::task::{Launch, TargetContext};
@@ -202,4 +202,58 @@ fn target_gives_the_reward() {
     let expected = -0.05 * ((x - 2.0).powi(2) + (y + 1.0).powi(2) + 0.1 * 3.0 + 3.0 * 0.25);
     let r = v["reward"].as_f64().unwrap_or(f64::NAN);
     assert!((r - expected).abs() < 1e-12, "{r} vs {expected}");
+}
+
+/// The authors' marching with no horizontal speed (it once reported a null flight time at speed
+/// 0, and a landing after the time limit at elevation π/2), and its time limit (once ignored).
+#[test]
+fn authors_backend_without_horizontal_speed_and_within_the_time_limit() {
+    let w = world("flat", 1);
+    let g = w.gravity_mps2;
+    let authors = Physics::Authors.backend(&w);
+    let fly = |b: &dyn fcps::sim::Ballistics, l: Launch| match b.impact(&l) {
+        Ok(f) => f,
+        Err(e) => panic!("{e}"),
+    };
+    let still = fly(
+        authors.as_ref(),
+        Launch {
+            elevation_rad: 0.5,
+            azimuth_rad: 0.0,
+            speed_mps: 0.0,
+        },
+    );
+    assert_eq!(still.outcome, Outcome::Landed);
+    assert_eq!(still.flight_secs.to_bits(), 0.0_f64.to_bits());
+    assert!(still.impact_xy()[0].abs() < 1e-12 && still.impact_xy()[1].abs() < 1e-12);
+    let up = fly(
+        authors.as_ref(),
+        Launch {
+            elevation_rad: std::f64::consts::FRAC_PI_2,
+            azimuth_rad: 0.0,
+            speed_mps: 4.0,
+        },
+    );
+    assert_eq!(up.outcome, Outcome::Landed);
+    assert!((up.flight_secs - 2.0 * 4.0 / g).abs() < 1e-9, "{up:?}");
+    let mut spec = w.to_spec();
+    spec.flight.max_secs = 2.0;
+    let short = spec.check("short", 1).unwrap_or_else(|e| panic!("{e}"));
+    let authors = Physics::Authors.backend(&short);
+    for (elevation_rad, speed_mps) in [(1.2, 4.0), (std::f64::consts::FRAC_PI_2, 4.0)] {
+        let f = fly(
+            authors.as_ref(),
+            Launch {
+                elevation_rad,
+                azimuth_rad: 1.0,
+                speed_mps,
+            },
+        );
+        assert_eq!(f.outcome, Outcome::TimedOut, "{f:?}");
+        let step_secs = 0.1 / (speed_mps * elevation_rad.cos()).max(1e-300);
+        assert!(
+            f.flight_secs >= 2.0 && f.flight_secs <= 2.0 + step_secs.min(1.0),
+            "{f:?}"
+        );
+    }
 }

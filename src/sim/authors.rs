@@ -37,6 +37,38 @@ impl AuthorsBallistics {
     }
 }
 
+impl AuthorsBallistics {
+    /// A launch with no horizontal speed (speed 0, or elevation ±π/2), which the marching cannot
+    /// step: the point rises and falls back at the cannon after 2·v_z/g (at once for v_z ≤ 0),
+    /// or is still in the air at the world's time limit.
+    fn vertical(&self, realised: &Launch, record: Record) -> Flight {
+        let vz = realised.speed_mps * realised.elevation_rad.sin();
+        let t_down = (2.0 * vz / self.gravity_mps2).max(0.0);
+        let (outcome, t) = if t_down > self.max_secs {
+            (Outcome::TimedOut, self.max_secs)
+        } else {
+            (Outcome::Landed, t_down)
+        };
+        let cannon = [0.0, 0.0, self.cannon_m];
+        let z = |t: f64| self.cannon_m + vz * t - 0.5 * self.gravity_mps2 * t * t;
+        Flight {
+            outcome,
+            impact_in_world: cannon,
+            flight_secs: t,
+            incidence_rad: None,
+            trajectory: (record == Record::Trajectory).then(|| {
+                [0.0, 0.5 * t, t]
+                    .into_iter()
+                    .map(|t_secs| TrajectorySample {
+                        t_secs,
+                        centre_in_world: [0.0, 0.0, z(t_secs)],
+                    })
+                    .collect()
+            }),
+        }
+    }
+}
+
 impl Ballistics for AuthorsBallistics {
     fn fly(&self, realised: &Launch, record: Record) -> Result<Flight, SimError> {
         check_flyable(realised)?;
@@ -46,6 +78,9 @@ impl Ballistics for AuthorsBallistics {
         // Height along the path at horizontal distance d: z0 + d·tan θ − g·d² / (2 (v cos θ)²).
         let curvature = -0.5 * self.gravity_mps2 / (horizontal_mps * horizontal_mps);
         let mut samples = Vec::new();
+        if horizontal_mps < 1e-9 {
+            return Ok(self.vertical(realised, record));
+        }
         let at = |d: f64| -> (f64, [f64; 3]) {
             let t = if horizontal_mps > 0.0 {
                 d / horizontal_mps
@@ -78,12 +113,13 @@ impl Ballistics for AuthorsBallistics {
                 });
             }
             let ground = self.terrain.height(p[0], p[1]);
-            let outcome = if p[2] < ground {
+            // The time limit first: a step reached after it was never flown.
+            let outcome = if t > self.max_secs {
+                Some(Outcome::TimedOut)
+            } else if p[2] < ground {
                 Some(Outcome::Landed)
             } else if p[0].abs() > BOUND_M || p[1].abs() > BOUND_M {
                 Some(Outcome::LeftTerrain)
-            } else if t > self.max_secs {
-                Some(Outcome::TimedOut)
             } else {
                 None
             };
