@@ -277,6 +277,7 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
     };
     let learner = config.learner(registry, &world)?;
     writable_dir(&a.out, "--out")?;
+    results::remove_stale_temporaries(&a.out.join("oracle"));
     let oracle = if a.no_oracle {
         None
     } else {

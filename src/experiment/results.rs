@@ -32,6 +32,40 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     std::fs::rename(&tmp, path)
 }
 
+/// Removes the temporary files of [`write_atomic`] (`NAME.EXT.tmp-PID-N`) in `dir` that a process
+/// no longer running left behind (one stopped mid-write); a live writer's are kept. Returns how many
+/// were removed. Only where a process's liveness can be seen (`/proc`); elsewhere none.
+pub fn remove_stale_temporaries(dir: &Path) -> usize {
+    let proc_fs = Path::new("/proc/self");
+    if !proc_fs.exists() {
+        return 0;
+    }
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let Some(name) = p.file_name().and_then(|n| n.to_str()) else {
+                return false;
+            };
+            let Some((_, rest)) = name.rsplit_once(".tmp-") else {
+                return false;
+            };
+            let Some((pid, n)) = rest.split_once('-') else {
+                return false;
+            };
+            let (Ok(pid), Ok(_)) = (pid.parse::<u32>(), n.parse::<u64>()) else {
+                return false;
+            };
+            pid != std::process::id()
+                && !Path::new("/proc").join(pid.to_string()).exists()
+                && p.is_file()
+        })
+        .filter(|p| std::fs::remove_file(p).is_ok())
+        .count()
+}
+
 /// The directory of one run under `out`.
 pub fn run_dir(out: &Path, result: &RunResult) -> PathBuf {
     let c = &result.config;
@@ -102,6 +136,28 @@ pub fn write_oracle(path: &Path, oracle: &[OracleTarget]) -> std::io::Result<()>
 
 #[cfg(test)]
 mod tests {
+    /// A temporary file of a process that is gone is removed; this process's and other files stay.
+    #[test]
+    fn stale_temporaries_are_removed_live_ones_kept() {
+        if !std::path::Path::new("/proc/self").exists() {
+            return; // no way to see a process's liveness here; nothing is removed (checked above)
+        }
+        let dir = std::env::temp_dir().join(format!("fcps-stale-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(std::fs::create_dir_all(&dir).is_ok());
+        // Above the kernel's largest pid (2^22): never a live process.
+        let dead = dir.join("run.json.tmp-4999999-0");
+        let live = dir.join(format!("run.json.tmp-{}-3", std::process::id()));
+        let other = dir.join("run.json");
+        let odd = dir.join("notes.tmp-abc-1");
+        for p in [&dead, &live, &other, &odd] {
+            assert!(std::fs::write(p, b"x").is_ok());
+        }
+        assert_eq!(super::remove_stale_temporaries(&dir), 1);
+        assert!(!dead.exists() && live.exists() && other.exists() && odd.exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     /// Floats read back bit-identical (serde_json's default parser can be 1 ulp off, and a
     /// warm-cache run then differed in the last bit from a cold one).
     #[test]

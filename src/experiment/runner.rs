@@ -364,6 +364,10 @@ pub fn run_experiment(
         path: runs_dir.clone(),
         source,
     })?;
+    // What a stopped earlier process left half-written is never read; it is cleared here.
+    for dir in [&runs_dir, &out.join("oracle")] {
+        super::results::remove_stale_temporaries(dir);
+    }
     let problems = Mutex::new(Vec::new());
     let counts = Mutex::new((0usize, 0usize));
     // (world seed, sweep point) groups in parallel; each group's arms in parallel after its oracles.
