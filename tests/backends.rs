@@ -257,3 +257,45 @@ fn authors_backend_without_horizontal_speed_and_within_the_time_limit() {
         );
     }
 }
+
+/// rapier caps a body's speed at 400 m/s (flight times beyond it were wrong, positions right): a
+/// world may ask for up to 400 m/s, where rapier's flight time matches the analytic one, and a
+/// faster realised launch is a typed error, not a mistimed shot.
+#[test]
+fn speeds_beyond_what_rapier_flies_are_refused() {
+    let mut spec = world("flat", 1).to_spec();
+    spec.launch.speed_mps.max = fcps::world::MAX_SPEED_MPS;
+    let fast = spec.check("fast", 1).unwrap_or_else(|e| panic!("{e}"));
+    let at = |speed_mps: f64| Launch {
+        elevation_rad: 0.5,
+        azimuth_rad: 0.3,
+        speed_mps,
+    };
+    let rapier = Physics::Rapier.backend(&fast);
+    let analytic = Physics::Analytic.backend(&fast);
+    for v in [100.0, 399.0, 400.0] {
+        let (r, a) = match (rapier.impact(&at(v)), analytic.impact(&at(v))) {
+            (Ok(r), Ok(a)) => (r, a),
+            other => panic!("{v}: {other:?}"),
+        };
+        assert_eq!(r.outcome, a.outcome);
+        assert!(
+            (r.flight_secs - a.flight_secs).abs() < 1e-4,
+            "{v}: {r:?} vs {a:?}"
+        );
+    }
+    match rapier.impact(&at(450.0)) {
+        Err(e) => assert!(e.to_string().contains("400"), "{e}"),
+        Ok(f) => panic!("450 m/s flown: {f:?}"),
+    }
+    spec.launch.speed_mps.max = 401.0;
+    let err = spec
+        .check("too-fast", 1)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(
+        err.contains("launch.speed_mps") && err.contains("400"),
+        "{err}"
+    );
+}

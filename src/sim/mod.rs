@@ -137,6 +137,18 @@ pub enum SimError {
         /// The realised launch.
         launch: Launch,
     },
+    /// Faster than the backend flies correctly.
+    #[error(
+        "launch speed {speed_mps} m/s is more than the {backend} backend flies correctly; allowed: <= {max_mps} m/s"
+    )]
+    TooFast {
+        /// Speed given.
+        speed_mps: f64,
+        /// The backend's limit.
+        max_mps: f64,
+        /// Which backend.
+        backend: &'static str,
+    },
     /// A negative speed.
     #[error("launch speed {speed_mps} m/s is negative; allowed: >= 0")]
     NegativeSpeed {

@@ -36,7 +36,7 @@ use super::{
     Ballistics, Flight, Outcome, Record, SimError, TrajectorySample, check_flyable, incidence,
 };
 use crate::task::Launch;
-use crate::world::{RapierParams, Terrain, World};
+use crate::world::{MAX_SPEED_MPS, RapierParams, Terrain, World};
 
 /// Most a sweep chord may stray from the true arc, metres.
 const CHORD_SAG_M: f64 = 1e-5;
@@ -260,6 +260,14 @@ fn check_landing(
 impl Ballistics for RapierBallistics {
     fn fly(&self, realised: &Launch, record: Record) -> Result<Flight, SimError> {
         check_flyable(realised)?;
+        if realised.speed_mps > MAX_SPEED_MPS {
+            // rapier 0.36 caps a body's linear speed (world::MAX_SPEED_MPS): refused, not mistimed.
+            return Err(SimError::TooFast {
+                speed_mps: realised.speed_mps,
+                max_mps: MAX_SPEED_MPS,
+                backend: "rapier",
+            });
+        }
         let dt = self.params.dt_secs;
         let h_sub = dt / self.params.substeps as f64;
         let g = self.gravity_mps2;

@@ -15,8 +15,8 @@ pub mod terrain;
 pub use environment::Environment;
 pub use error::WorldError;
 pub use spec::{
-    BallSpec, DrawnFrom, FlightSpec, HillsSpec, MAX_GRID_SIDE, RandomHills, RapierParams,
-    TargetBox, TerrainSpec, WorldSpec,
+    BallSpec, DrawnFrom, FlightSpec, HillsSpec, MAX_GRID_SIDE, MAX_SPEED_MPS, RandomHills,
+    RapierParams, TargetBox, TerrainSpec, WorldSpec,
 };
 pub use terrain::{Hill, Terrain};
 

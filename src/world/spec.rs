@@ -10,6 +10,11 @@ use serde::{Deserialize, Serialize};
 
 use super::World;
 use super::error::WorldError;
+
+/// The fastest launch a world may ask for, m/s: rapier 0.36 caps a body's linear speed at 400 m/s
+/// (measured: flight times at 401–900 m/s all equal the one at 400 m/s while the positions are
+/// right), so the rapier backend refuses a faster realised launch rather than mistime it.
+pub const MAX_SPEED_MPS: f64 = 400.0;
 use super::terrain::{Hill, Terrain};
 use crate::task::{Interval, LaunchBounds, LaunchNoise, RewardWeights};
 
@@ -314,7 +319,13 @@ impl WorldSpec {
                 -tau,
                 tau,
             )?,
-            speed_mps: c.interval_within("launch.speed_mps", self.launch.speed_mps, 0.0, 1e3)?,
+            // Up to what every backend flies correctly (rapier caps a body's speed).
+            speed_mps: c.interval_within(
+                "launch.speed_mps",
+                self.launch.speed_mps,
+                0.0,
+                MAX_SPEED_MPS,
+            )?,
         };
         if launch.azimuth_rad.width() > tau + 1e-9 {
             return Err(c.fail(
