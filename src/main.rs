@@ -6,7 +6,7 @@ fn main() -> ExitCode {
     match fcps::cli::run(std::env::args_os()) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", fcps::cli::error_message(&e));
             ExitCode::from(2)
         }
     }

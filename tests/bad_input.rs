@@ -357,3 +357,24 @@ fn experiment_inputs_are_checked_first() {
         &["--out", "not a directory"],
     );
 }
+
+/// An OS error is said once (it was printed twice: in the library's message and again as its
+/// cause).
+#[test]
+fn os_errors_are_said_once() {
+    let dir = std::env::temp_dir();
+    let out = fcps(&[
+        "shoot",
+        "--world",
+        &dir.to_string_lossy(),
+        "--elevation-rad",
+        "0.5",
+        "--azimuth-rad",
+        "0",
+        "--speed-mps",
+        "1",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert_eq!(err.matches("os error").count(), 1, "{err}");
+}

@@ -23,6 +23,23 @@ use crate::task::{Launch, LaunchNoise, TargetContext};
 use crate::world::{World, WorldSpec};
 use args::{Cli, Command, ExperimentArgs, ParityArgs, RunArgs, ShootArgs, WorldArgs};
 
+/// An error and its causes on one line, `outer: inner: …`, each cause once: a library error that
+/// already writes its cause into its own message (`cannot read X: Is a directory`) is not followed
+/// by that cause again.
+pub fn error_message(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.is_empty() {
+            out = text;
+        } else if !out.ends_with(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+    }
+    out
+}
+
 /// Runs the command line `argv` (program name first) with the methods this build ships.
 pub fn run<I, T>(argv: I) -> Result<ExitCode>
 where
