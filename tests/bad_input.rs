@@ -24,6 +24,14 @@ fn load_error(name: &str, text: &str) -> (WorldError, String) {
     }
 }
 
+/// The fixture's line that starts with `key`.
+fn fixture_line(key: &str) -> &'static str {
+    PAPER
+        .lines()
+        .find(|l| l.starts_with(key))
+        .unwrap_or_else(|| panic!("the fixture has a `{key}` line"))
+}
+
 fn replace(from: &str, to: &str) -> String {
     assert!(PAPER.contains(from), "test fixture lost `{from}`");
     PAPER.replacen(from, to, 1)
@@ -46,10 +54,7 @@ fn missing_field_is_named() {
 /// An interval of three values was once cut to its first two without a word.
 #[test]
 fn interval_of_three_values_is_rejected() {
-    let line = PAPER
-        .lines()
-        .find(|l| l.starts_with("speed_mps"))
-        .unwrap_or_else(|| panic!("fixture has a speed_mps line"));
+    let line = fixture_line("speed_mps");
     let (e, msg) = load_error("three.toml", &replace(line, "speed_mps = [0.1, 2.0, 5.0]"));
     assert!(matches!(e, WorldError::Parse { .. }), "{msg}");
     assert!(
@@ -271,10 +276,7 @@ fn huge_numbers_are_shown_short_and_refused() {
         err.contains("1e300") && !err.contains("0000000000"),
         "{err}"
     );
-    let line = PAPER
-        .lines()
-        .find(|l| l.starts_with("gravity_mps2"))
-        .unwrap_or_else(|| panic!("fixture has gravity"));
+    let line = fixture_line("gravity_mps2");
     let (e, msg) = load_error("heavy.toml", &replace(line, "gravity_mps2 = 1e300"));
     assert!(matches!(e, WorldError::Invalid { .. }), "{msg}");
     assert!(
