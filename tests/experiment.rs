@@ -354,4 +354,23 @@ fn an_edited_world_of_the_same_name_is_never_served_old_results() {
         assert_eq!(c.seeds, vec![1]);
         assert!(c.label.contains("{world fixed-hills "), "{}", c.label);
     }
+    // A result of the same commit and dirty flag but other sources (another dirty tree) is
+    // another build's: redone, never reused.
+    for p in result_files(&dir) {
+        let text = std::fs::read_to_string(&p).unwrap_or_default();
+        let other = text.replacen("\"source_hash\":\"", "\"source_hash\":\"other-", 1);
+        assert_ne!(other, text, "the provenance records the sources");
+        std::fs::write(&p, other).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let again = run(&s);
+    assert_eq!(
+        (again.ran, again.skipped),
+        (1, 0),
+        "another tree's result is redone"
+    );
+    assert!(
+        again.problems.iter().any(|p| p.contains("sources other-")),
+        "{:?}",
+        again.problems
+    );
 }

@@ -235,8 +235,8 @@ impl Progress for Silent {}
 fn oracle_key_extra(budget: &OracleBudget) -> String {
     let p = Provenance::current();
     format!(
-        "{budget:?}|family {ORACLE_FAMILY}|{} {}|{}",
-        p.git_commit, p.git_dirty, p.cargo_lock_hash
+        "{budget:?}|family {ORACLE_FAMILY}|{} {}|{}|{}",
+        p.git_commit, p.git_dirty, p.cargo_lock_hash, p.source_hash
     )
 }
 

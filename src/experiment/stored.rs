@@ -28,6 +28,10 @@ pub struct Provenance {
     pub cargo_lock_hash: String,
     /// `rustc --version`.
     pub rustc_version: String,
+    /// FNV-1a hash of the sources (src/, worlds/, Cargo.toml, Cargo.lock): tells two dirty
+    /// trees apart (empty in files written before it was recorded).
+    #[serde(default)]
+    pub source_hash: String,
     /// [`SCHEMA_VERSION`].
     pub schema_version: u32,
 }
@@ -40,6 +44,7 @@ impl Provenance {
             git_dirty: env!("FCPS_GIT_DIRTY").to_string(),
             cargo_lock_hash: env!("FCPS_CARGO_LOCK_HASH").to_string(),
             rustc_version: env!("FCPS_RUSTC_VERSION").to_string(),
+            source_hash: env!("FCPS_SOURCE_HASH").to_string(),
             schema_version: SCHEMA_VERSION,
         }
     }
@@ -203,7 +208,7 @@ pub enum StoredError {
     },
     /// Written by another build.
     #[error(
-        "{path}: from another build (commit {commit} dirty {dirty}), this is {this_commit} dirty {this_dirty}"
+        "{path}: from another build (commit {commit} dirty {dirty}, sources {sources}), this is {this_commit} dirty {this_dirty}, sources {this_sources}"
     )]
     OtherBuild {
         /// The file.
@@ -212,10 +217,14 @@ pub enum StoredError {
         commit: String,
         /// Its build's dirty flag.
         dirty: String,
+        /// Its build's source hash.
+        sources: String,
         /// This build's commit.
         this_commit: String,
         /// This build's dirty flag.
         this_dirty: String,
+        /// This build's source hash.
+        this_sources: String,
     },
 }
 
@@ -263,8 +272,10 @@ pub fn check_stored(
             path: path.to_path_buf(),
             commit: stored.provenance.git_commit,
             dirty: stored.provenance.git_dirty,
+            sources: stored.provenance.source_hash,
             this_commit: provenance.git_commit.clone(),
             this_dirty: provenance.git_dirty.clone(),
+            this_sources: provenance.source_hash.clone(),
         });
     }
     Ok(stored)

@@ -117,12 +117,14 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
             && stored.provenance != *c
         {
             problems.push(format!(
-                "{}: from another build (commit {}, dirty {}) than the rest (commit {}, dirty {})",
+                "{}: from another build (commit {}, dirty {}, sources {}) than the rest (commit {}, dirty {}, sources {})",
                 path.display(),
                 stored.provenance.git_commit,
                 stored.provenance.git_dirty,
+                stored.provenance.source_hash,
                 c.git_commit,
-                c.git_dirty
+                c.git_dirty,
+                c.source_hash
             ));
             continue;
         }
