@@ -208,23 +208,21 @@ pub enum StoredError {
     },
     /// Written by another build.
     #[error(
-        "{path}: from another build (commit {commit} dirty {dirty}, sources {sources}), this is {this_commit} dirty {this_dirty}, sources {this_sources}"
+        "{path}: from another build (commit {} dirty {}, sources {}), this is {} dirty {}, sources {}",
+        .theirs.git_commit,
+        .theirs.git_dirty,
+        .theirs.source_hash,
+        .ours.git_commit,
+        .ours.git_dirty,
+        .ours.source_hash
     )]
     OtherBuild {
         /// The file.
         path: PathBuf,
-        /// Its build's commit.
-        commit: String,
-        /// Its build's dirty flag.
-        dirty: String,
-        /// Its build's source hash.
-        sources: String,
-        /// This build's commit.
-        this_commit: String,
-        /// This build's dirty flag.
-        this_dirty: String,
-        /// This build's source hash.
-        this_sources: String,
+        /// The build that wrote it.
+        theirs: Box<Provenance>,
+        /// This build.
+        ours: Box<Provenance>,
     },
 }
 
@@ -270,12 +268,8 @@ pub fn check_stored(
     if &stored.provenance != provenance {
         return Err(StoredError::OtherBuild {
             path: path.to_path_buf(),
-            commit: stored.provenance.git_commit,
-            dirty: stored.provenance.git_dirty,
-            sources: stored.provenance.source_hash,
-            this_commit: provenance.git_commit.clone(),
-            this_dirty: provenance.git_dirty.clone(),
-            this_sources: provenance.source_hash.clone(),
+            theirs: Box::new(stored.provenance),
+            ours: Box::new(provenance.clone()),
         });
     }
     Ok(stored)
