@@ -109,10 +109,10 @@ def norm(path, root):
         text = re.sub(r"in [0-9.]+ s", "in - s", text)
     return text.encode()
 a, b = sys.argv[1], sys.argv[2]
-# A training-oracle cache is named by a hash of the contexts it was solved for; a change in how
-# the key is formed renames it, so those are matched by world and physics, not by hash.
+# An oracle cache is named by a hash of what it was solved for, the build included, so two builds
+# name the same oracle differently: caches are matched by world, seed and physics, not by hash.
 def key(rel):
-    return re.sub(r"^(.*/oracle/training-.*)-[0-9a-f]{16}\.json$", r"\1.json", rel)
+    return re.sub(r"^(.*/oracle/.*)-[0-9a-f]{16}\.json$", r"\1.json", rel)
 files = {}
 for root in (a, b):
     for d, _, names in os.walk(root):

@@ -86,12 +86,7 @@ struct Neg<'a> {
 
 impl Neg<'_> {
     fn value(&self, t: &[f64]) -> f64 {
-        let b = self.bounds;
-        let l = Launch {
-            elevation_rad: t[0].clamp(b.elevation_rad.min, b.elevation_rad.max),
-            azimuth_rad: wrap(t[1], b.azimuth_rad.min, b.azimuth_rad.width()),
-            speed_mps: t[2].clamp(b.speed_mps.min, b.speed_mps.max),
-        };
+        let l = to_launch(&clamp_to(self.bounds, t));
         match self.sim.impact(&(self.act)(&l)) {
             Ok(f) => self.reward.reward(self.target, f.impact_xy(), &l),
             Err(_) => f64::NEG_INFINITY,
@@ -107,6 +102,7 @@ impl CostFunction for Neg<'_> {
     }
 }
 
+/// `p` brought into the launch box: elevation and speed clamped, the azimuth wrapped.
 fn clamp_to(bounds: &LaunchBounds, p: &[f64]) -> [f64; 3] {
     let b = bounds;
     [

@@ -56,20 +56,6 @@ impl SearchBox {
     pub fn width(&self, k: usize) -> f64 {
         self.hi[k] - self.lo[k]
     }
-
-    /// `x` brought into the box: periodic coordinates wrapped, the others clamped.
-    pub fn contain(&self, x: &[f64]) -> Vec<f64> {
-        x.iter()
-            .enumerate()
-            .map(|(k, &v)| {
-                if self.periodic[k] {
-                    wrap(v, self.lo[k], self.width(k))
-                } else {
-                    v.clamp(self.lo[k], self.hi[k])
-                }
-            })
-            .collect()
-    }
 }
 
 /// How to search.
