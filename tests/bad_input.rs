@@ -192,21 +192,31 @@ fn nan_launch_is_rejected() {
     );
 }
 
+/// A good shot in `flat`, for flags to be added to.
+const FLAT_SHOT: [&str; 9] = [
+    "shoot",
+    "--world",
+    "flat",
+    "--elevation-rad",
+    "0.5",
+    "--azimuth-rad",
+    "0",
+    "--speed-mps",
+    "3",
+];
+
+/// [`FLAT_SHOT`] and `extra`.
+fn flat_shot<'a>(extra: &[&'a str]) -> Vec<&'a str> {
+    FLAT_SHOT
+        .iter()
+        .copied()
+        .chain(extra.iter().copied())
+        .collect()
+}
+
 #[test]
 fn malformed_target_is_rejected() {
-    let out = fcps(&[
-        "shoot",
-        "--world",
-        "flat",
-        "--elevation-rad",
-        "0.5",
-        "--azimuth-rad",
-        "0",
-        "--speed-mps",
-        "3",
-        "--target",
-        "1;2",
-    ]);
+    let out = fcps(&flat_shot(&["--target", "1;2"]));
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("X,Y"), "{err}");
@@ -289,25 +299,11 @@ fn huge_numbers_are_shown_short_and_refused() {
 /// ignored), are refused.
 #[test]
 fn shoot_refuses_what_it_cannot_honour() {
-    let shot = [
-        "shoot",
-        "--world",
-        "flat",
-        "--elevation-rad",
-        "0.5",
-        "--azimuth-rad",
-        "0",
-        "--speed-mps",
-        "3",
-    ];
-    let with = |extra: &[&'static str]| -> Vec<&'static str> {
-        shot.iter().copied().chain(extra.iter().copied()).collect()
-    };
     refused(
-        &with(&["--target", "1e308,1e308"]),
+        &flat_shot(&["--target", "1e308,1e308"]),
         &["--target", "1000000"],
     );
-    refused(&with(&["--trajectory"]), &["--json"]);
+    refused(&flat_shot(&["--trajectory"]), &["--json"]);
 }
 
 /// A parameter both fixed and swept (the sweep once won silently), a shard that selects no world
