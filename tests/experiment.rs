@@ -374,3 +374,45 @@ fn an_edited_world_of_the_same_name_is_never_served_old_results() {
         again.problems
     );
 }
+
+/// A cached oracle that does not hold one target per evaluation context (truncated, or written
+/// for another grid) is solved again, never used (it once was, and the regrets were wrong).
+#[test]
+fn a_short_cached_oracle_is_not_used() {
+    let dir = fresh("exp-short-oracle");
+    let mut s = spec();
+    s.seeds = vec![1];
+    s.arms.truncate(1);
+    s.grid = 2;
+    s.episodes = 10;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let run = || {
+        pool.install(|| run_experiment(&Registry::builtin(), &s, &dir, None, &Silent))
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    run();
+    let grid_oracles: Vec<PathBuf> = std::fs::read_dir(dir.join("oracle"))
+        .map(|d| {
+            d.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| !p.to_string_lossy().contains("training-"))
+                .collect()
+        })
+        .unwrap_or_default();
+    assert_eq!(grid_oracles.len(), 1);
+    std::fs::write(&grid_oracles[0], b"[]").unwrap_or_else(|e| panic!("{e}"));
+    for p in result_files(&dir) {
+        std::fs::remove_file(p).unwrap_or_else(|e| panic!("{e}"));
+    }
+    run();
+    let result: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&result_files(&dir)[0]).unwrap_or_default())
+            .unwrap_or_else(|e| panic!("{e}"));
+    let oracle = result["result"]["oracle"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    assert_eq!(oracle.len(), 4, "one target per context of the 2 x 2 grid");
+}

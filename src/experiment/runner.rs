@@ -271,11 +271,24 @@ pub fn cached_oracle(
     computing: &dyn Fn(&Path),
 ) -> Result<Vec<OracleTarget>, ExperimentError> {
     let path = oracle_path(world, grid, physics, seed, out);
-    if let Some(o) = read_oracle(&path) {
+    let len = world.evaluation_contexts(grid).len();
+    cached(path, len, |path| {
+        computing(path);
+        oracle_for(world, physics, grid, seed)
+    })
+}
+
+/// The oracle cached at `path` if it holds `len` targets (one per context it was solved for; a
+/// truncated or foreign file is not used), otherwise `compute`d and cached there.
+fn cached(
+    path: PathBuf,
+    len: usize,
+    compute: impl FnOnce(&Path) -> Vec<OracleTarget>,
+) -> Result<Vec<OracleTarget>, ExperimentError> {
+    if let Some(o) = read_oracle(&path).filter(|o| o.len() == len) {
         return Ok(o);
     }
-    computing(&path);
-    let o = oracle_for(world, physics, grid, seed);
+    let o = compute(&path);
     write_oracle(&path, &o).map_err(|source| ExperimentError::Io { path, source })?;
     Ok(o)
 }
@@ -308,21 +321,16 @@ pub fn cached_training_oracle(
         world.name,
         physics.name()
     ));
-    match read_oracle(&path) {
-        Some(o) if o.len() == contexts.len() => Ok(o),
-        _ => {
-            let o = oracle_for_contexts(
-                world,
-                physics,
-                contexts,
-                seed,
-                "training-oracle",
-                &OracleBudget::TRAINING,
-            );
-            write_oracle(&path, &o).map_err(|source| ExperimentError::Io { path, source })?;
-            Ok(o)
-        }
-    }
+    cached(path, contexts.len(), |_| {
+        oracle_for_contexts(
+            world,
+            physics,
+            contexts,
+            seed,
+            "training-oracle",
+            &OracleBudget::TRAINING,
+        )
+    })
 }
 
 /// Per episode, the oracle's reward minus the run's.
