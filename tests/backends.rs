@@ -298,4 +298,18 @@ fn speeds_beyond_what_rapier_flies_are_refused() {
         err.contains("launch.speed_mps") && err.contains("400"),
         "{err}"
     );
+    // What is flown counts: 350 m/s commanded, scaled by a powder charge of up to 1.2, is 420.
+    let mut powder = world("powder", 1).to_spec();
+    powder.launch.speed_mps.max = 350.0;
+    let err = powder
+        .check("strong-powder", 1)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(
+        err.contains("launch.speed_mps") && err.contains("speed factor"),
+        "{err}"
+    );
+    powder.launch.speed_mps.max = 300.0;
+    assert!(powder.check("powder-ok", 1).is_ok());
 }

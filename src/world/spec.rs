@@ -448,6 +448,23 @@ impl WorldSpec {
                 Some(super::Environment::SpeedFactor { range })
             }
         };
+        // What is flown, not only what is commanded, must stay within what the backends fly: the
+        // fastest launch, its noise at 6 sd and the environment's largest speed factor.
+        let factor = match environment {
+            Some(super::Environment::SpeedFactor { range }) => range.max,
+            None => 1.0,
+        };
+        let fastest = (launch.speed_mps.max + 6.0 * noise.speed_sd_mps) * factor;
+        if fastest > MAX_SPEED_MPS {
+            return Err(c.fail(
+                "launch.speed_mps",
+                launch.speed_mps.max,
+                &format!(
+                    "a maximum whose fastest flown launch, (max + 6 noise.speed_sd_mps) × the environment's largest speed factor, is at most {MAX_SPEED_MPS} m/s (here {})",
+                    crate::task::compact(fastest)
+                ),
+            ));
+        }
         Ok(World {
             environment,
             name: self.name.clone(),
