@@ -115,23 +115,30 @@ fn outlasting_the_time_limit_is_an_outcome() {
 }
 
 #[test]
-fn launch_into_the_ground_lands_at_the_muzzle() {
+fn launch_into_the_ground_is_blocked_at_the_muzzle() {
     let w = world("flat", 1);
-    let l = Launch {
-        elevation_rad: -0.05,
-        azimuth_rad: 0.0,
-        speed_mps: 2.0,
-    };
-    for physics in [Physics::Rapier, Physics::Analytic] {
-        let f = match physics.backend(&w).impact(&l) {
-            Ok(f) => f,
-            Err(e) => panic!("{e}"),
+    // Into the ground, and with no speed to leave the muzzle (the authors' marching cannot step
+    // the first; it reaches its first sample below ground 0.1 m on, as theirs did).
+    for (elevation_rad, speed_mps, backends) in [
+        (-0.05, 2.0, &[Physics::Rapier, Physics::Analytic][..]),
+        (0.5, 0.0, &[Physics::Rapier, Physics::Analytic, Physics::Authors][..]),
+    ] {
+        let l = Launch {
+            elevation_rad,
+            azimuth_rad: 0.0,
+            speed_mps,
         };
-        assert_eq!(f.outcome, Outcome::Landed);
-        assert!(
-            f.flight_secs < 1e-9 && f.impact_xy()[0].abs() < 1e-6,
-            "{physics:?}: {f:?}"
-        );
+        for &physics in backends {
+            let f = match physics.backend(&w).impact(&l) {
+                Ok(f) => f,
+                Err(e) => panic!("{e}"),
+            };
+            assert_eq!(f.outcome, Outcome::Blocked, "{physics:?}: {l:?} {f:?}");
+            assert!(
+                f.flight_secs == 0.0 && f.impact_xy()[0].abs() < 1e-6 && f.incidence_rad.is_none(),
+                "{physics:?}: {l:?} {f:?}"
+            );
+        }
     }
 }
 
@@ -223,7 +230,7 @@ fn authors_backend_without_horizontal_speed_and_within_the_time_limit() {
             speed_mps: 0.0,
         },
     );
-    assert_eq!(still.outcome, Outcome::Landed);
+    assert_eq!(still.outcome, Outcome::Blocked);
     assert_eq!(still.flight_secs.to_bits(), 0.0_f64.to_bits());
     assert!(still.impact_xy()[0].abs() < 1e-12 && still.impact_xy()[1].abs() < 1e-12);
     let up = fly(

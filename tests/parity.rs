@@ -8,9 +8,9 @@
 //!   other clear by microns): those are counted and printed, and must stay rare;
 //! - over landings at an incidence ≥ 0.1 rad, within 1 mm (measured max 0.55 mm, p95 ≤ 0.16 mm);
 //!   the median over all landings within 0.1 mm;
-//! - every flight of either backend keeps the physics invariants: a landing has a positive time
-//!   (zero only for a launch the ground blocks at the muzzle, and then in both), lies ahead of the
-//!   muzzle along the launch's direction, and its flight time agrees within 2 ms.
+//! - every flight of either backend keeps the physics invariants: a landing has a positive time,
+//!   lies ahead of the muzzle along the launch's direction, and its flight time agrees within 2 ms;
+//!   a launch the ground blocks at the muzzle is `blocked` (time 0, at the muzzle) in both.
 //!
 //! A sweep of 1,000 low launches (elevation ≤ 0.15 rad, where the grazing landings are) holds the
 //! same invariants and outcomes, every landing within 6 mm and 5 ms with no exemption (measured max
@@ -76,15 +76,19 @@ fn near_graze_m(w: &World, l: &Launch, t_land: f64) -> f64 {
 
 /// The physics invariants of one flight of `l` (see the module doc).
 fn check_invariants(w: &World, l: &Launch, f: &Flight, label: &str) {
-    if f.outcome != Outcome::Landed {
-        assert!(f.flight_secs > 0.0, "{label}: {l:?} {f:?}");
+    let start = w.ball_start_in_world();
+    if f.outcome == Outcome::Blocked {
+        let [x, y] = f.impact_xy();
+        assert!(
+            f.flight_secs == 0.0 && (x - start[0]).hypot(y - start[1]) <= w.ball_radius_m,
+            "{label}: a blocked launch away from the muzzle or after a time: {l:?} {f:?}"
+        );
         return;
     }
-    assert!(
-        f.flight_secs >= 0.0,
-        "{label}: landing at a negative time: {l:?} {f:?}"
-    );
-    let start = w.ball_start_in_world();
+    assert!(f.flight_secs > 0.0, "{label}: {l:?} {f:?}");
+    if f.outcome != Outcome::Landed {
+        return;
+    }
     let (sa, ca) = l.azimuth_rad.sin_cos();
     let along = (f.impact_in_world[0] - start[0]) * ca + (f.impact_in_world[1] - start[1]) * sa;
     // The contact point may sit up to one radius behind the centre on a slope.
@@ -117,12 +121,6 @@ fn check_launches(
         if fr.outcome != Outcome::Landed {
             continue;
         }
-        // Blocked at the muzzle: in both or in neither.
-        assert_eq!(
-            fr.flight_secs == 0.0,
-            fa.flight_secs == 0.0,
-            "{label}: {l:?}"
-        );
         let [xr, yr] = fr.impact_xy();
         let [xa, ya] = fa.impact_xy();
         let gap = (xr - xa).hypot(yr - ya);

@@ -292,7 +292,10 @@ impl Ballistics for AnalyticBallistics {
             )
         };
         let (outcome, t, point, incidence_rad) = match self.clear_time(&p) {
-            None => landed(0.0),
+            None => {
+                let proj = self.terrain.project(p.at(0.0));
+                (Outcome::Blocked, 0.0, proj.foot_in_world, None)
+            }
             Some(t_clear) => match self.first_contact(&p, t_clear, t_end) {
                 Some(t) => landed(t),
                 None if t_exit <= self.max_secs => (

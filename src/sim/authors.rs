@@ -39,13 +39,15 @@ impl AuthorsBallistics {
 
 impl AuthorsBallistics {
     /// A launch with no horizontal speed (speed 0, or elevation ±π/2), which the marching cannot
-    /// step: the point rises and falls back at the cannon after 2·v_z/g (at once for v_z ≤ 0),
-    /// or is still in the air at the world's time limit.
+    /// step: the point rises and falls back at the cannon after 2·v_z/g, is still in the air at
+    /// the world's time limit, or (v_z ≤ 0) never leaves: [`Outcome::Blocked`].
     fn vertical(&self, realised: &Launch, record: Record) -> Flight {
         let vz = realised.speed_mps * realised.elevation_rad.sin();
         let t_down = (2.0 * vz / self.gravity_mps2).max(0.0);
         let (outcome, t) = if t_down > self.max_secs {
             (Outcome::TimedOut, self.max_secs)
+        } else if t_down == 0.0 {
+            (Outcome::Blocked, 0.0)
         } else {
             (Outcome::Landed, t_down)
         };

@@ -37,6 +37,10 @@ pub enum Outcome {
     LeftTerrain,
     /// Still in the air at the world's time limit; the point is below the ball then.
     TimedOut,
+    /// The ground blocks the launch at the muzzle (it points into the ground there, or has no
+    /// speed to leave it): no flight. The point is the ground under the muzzle, the time 0 —
+    /// kept apart from [`Outcome::Landed`], whose time is always positive.
+    Blocked,
 }
 
 impl Outcome {
@@ -46,6 +50,7 @@ impl Outcome {
             Outcome::Landed => "landed",
             Outcome::LeftTerrain => "left_terrain",
             Outcome::TimedOut => "timed_out",
+            Outcome::Blocked => "blocked",
         }
     }
 }

@@ -349,15 +349,11 @@ impl Ballistics for RapierBallistics {
                         } else if d < prev_distance - 1e-7 && prev_distance.is_finite() {
                             let start_foot = signed_distance(&pw, to_rapier(self.start), filter)
                                 .map_or(foot, |(_, f)| f);
-                            let normal = from_rapier(
-                                (to_rapier(self.start) - start_foot).normalize_or_zero(),
-                            );
-                            let incidence_rad = incidence(normal, realised.velocity_in_world());
                             return Ok(finish(
-                                Outcome::Landed,
+                                Outcome::Blocked,
                                 0.0,
                                 from_rapier(start_foot),
-                                incidence_rad,
+                                None,
                                 samples,
                             ));
                         }
