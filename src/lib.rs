@@ -14,5 +14,6 @@ pub mod learner;
 pub mod report;
 pub mod sim;
 pub mod task;
+pub mod temporaries;
 pub mod viewer;
 pub mod world;

@@ -3,6 +3,7 @@
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    fcps::cli::remove_unfinished_files_on_interrupt();
     match fcps::cli::run(std::env::args_os()) {
         Ok(code) => code,
         Err(e) => {

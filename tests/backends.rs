@@ -121,7 +121,11 @@ fn launch_into_the_ground_is_blocked_at_the_muzzle() {
     // the first; it reaches its first sample below ground 0.1 m on, as theirs did).
     for (elevation_rad, speed_mps, backends) in [
         (-0.05, 2.0, &[Physics::Rapier, Physics::Analytic][..]),
-        (0.5, 0.0, &[Physics::Rapier, Physics::Analytic, Physics::Authors][..]),
+        (
+            0.5,
+            0.0,
+            &[Physics::Rapier, Physics::Analytic, Physics::Authors][..],
+        ),
     ] {
         let l = Launch {
             elevation_rad,

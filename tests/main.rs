@@ -39,6 +39,11 @@ mod registry;
 #[cfg(feature = "viewer")]
 mod viewer;
 
+/// A run stopped by a signal removes what it had not finished and keeps what it had (the
+/// recording's `.partial` is the long-lived unfinished file the tests can catch).
+#[cfg(feature = "viewer")]
+mod interrupt;
+
 /// A build without the viewer refuses the recording flags clearly.
 #[cfg(not(feature = "viewer"))]
 mod no_viewer;

@@ -24,12 +24,15 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         std::process::id(),
         NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
     ));
+    let temporary = crate::temporaries::register(&tmp);
     {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
     }
-    std::fs::rename(&tmp, path)
+    std::fs::rename(&tmp, path)?;
+    temporary.keep();
+    Ok(())
 }
 
 /// Removes the temporary files of [`write_atomic`] (`NAME.EXT.tmp-PID-N`) in `dir` that a process

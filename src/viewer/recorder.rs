@@ -37,7 +37,12 @@ pub enum Finished {
 
 /// Where the stream goes, for [`Recorder::finish`].
 enum Output {
-    File { partial: PathBuf, path: PathBuf },
+    File {
+        partial: PathBuf,
+        path: PathBuf,
+        /// Registered for removal on interrupt while the file is written.
+        _temporary: crate::temporaries::Temporary,
+    },
     Stream(String),
 }
 
@@ -105,12 +110,14 @@ impl Recorder {
                 let mut partial = path.clone().into_os_string();
                 partial.push(".partial");
                 let partial = PathBuf::from(partial);
+                let temporary = crate::temporaries::register_partial(&partial);
                 let rec = builder.save(&partial).map_err(sink_err)?;
                 (
                     rec,
                     Output::File {
                         partial,
                         path: path.clone(),
+                        _temporary: temporary,
                     },
                 )
             }
@@ -205,7 +212,7 @@ impl Recorder {
         let worker = self.worker.take();
         let timeout = self.options.flush_timeout;
         match &self.output {
-            Output::File { partial, path } => {
+            Output::File { partial, path, .. } => {
                 // A file never blocks: drain the logging thread, flush, write the footer.
                 let (errors, first) = join(worker);
                 let flushed = rec.flush_with_timeout(timeout);
