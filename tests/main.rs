@@ -24,6 +24,9 @@ mod gp;
 /// BO-CPS and FCPS-BO: re-scoring, the shared factor, the optimiser, learning.
 mod learners;
 
+/// DIRECT against the published evaluation counts; the `authors` searches on a fixed posterior.
+mod direct;
+
 /// The oracle against brute force and against every learner.
 mod oracle;
 

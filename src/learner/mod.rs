@@ -8,6 +8,7 @@
 
 pub mod acquisition;
 pub mod bocps;
+pub mod direct;
 pub mod fcps;
 pub mod method;
 pub mod optimise;
