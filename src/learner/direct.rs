@@ -208,10 +208,9 @@ fn potentially_optimal(rects: &[Rect], f_min: f64, epsilon: f64) -> Vec<usize> {
         }
         if k_max.is_infinite() || fj - k_max * dj <= threshold {
             // Every rectangle of this size with the same value is as potentially optimal.
-            chosen.extend(
-                (0..rects.len())
-                    .filter(|&i| rects[i].size.to_bits() == dj.to_bits() && rects[i].value == fj),
-            );
+            chosen.extend((0..rects.len()).filter(|&i| {
+                rects[i].size.to_bits() == dj.to_bits() && rects[i].value.to_bits() == fj.to_bits()
+            }));
         }
     }
     chosen.sort_unstable();
