@@ -181,7 +181,7 @@ fn direct_evaluation_counts_on_standard_functions() {
             |x| shekel(x, 5),
             vec![0.0; 4],
             vec![10.0; 4],
-            -10.153199679058231,
+            -10.15319967905823,
             155,
         ),
         (
