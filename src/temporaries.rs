@@ -13,37 +13,85 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
-static OPEN: Mutex<BTreeSet<PathBuf>> = Mutex::new(BTreeSet::new());
+/// A set of unfinished files. The process has one, [`GLOBAL`]; tests make their own.
+#[derive(Debug, Default)]
+pub struct Registry {
+    open: Mutex<BTreeSet<PathBuf>>,
+}
 
-fn open() -> MutexGuard<'static, BTreeSet<PathBuf>> {
-    OPEN.lock().unwrap_or_else(PoisonError::into_inner)
+/// The process's unfinished files, removed on interrupt.
+pub static GLOBAL: Registry = Registry::new();
+
+impl Registry {
+    /// An empty set.
+    pub const fn new() -> Self {
+        Self {
+            open: Mutex::new(BTreeSet::new()),
+        }
+    }
+
+    fn open(&self) -> MutexGuard<'_, BTreeSet<PathBuf>> {
+        self.open.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Registers `path` as unfinished (before the file is created); dropped without
+    /// [`Temporary::keep`], it removes the file.
+    pub fn register(&'static self, path: &Path) -> Temporary {
+        self.open().insert(path.to_path_buf());
+        Temporary {
+            registry: self,
+            path: path.to_path_buf(),
+            kept: false,
+        }
+    }
+
+    /// Registers `path` as unfinished for an interrupt only: dropped, it leaves the file in place.
+    pub fn register_partial(&'static self, path: &Path) -> Temporary {
+        let mut t = self.register(path);
+        t.kept = true;
+        t
+    }
+
+    /// Removes every registered file that is a regular file and forgets them all; returns how
+    /// many were removed.
+    pub fn remove_all(&self) -> usize {
+        let paths = std::mem::take(&mut *self.open());
+        paths
+            .iter()
+            .filter(|p| std::fs::symlink_metadata(p).is_ok_and(|m| m.is_file()))
+            .filter(|p| std::fs::remove_file(p).is_ok())
+            .count()
+    }
+
+    /// How many files are registered now.
+    pub fn count(&self) -> usize {
+        self.open().len()
+    }
 }
 
 /// An unfinished file, registered for removal on interrupt until [`Temporary::keep`].
 #[derive(Debug)]
 #[must_use = "a Temporary dropped at once removes its file"]
 pub struct Temporary {
+    registry: &'static Registry,
     path: PathBuf,
     kept: bool,
 }
 
-/// Registers `path` as unfinished (before the file is created); dropped without
-/// [`Temporary::keep`], it removes the file.
+/// [`Registry::register`] on the process's registry.
 pub fn register(path: &Path) -> Temporary {
-    open().insert(path.to_path_buf());
-    Temporary {
-        path: path.to_path_buf(),
-        kept: false,
-    }
+    GLOBAL.register(path)
 }
 
-/// Registers `path` as unfinished for an interrupt only: dropped, it leaves the file in place.
+/// [`Registry::register_partial`] on the process's registry.
 pub fn register_partial(path: &Path) -> Temporary {
-    open().insert(path.to_path_buf());
-    Temporary {
-        path: path.to_path_buf(),
-        kept: true,
-    }
+    GLOBAL.register_partial(path)
+}
+
+/// [`Registry::remove_all`] on the process's registry: called on interrupt, just before the
+/// process exits.
+pub fn remove_all() -> usize {
+    GLOBAL.remove_all()
 }
 
 impl Temporary {
@@ -60,28 +108,12 @@ impl Temporary {
 
 impl Drop for Temporary {
     fn drop(&mut self) {
-        open().remove(&self.path);
+        self.registry.open().remove(&self.path);
         if !self.kept {
             // Best effort: a file never created, or already gone, is fine.
             let _ = std::fs::remove_file(&self.path);
         }
     }
-}
-
-/// Removes every registered file that is a regular file and forgets them all; returns how many
-/// were removed. Called on interrupt, just before the process exits.
-pub fn remove_all() -> usize {
-    let paths = std::mem::take(&mut *open());
-    paths
-        .iter()
-        .filter(|p| std::fs::symlink_metadata(p).is_ok_and(|m| m.is_file()))
-        .filter(|p| std::fs::remove_file(p).is_ok())
-        .count()
-}
-
-/// How many files are registered now.
-pub fn count() -> usize {
-    open().len()
 }
 
 #[cfg(test)]
@@ -94,35 +126,36 @@ mod tests {
         dir.join(name)
     }
 
-    // One test: the registry is process-wide, and tests of one binary run in parallel.
     #[test]
     fn kept_stays_dropped_goes_and_remove_all_clears_the_rest() {
+        // A registry of its own: the process's is shared with the tests that write files.
+        let reg: &'static Registry = Box::leak(Box::new(Registry::new()));
         let kept = scratch("kept");
         let failed = scratch("failed");
         let partial = scratch("partial");
         let open_a = scratch("open-a");
         let open_b = scratch("open-b");
-        let before = count();
         for p in [&kept, &failed, &partial, &open_a, &open_b] {
             assert!(std::fs::write(p, b"x").is_ok());
         }
-        let t = register(&kept);
-        assert_eq!(count(), before + 1);
+        let t = reg.register(&kept);
+        assert_eq!(reg.count(), 1);
         t.keep();
         assert!(kept.is_file(), "a kept file was removed");
-        drop(register(&failed));
+        assert_eq!(reg.count(), 0);
+        drop(reg.register(&failed));
         assert!(!failed.exists(), "an abandoned temporary was left");
-        drop(register_partial(&partial));
+        drop(reg.register_partial(&partial));
         assert!(partial.is_file(), "a dropped partial file was removed");
-        let a = register(&open_a);
-        let b = register(&open_b);
-        assert_eq!(count(), before + 2);
-        assert!(remove_all() >= 2);
+        let a = reg.register(&open_a);
+        let b = reg.register_partial(&open_b);
+        assert_eq!(reg.count(), 2);
+        assert_eq!(reg.remove_all(), 2);
         assert!(!open_a.exists() && !open_b.exists());
-        assert_eq!(count(), 0);
+        assert_eq!(reg.count(), 0);
         // Dropping after remove_all is harmless.
         drop((a, b));
-        assert!(kept.is_file());
+        assert!(kept.is_file() && partial.is_file());
         let _ = std::fs::remove_dir_all(kept.parent().unwrap_or(&kept));
     }
 }

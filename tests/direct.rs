@@ -2,7 +2,15 @@
 //! about the evaluations Jones, Perttunen & Stuckman (1993, Table 2, ε = 1e-4) report, and the
 //! `authors` searches built on it behave as the authors ran them on a fixed posterior.
 
-use fcps::learner::direct::{DirectOptions, minimise};
+use fcps::learner::acquisition::{Acquisition, AcquisitionSpec};
+use fcps::learner::direct::{self, DirectOptions, minimise};
+use fcps::learner::fcps::{Fcps, FcpsConfig};
+use fcps::learner::optimise::{Objective, Search, SearchBox, maximise};
+use fcps::learner::{Context, Learner, Settings};
+use fcps::sim::{Physics, Record};
+use fcps::task::{EnvContext, TargetContext};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 
 /// Evaluations at the end of the iteration in which the best value found first came within
 /// `pct` percent of the global minimum (Jones et al.'s measure: 100·(f_best − f*)/|f*| < pct,
@@ -237,5 +245,289 @@ fn direct_evaluation_counts_on_standard_functions() {
             }
             _ => assert_eq!(got, Some(published), "{name}"),
         }
+    }
+}
+
+/// A fixed FCPS-BO posterior: 40 analytic shots in paper world 2, the authors' settings.
+fn fixed_posterior() -> (fcps::learner::fcps::Fcps, fcps::world::World) {
+    let w = crate::common::world("random", 2);
+    let sim = Physics::Analytic.backend(&w);
+    let mut learner = Fcps::new(
+        FcpsConfig::new(Settings::Authors, &[]),
+        w.launch,
+        w.targets,
+        w.reward,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    for l in &fcps::sim::parity::random_launches(&w.launch, 40, 5) {
+        let shot = sim
+            .shoot(l, &w.noise, &mut rng, Record::ImpactOnly)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let ctx = Context {
+            target: TargetContext { x_m: 0.0, y_m: 0.0 },
+            env: EnvContext::default(),
+        };
+        learner
+            .observe(&ctx, &shot, 0.0)
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+    (learner, w)
+}
+
+/// The UCB (κ = 1, noise in σ) or the posterior mean of `learner` for `target`, counting
+/// evaluations.
+struct Posterior<'a> {
+    learner: &'a Fcps,
+    outputs: fcps::gp::Outputs,
+    acq: Acquisition,
+    noise_var: f64,
+    evals: std::cell::Cell<usize>,
+}
+
+impl Objective for Posterior<'_> {
+    fn values(&self, thetas: &[f64]) -> Vec<f64> {
+        self.evals.set(self.evals.get() + thetas.len() / 3);
+        let p = self
+            .learner
+            .gp()
+            .predict_for(&self.outputs, thetas)
+            .unwrap_or_else(|e| panic!("{e}"));
+        (0..p.var_latent.len())
+            .map(|j| self.acq.value(p.mean[(0, j)], p.var_latent[j], p.noise_var))
+            .collect()
+    }
+
+    fn value_grad(&self, x: &[f64]) -> (f64, Vec<f64>) {
+        self.evals.set(self.evals.get() + 1);
+        let p = self
+            .learner
+            .gp()
+            .predict_with_grad_for(&self.outputs, x)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let g: Vec<f64> = (0..3).map(|k| p.mean_grad[(0, k)]).collect();
+        self.acq
+            .value_grad(p.mean[0], &g, p.var_latent, &p.var_grad, self.noise_var)
+    }
+}
+
+fn posterior<'a>(learner: &'a Fcps, target: TargetContext, acq: Acquisition) -> Posterior<'a> {
+    Posterior {
+        learner,
+        outputs: learner.outputs_for(&[target]),
+        acq,
+        noise_var: learner.gp().spec().noise_sd.powi(2),
+        evals: std::cell::Cell::new(0),
+    }
+}
+
+/// The best value of `obj` on a 41³ grid of the launch box.
+fn dense_max(obj: &dyn Objective, sbox: &SearchBox) -> f64 {
+    let n = 41;
+    let mut grid = Vec::with_capacity(3 * n * n * n);
+    let at = |k: usize, i: usize| sbox.lo[k] + sbox.width(k) * i as f64 / (n - 1) as f64;
+    for i in 0..n {
+        for j in 0..n {
+            for k in 0..n {
+                grid.extend([at(0, i), at(1, j), at(2, k)]);
+            }
+        }
+    }
+    obj.values(&grid)
+        .into_iter()
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+const TARGETS: [TargetContext; 3] = [
+    TargetContext {
+        x_m: 3.0,
+        y_m: -4.0,
+    },
+    TargetContext {
+        x_m: -9.0,
+        y_m: 8.0,
+    },
+    TargetContext {
+        x_m: 0.5,
+        y_m: 10.0,
+    },
+];
+
+/// The `authors` training search on a fixed posterior: DIRECT over the box within its budget,
+/// then DIRECT in the ±10 % box around that result, whose result is the launch — the one the
+/// learner chooses, whatever its random stream.
+#[test]
+fn direct_training_search_of_the_authors_settings() {
+    let (mut learner, w) = fixed_posterior();
+    let spec = AcquisitionSpec::AUTHORS;
+    let sbox = SearchBox::launch(&w.launch).plain();
+    let Search::DirectTwice {
+        first,
+        second,
+        half,
+    } = spec.training_search
+    else {
+        panic!("the authors' training search is two DIRECT runs");
+    };
+    for target in TARGETS {
+        let obj = posterior(&learner, target, spec.training);
+        let mut negated = |p: &[f64]| obj.values(p).into_iter().map(|v| -v).collect::<Vec<_>>();
+        let stage1 = direct::minimise(&mut negated, &sbox.lo, &sbox.hi, &first);
+        // The budget is checked after whole iterations: at most one iteration over.
+        assert!(stage1.iters <= first.max_iters, "{stage1:?}");
+        assert!(stage1.evals > first.max_evals || stage1.iters == first.max_iters);
+        obj.evals.set(0);
+        let (theta, value) = maximise(
+            &obj,
+            &sbox,
+            &spec.training_search,
+            &[],
+            &mut ChaCha8Rng::seed_from_u64(0),
+        );
+        let spent = obj.evals.get();
+        for k in 0..3 {
+            let (lo, hi) = (
+                (stage1.x[k] - half * sbox.width(k)).max(sbox.lo[k]),
+                (stage1.x[k] + half * sbox.width(k)).min(sbox.hi[k]),
+            );
+            assert!(
+                theta[k] >= lo && theta[k] <= hi,
+                "{k}: {theta:?} outside the second box of {:?}",
+                stage1.x
+            );
+        }
+        // Used as is: exactly the second DIRECT run over that box, which starts at its centre —
+        // the first result, unless the box was clipped.
+        let lo: Vec<f64> = (0..3)
+            .map(|k| (stage1.x[k] - half * sbox.width(k)).max(sbox.lo[k]))
+            .collect();
+        let hi: Vec<f64> = (0..3)
+            .map(|k| (stage1.x[k] + half * sbox.width(k)).min(sbox.hi[k]))
+            .collect();
+        let stage2 = direct::minimise(&mut negated, &lo, &hi, &second);
+        assert_eq!(theta, stage2.x);
+        assert_eq!(spent, stage1.evals + stage2.evals);
+        let clipped = (0..3).any(|k| lo[k] == sbox.lo[k] || hi[k] == sbox.hi[k]);
+        assert!(
+            clipped || value >= -stage1.value,
+            "{value} < {}",
+            -stage1.value
+        );
+        // What a 200-evaluation budget finds against a dense grid (not asserted: the authors'
+        // budget is small for a 3-D UCB).
+        println!(
+            "direct training {target:?}: {spent} evaluations, UCB {value:.4} (first stage {:.4}, 41³ grid {:.4})",
+            -stage1.value,
+            dense_max(&obj, &sbox)
+        );
+        // The learner's own choice is this launch, for any random stream.
+        for seed in [1, 2] {
+            let choice = learner
+                .choose(
+                    &Context {
+                        target,
+                        env: EnvContext::default(),
+                    },
+                    &mut ChaCha8Rng::seed_from_u64(seed),
+                )
+                .unwrap_or_else(|e| panic!("{e}"));
+            let got = [
+                choice.launch.elevation_rad,
+                choice.launch.azimuth_rad,
+                choice.launch.speed_mps,
+            ];
+            assert_eq!(
+                got.map(f64::to_bits),
+                [theta[0], theta[1], theta[2]].map(f64::to_bits)
+            );
+        }
+    }
+}
+
+/// The `authors` greedy search on a fixed posterior: DIRECT (15 iterations / 200 evaluations),
+/// then a quasi-Newton polish that ends at a stationary point at least as good — the learner's
+/// greedy launch, whatever its random stream.
+#[test]
+fn direct_greedy_search_of_the_authors_settings() {
+    let (learner, w) = fixed_posterior();
+    let spec = AcquisitionSpec::AUTHORS;
+    let sbox = SearchBox::launch(&w.launch).plain();
+    let Search::DirectPolished { direct: budget, .. } = spec.greedy_search else {
+        panic!("the authors' greedy search is DIRECT and a polish");
+    };
+    for target in TARGETS {
+        let obj = posterior(&learner, target, Acquisition::Mean);
+        let mut negated = |p: &[f64]| obj.values(p).into_iter().map(|v| -v).collect::<Vec<_>>();
+        let alone = direct::minimise(&mut negated, &sbox.lo, &sbox.hi, &budget);
+        let (theta, value) = maximise(
+            &obj,
+            &sbox,
+            &spec.greedy_search,
+            &[],
+            &mut ChaCha8Rng::seed_from_u64(0),
+        );
+        println!(
+            "direct greedy {target:?}: mean {value:.5} (DIRECT alone {:.5}, 41³ grid {:.5})",
+            -alone.value,
+            dense_max(&obj, &sbox)
+        );
+        assert!(value >= -alone.value, "the polish made it worse");
+        let inside = (0..3).all(|k| theta[k] > sbox.lo[k] + 1e-6 && theta[k] < sbox.hi[k] - 1e-6);
+        if inside {
+            let (_, g) = obj.value_grad(&theta);
+            let norm = g.iter().map(|x| x * x).sum::<f64>().sqrt();
+            assert!(norm < 1e-3, "not stationary: gradient {g:?} at {theta:?}");
+        }
+        for seed in [1, 2] {
+            let l = learner.greedy(
+                &Context {
+                    target,
+                    env: EnvContext::default(),
+                },
+                &mut ChaCha8Rng::seed_from_u64(seed),
+            );
+            let got = [l.elevation_rad, l.azimuth_rad, l.speed_mps];
+            assert_eq!(
+                got.map(f64::to_bits),
+                [theta[0], theta[1], theta[2]].map(f64::to_bits)
+            );
+        }
+    }
+}
+
+/// Under `authors` nothing in the learner is random: two learner seeds give the same run, bit for
+/// bit (the random-budget search they replaced did not); under `tuned` they differ.
+#[test]
+fn direct_makes_authors_runs_independent_of_the_learner_seed() {
+    let w = crate::common::world("random", 4);
+    for (name, settings) in [
+        ("fcps", Settings::Authors),
+        ("bocps", Settings::Authors),
+        ("fcps", Settings::Tuned),
+    ] {
+        let run = |learner_seed| {
+            let config = fcps::experiment::RunConfig {
+                method: crate::common::method(name),
+                settings,
+                episodes: 30,
+                initial: 9,
+                eval_every: 10,
+                grid: 4,
+                physics: Physics::Analytic,
+                world_seed: 4,
+                learner_seed,
+                overrides: Default::default(),
+            };
+            crate::common::run_builtin(&w, &config, None, &mut fcps::experiment::NoObserver)
+                .unwrap_or_else(|e| panic!("{e}"))
+        };
+        let (a, b) = (run(0), run(7));
+        let same = a.episodes == b.episodes && a.checkpoints == b.checkpoints;
+        assert_eq!(
+            same,
+            settings == Settings::Authors,
+            "{name} {settings:?}: learner seed changed the run: {}",
+            !same
+        );
     }
 }

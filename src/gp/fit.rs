@@ -51,6 +51,22 @@ pub struct FitSpec {
     pub seed: u64,
 }
 
+impl FitSpec {
+    /// Moves the whole fit by `delta` in log-parameters (same order): its box and its priors'
+    /// centres, so a changed starting point (a sweep's) carries its priors with it.
+    pub fn shift(&mut self, delta: &[f64]) {
+        for (b, d) in self.log_bounds.iter_mut().zip(delta) {
+            b[0] += d;
+            b[1] += d;
+        }
+        for (p, d) in self.priors.iter_mut().zip(delta) {
+            if let Some(p) = p {
+                p.mu += d;
+            }
+        }
+    }
+}
+
 /// Fixed or fitted hyperparameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

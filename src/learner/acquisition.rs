@@ -8,6 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::direct::DirectOptions;
 use super::optimise::Search;
 
 /// Which σ an upper confidence bound adds.
@@ -106,6 +107,52 @@ pub struct AcquisitionSpec {
     pub training_search: Search,
     /// How the posterior mean is maximised for a greedy launch.
     pub greedy_search: Search,
+    /// Whether the searches wrap the azimuth (a periodic coordinate) or keep it a plain box
+    /// coordinate (the authors', matching their non-periodic kernel).
+    pub wrap_azimuth: bool,
+}
+
+impl AcquisitionSpec {
+    /// The authors' acquisition: UCB with κ = 1 (σ including the noise), the training launch by
+    /// DIRECT (10 iterations / 100 evaluations) then DIRECT again in a ±10 % box (the same budget),
+    /// the greedy launch by DIRECT (15 / 200) then a quasi-Newton polish; the azimuth a plain
+    /// box coordinate.
+    pub const AUTHORS: AcquisitionSpec = AcquisitionSpec {
+        training: Acquisition::Ucb {
+            kappa: 1.0,
+            sigma: Sigma::WithNoise,
+        },
+        training_search: Search::DirectTwice {
+            first: DirectOptions::budget(100, 10),
+            second: DirectOptions::budget(100, 10),
+            half: 0.1,
+        },
+        greedy_search: Search::DirectPolished {
+            direct: DirectOptions::budget(200, 15),
+            iters: 100,
+        },
+        wrap_azimuth: false,
+    };
+
+    /// The tuned acquisition of every passive method: UCB with κ = 1, 512 random candidates and
+    /// L-BFGS polish of the best 3 for both searches, the azimuth periodic.
+    pub const TUNED: AcquisitionSpec = AcquisitionSpec {
+        training: Acquisition::Ucb {
+            kappa: 1.0,
+            sigma: Sigma::WithNoise,
+        },
+        training_search: Search::Polished {
+            candidates: 512,
+            polish: 3,
+            iters: 20,
+        },
+        greedy_search: Search::Polished {
+            candidates: 512,
+            polish: 3,
+            iters: 20,
+        },
+        wrap_azimuth: true,
+    };
 }
 
 impl AcquisitionSpec {

@@ -7,10 +7,10 @@ use rand::Rng;
 
 use super::acquisition::{Acquisition, AcquisitionSpec};
 use super::method::{Chooses, MethodEntry, Setup};
-use super::optimise::{Objective, Search, SearchBox, maximise, to_array, to_launch};
+use super::optimise::{Objective, SearchBox, maximise, to_array, to_launch};
 use super::{
     Choice, Context, Inspection, Learner, LearnerError, REWARD_SURFACES, Settings, SurfaceSpec,
-    check_env, tuned_fit,
+    check_env, search_box, tuned_fit,
 };
 use crate::gp::{
     Gp, GpSpec, Hyperparameters, InputScaling, PriorMean, Profile, RefitSchedule, Stationary,
@@ -55,32 +55,22 @@ impl BocpsConfig {
             offset: vec![0.0; 5 + env_dim],
             scale,
         };
-        let polished = Search::Polished {
-            candidates: 512,
-            polish: 3,
-            iters: 20,
-        };
-        let (kernel, propose_search, greedy_search, hyper) = match settings {
+        let (kernel, mean, acquisition, hyper) = match settings {
             Settings::Authors => (
                 kernel,
-                Search::Budget {
-                    first: 100,
-                    refine: 100,
-                },
-                Search::Polished {
-                    candidates: 200,
-                    polish: 1,
-                    iters: 20,
-                },
+                PriorMean::Zero,
+                AcquisitionSpec::AUTHORS,
                 Hyperparameters::Fixed,
             ),
+            // The same care as tuned FCPS-BO: the rewards' mean as prior mean (fitted
+            // hyperparameters need it), the same refit schedule, priors and search effort.
             Settings::Tuned => (
                 kernel.with_period(3 + env_dim, std::f64::consts::TAU),
-                polished,
-                polished,
+                PriorMean::OutputMean,
+                AcquisitionSpec::TUNED,
                 Hyperparameters::Fit {
                     fit: tuned_fit(&authors_log, 23),
-                    schedule: RefitSchedule { first: 10 },
+                    schedule: RefitSchedule { first: 40 },
                 },
             ),
         };
@@ -88,15 +78,11 @@ impl BocpsConfig {
             gp: GpSpec {
                 kernel,
                 noise_sd: 0.0548,
-                mean: PriorMean::Zero,
+                mean,
                 scaling,
             },
             env_dim,
-            acquisition: AcquisitionSpec {
-                training: Acquisition::ucb(1.0),
-                training_search: propose_search,
-                greedy_search,
-            },
+            acquisition,
             hyper,
         }
     }
@@ -115,7 +101,8 @@ pub const ENTRY: MethodEntry = MethodEntry {
 
 fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {
     let mut c = BocpsConfig::new(s.settings, &s.world.env_length_scales());
-    s.overrides.apply(&mut c.acquisition, &mut c.gp);
+    s.overrides
+        .apply(&mut c.acquisition, &mut c.gp, &mut c.hyper);
     Ok(Box::new(Bocps::new(c, s.world.launch)?))
 }
 
@@ -123,7 +110,7 @@ fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {
 #[derive(Clone)]
 pub struct Bocps {
     config: BocpsConfig,
-    /// The launch box, azimuth periodic.
+    /// The launch box (the azimuth periodic unless the settings keep it plain).
     sbox: SearchBox,
     gp: Gp,
     warm: Option<Vec<f64>>,
@@ -135,8 +122,8 @@ impl Bocps {
     pub fn new(config: BocpsConfig, bounds: LaunchBounds) -> Result<Self, LearnerError> {
         let gp = Gp::new(config.gp.clone(), &[], DMatrix::zeros(0, 1))?;
         Ok(Self {
+            sbox: search_box(&bounds, &config.acquisition),
             config,
-            sbox: SearchBox::launch(&bounds),
             gp,
             warm: None,
             fit_failures: 0,

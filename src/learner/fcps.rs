@@ -15,7 +15,7 @@ use super::optimise::{
 };
 use super::{
     Choice, Context, Inspection, Learner, LearnerError, REWARD_SURFACES, Settings, SurfaceSpec,
-    check_env, prefixed, tuned_fit,
+    check_env, prefixed, search_box, tuned_fit,
 };
 use crate::gp::{
     Gp, GpSpec, Hyperparameters, InputScaling, Outputs, PriorMean, Profile, RefitSchedule,
@@ -75,27 +75,11 @@ impl FcpsConfig {
             mean: PriorMean::Zero,
             scaling: InputScaling::identity(env_dim + 3),
         };
-        let polished = Search::Polished {
-            candidates: 512,
-            polish: 3,
-            iters: 20,
-        };
         match settings {
             Settings::Authors => Self {
                 gp: spec(kernel),
                 env_dim,
-                acquisition: AcquisitionSpec {
-                    training: Acquisition::ucb(1.0),
-                    training_search: Search::Budget {
-                        first: 100,
-                        refine: 100,
-                    },
-                    greedy_search: Search::Polished {
-                        candidates: 200,
-                        polish: 1,
-                        iters: 20,
-                    },
-                },
+                acquisition: AcquisitionSpec::AUTHORS,
                 hyper: Hyperparameters::Fixed,
                 fit_grid: 4,
             },
@@ -107,11 +91,7 @@ impl FcpsConfig {
                     ..spec(kernel.with_period(env_dim + 1, std::f64::consts::TAU))
                 },
                 env_dim,
-                acquisition: AcquisitionSpec {
-                    training: Acquisition::ucb(1.0),
-                    training_search: polished,
-                    greedy_search: polished,
-                },
+                acquisition: AcquisitionSpec::TUNED,
                 hyper: Hyperparameters::Fit {
                     fit: tuned_fit(&authors_log, 17),
                     schedule: RefitSchedule { first: 40 },
@@ -135,7 +115,8 @@ pub const ENTRY: MethodEntry = MethodEntry {
 
 fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {
     let mut c = FcpsConfig::new(s.settings, &s.world.env_length_scales());
-    s.overrides.apply(&mut c.acquisition, &mut c.gp);
+    s.overrides
+        .apply(&mut c.acquisition, &mut c.gp, &mut c.hyper);
     Ok(Box::new(Fcps::new(
         c,
         s.world.launch,
@@ -148,7 +129,7 @@ fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {
 #[derive(Clone)]
 pub struct Fcps {
     config: FcpsConfig,
-    /// The launch box, azimuth periodic.
+    /// The launch box (the azimuth periodic unless the settings keep it plain).
     sbox: SearchBox,
     targets: TargetBox,
     reward: RewardWeights,
@@ -171,8 +152,8 @@ impl Fcps {
     ) -> Result<Self, LearnerError> {
         let gp = Gp::new(config.gp.clone(), &[], DMatrix::zeros(0, 0))?;
         Ok(Self {
+            sbox: search_box(&bounds, &config.acquisition),
             config,
-            sbox: SearchBox::launch(&bounds),
             targets,
             reward,
             shots: Vec::new(),
@@ -287,7 +268,7 @@ impl Fcps {
                     })
                     .collect()
             }
-            search @ Search::Budget { .. } => (0..targets.len())
+            search => (0..targets.len())
                 .map(|c| {
                     let single = column(c);
                     let acq = self.acq(&single, 0, env, Acquisition::Mean);

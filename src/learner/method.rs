@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::acquisition::AcquisitionSpec;
 use super::{Learner, LearnerError, Settings};
-use crate::gp::GpSpec;
+use crate::gp::{GpSpec, Hyperparameters};
 use crate::world::World;
 
 /// A method's name as written in flags, file names and result files (e.g. `fcps`).
@@ -139,8 +139,15 @@ impl LearnerOverrides {
         Ok(out)
     }
 
-    /// Replaces the configured values by the overridden ones.
-    pub fn apply(&self, acquisition: &mut AcquisitionSpec, gp: &mut GpSpec) {
+    /// Replaces the configured values by the overridden ones. A fitted learner's fit moves with
+    /// its new starting point: its box and its priors' centres shift by the same factors.
+    pub fn apply(
+        &self,
+        acquisition: &mut AcquisitionSpec,
+        gp: &mut GpSpec,
+        hyper: &mut Hyperparameters,
+    ) {
+        let before = crate::gp::fit::spec_log_params(gp);
         if let Some(k) = self.kappa {
             acquisition.set_kappa(k);
         }
@@ -154,6 +161,60 @@ impl LearnerOverrides {
             for l in &mut gp.kernel.length_scales {
                 *l *= f;
             }
+        }
+        if let Hyperparameters::Fit { fit, .. } = hyper {
+            let after = crate::gp::fit::spec_log_params(gp);
+            let delta: Vec<f64> = after.iter().zip(&before).map(|(a, b)| a - b).collect();
+            fit.shift(&delta);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::learner::fcps::FcpsConfig;
+
+    /// A sweep's new starting point carries the tuned fit's box and priors with it (they once
+    /// stayed at the authors' values while only the start moved).
+    #[test]
+    fn overrides_move_the_fit_with_the_start() {
+        let mut c = FcpsConfig::new(Settings::Tuned, &[]);
+        let Hyperparameters::Fit { fit: before, .. } = c.hyper.clone() else {
+            panic!("tuned fits");
+        };
+        let o = LearnerOverrides {
+            length_scale_scale: Some(2.0),
+            noise_sd: Some(0.1),
+            ..Default::default()
+        };
+        o.apply(&mut c.acquisition, &mut c.gp, &mut c.hyper);
+        let Hyperparameters::Fit { fit: after, .. } = &c.hyper else {
+            panic!("tuned fits");
+        };
+        let n = before.log_bounds.len();
+        let noise_shift = (0.1_f64 / 0.0548).ln();
+        for k in 0..n {
+            let shift = match k {
+                k if k == n - 1 => noise_shift,
+                k if k < n - 2 => 2.0_f64.ln(),
+                _ => 0.0, // the signal sd
+            };
+            let (b, a) = (&before, after);
+            assert!(
+                (a.log_bounds[k][0] - b.log_bounds[k][0] - shift).abs() < 1e-12,
+                "{k}"
+            );
+            assert!(
+                (a.log_bounds[k][1] - b.log_bounds[k][1] - shift).abs() < 1e-12,
+                "{k}"
+            );
+            let (pb, pa) = (
+                b.priors[k].unwrap_or_else(|| panic!("prior")),
+                a.priors[k].unwrap_or_else(|| panic!("prior")),
+            );
+            assert!((pa.mu - pb.mu - shift).abs() < 1e-12, "{k}");
+            assert!((pa.sd - pb.sd).abs() < 1e-15);
         }
     }
 }

@@ -213,22 +213,36 @@ pub trait Learner: Send {
     fn snapshot(&self) -> Box<dyn Learner>;
 }
 
-/// The fit used by the tuned settings: each log-parameter within ±1.2 (a factor of 3.3) of the
-/// authors' value, the noise sd within [0.01, 0.3] m-reward units, a log-normal prior of sd 0.5
-/// centred on the authors' value (MAP), the warm start plus one seeded start, 30 L-BFGS iterations.
+/// The launch box a learner searches: the azimuth periodic, or plain when the acquisition says so
+/// (the authors').
+pub fn search_box(
+    bounds: &crate::task::LaunchBounds,
+    acquisition: &acquisition::AcquisitionSpec,
+) -> optimise::SearchBox {
+    let b = optimise::SearchBox::launch(bounds);
+    if acquisition.wrap_azimuth {
+        b
+    } else {
+        b.plain()
+    }
+}
+
+/// The fit used by the tuned settings: each log-parameter within ±1.2 (a factor of 3.3) of its
+/// centre (the authors' value, or a sweep's), the noise sd within [0.01, 0.3] m-reward units, a
+/// log-normal prior of sd 0.5 centred there (MAP), the warm start plus one seeded start, 30 L-BFGS iterations.
 /// Measured: with a box of e^±3 the fit at 40 shots picks length scales at the floor and a signal sd
 /// at the ceiling — white noise, which the marginal likelihood prefers for rewards this spread
 /// on few shots — and the greedy policy collapses until the next refit.
-pub fn tuned_fit(authors_log_params: &[f64], seed: u64) -> crate::gp::FitSpec {
-    let n = authors_log_params.len();
-    let mut log_bounds: Vec<[f64; 2]> = authors_log_params
+pub fn tuned_fit(centre_log_params: &[f64], seed: u64) -> crate::gp::FitSpec {
+    let n = centre_log_params.len();
+    let mut log_bounds: Vec<[f64; 2]> = centre_log_params
         .iter()
         .map(|&p| [p - 1.2, p + 1.2])
         .collect();
     log_bounds[n - 1] = [0.01_f64.ln(), 0.3_f64.ln()];
     crate::gp::FitSpec {
         log_bounds,
-        priors: authors_log_params
+        priors: centre_log_params
             .iter()
             .map(|&mu| Some(crate::gp::LogNormalPrior { mu, sd: 0.5 }))
             .collect(),

@@ -5,8 +5,9 @@
 //!
 //! The box is mapped to unbounded coordinates for the polish: bounded coordinates through a
 //! sigmoid, periodic ones left free and wrapped back into their period afterwards (no bound is
-//! needed). [`Search::Budget`] matches the authors' DIRECT budgets instead: `first` points over the
-//! box, then `refine` points in a ±10 % box around the best, no gradients.
+//! needed). The authors' searches run [`super::direct`]: [`Search::DirectTwice`] for a training
+//! launch, [`Search::DirectPolished`] for a greedy one; [`Search::RandomBudget`] spends DIRECT's
+//! evaluation counts on random points instead (not the authors' search; kept to compare).
 
 use argmin::core::{CostFunction, Executor, Gradient, State};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
@@ -14,6 +15,7 @@ use argmin::solver::quasinewton::LBFGS;
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
+use super::direct::{self, DirectOptions};
 use crate::task::{Launch, LaunchBounds};
 
 /// A function to maximise over a [`SearchBox`] of any dimension d.
@@ -47,6 +49,13 @@ impl SearchBox {
         }
     }
 
+    /// The same box with no coordinate periodic (the authors' search: the azimuth a plain box
+    /// coordinate, as in their kernel).
+    pub fn plain(mut self) -> Self {
+        self.periodic.iter_mut().for_each(|p| *p = false);
+        self
+    }
+
     /// Its dimension.
     pub fn dim(&self) -> usize {
         self.lo.len()
@@ -72,14 +81,40 @@ pub enum Search {
         /// L-BFGS iterations per polish.
         iters: u64,
     },
-    /// The authors' DIRECT budget, matched by evaluation count: `first` points over the box, then
-    /// `refine` in a ±10 % box around the best.
-    Budget {
+    /// The authors' training search: DIRECT over the box, then DIRECT over a box of ±`half` of
+    /// each width around the first result (clipped to the box), whose result is used as is.
+    DirectTwice {
+        /// The first run's budget.
+        first: DirectOptions,
+        /// The second run's budget.
+        second: DirectOptions,
+        /// Half the second box's width, as a fraction of the first's (the authors': 0.1).
+        half: f64,
+    },
+    /// The authors' greedy search: DIRECT over the box, then a quasi-Newton polish (L-BFGS) of
+    /// its result in the box's own coordinates, redone box-constrained if it leaves the box.
+    DirectPolished {
+        /// DIRECT's budget.
+        direct: DirectOptions,
+        /// L-BFGS iterations.
+        iters: u64,
+    },
+    /// Not the authors' search: `first` uniform random points over the box, then `refine` in a
+    /// ±10 % box around the best — DIRECT's evaluation counts spent at random, no gradients. Kept
+    /// to compare with DIRECT.
+    RandomBudget {
         /// Points over the whole box.
         first: usize,
         /// Points in the ±10 % box.
         refine: usize,
     },
+}
+
+impl Search {
+    /// Whether it draws random numbers (DIRECT and the polish do not).
+    pub fn is_random(&self) -> bool {
+        matches!(self, Search::Polished { .. } | Search::RandomBudget { .. })
+    }
 }
 
 /// θ as an array.
@@ -165,7 +200,7 @@ pub fn maximise(
 ) -> (Vec<f64>, f64) {
     let d = sbox.dim();
     match *search {
-        Search::Budget { first, refine } => {
+        Search::RandomBudget { first, refine } => {
             let mut pts = uniform_points(sbox, None, 1.0, first.max(1), rng);
             pts.extend(seeds.iter().flatten());
             let v = obj.values(&pts);
@@ -187,6 +222,92 @@ pub fn maximise(
             let v = obj.values(&pts);
             polish_best(obj, sbox, &v, &pts, polish, iters)
         }
+        Search::DirectTwice {
+            first,
+            second,
+            half,
+        } => {
+            let (c, _) = direct_max(obj, &sbox.lo, &sbox.hi, &first);
+            let lo: Vec<f64> = (0..d)
+                .map(|k| (c[k] - half * sbox.width(k)).max(sbox.lo[k]))
+                .collect();
+            let hi: Vec<f64> = (0..d)
+                .map(|k| (c[k] + half * sbox.width(k)).min(sbox.hi[k]))
+                .collect();
+            direct_max(obj, &lo, &hi, &second)
+        }
+        Search::DirectPolished { direct, iters } => {
+            let (c, _) = direct_max(obj, &sbox.lo, &sbox.hi, &direct);
+            polish_plain(obj, sbox, c, iters)
+        }
+    }
+}
+
+/// DIRECT's maximum of `obj` over [lo, hi]: the point and its value.
+fn direct_max(
+    obj: &dyn Objective,
+    lo: &[f64],
+    hi: &[f64],
+    opts: &DirectOptions,
+) -> (Vec<f64>, f64) {
+    let mut negated = |p: &[f64]| -> Vec<f64> { obj.values(p).into_iter().map(|v| -v).collect() };
+    let r = direct::minimise(&mut negated, lo, hi, opts);
+    (r.x, -r.value)
+}
+
+/// A quasi-Newton polish of `start` as the authors ran it: L-BFGS in the box's own coordinates,
+/// unconstrained; if it ends outside the box, the box-constrained polish ([`polish_one`]) from
+/// `start` instead. Returns the better of the start and the end.
+pub fn polish_plain(
+    obj: &dyn Objective,
+    sbox: &SearchBox,
+    start: Vec<f64>,
+    iters: u64,
+) -> (Vec<f64>, f64) {
+    let v0 = obj.values(&start)[0];
+    let run = Executor::new(Plain { obj }, LBFGS::new(MoreThuenteLineSearch::new(), 5))
+        .configure(|s| s.param(start.clone()).max_iters(iters))
+        .timer(false)
+        .run();
+    let end = match run {
+        Ok(res) => res
+            .state()
+            .get_best_param()
+            .map(|x| (x.clone(), -res.state().get_best_cost())),
+        Err(_) => None,
+    };
+    let inside = |x: &[f64]| (0..sbox.dim()).all(|k| x[k] >= sbox.lo[k] && x[k] <= sbox.hi[k]);
+    match end {
+        Some((x, v)) if inside(&x) => {
+            if v > v0 {
+                (x, v)
+            } else {
+                (start, v0)
+            }
+        }
+        Some(_) => polish_one(obj, sbox, start, iters),
+        None => (start, v0),
+    }
+}
+
+/// The objective in its own coordinates, negated for argmin's minimisers.
+struct Plain<'a> {
+    obj: &'a dyn Objective,
+}
+
+impl CostFunction for Plain<'_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, x: &Vec<f64>) -> Result<f64, argmin::core::Error> {
+        Ok(-self.obj.values(x)[0])
+    }
+}
+
+impl Gradient for Plain<'_> {
+    type Param = Vec<f64>;
+    type Gradient = Vec<f64>;
+    fn gradient(&self, x: &Vec<f64>) -> Result<Vec<f64>, argmin::core::Error> {
+        Ok(self.obj.value_grad(x).1.into_iter().map(|g| -g).collect())
     }
 }
 
