@@ -281,8 +281,15 @@ fn main_run_saves_beside_its_results_and_says_how_to_open_it() {
 fn spawn_without_a_viewer_falls_back_to_a_file() {
     let dir = scratch_dir("viewer-spawn");
     let out = dir.to_str().expect("utf-8 path");
+    // A port nothing listens on (a viewer open on the default port would be used instead of
+    // spawning one, and the test would pass or fail by what else runs on the machine).
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("ephemeral port")
+        .port()
+        .to_string();
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_fcps"))
-        .args(flat_run("12", out, &["--spawn"]))
+        .args(flat_run("12", out, &["--spawn", &port]))
         .env("PATH", "")
         .output()
         .expect("runs");
@@ -358,6 +365,17 @@ fn a_viewer_that_never_answers_costs_at_most_the_flush_timeout() {
     });
     let dir = scratch_dir("viewer-silent");
     let out = dir.to_str().expect("utf-8 path");
+    // The same run unrecorded: what the run itself costs here, now.
+    let base_dir = scratch_dir("viewer-silent-base");
+    let (base, alone) = run_bounded(
+        &flat_run(
+            "100",
+            base_dir.to_str().expect("utf-8 path"),
+            &["--no-record"],
+        ),
+        Duration::from_secs(90),
+    );
+    assert!(base.status.success());
     let (o, took) = run_bounded(
         &flat_run("100", out, &["--connect", &addr]),
         Duration::from_secs(90),
@@ -365,9 +383,15 @@ fn a_viewer_that_never_answers_costs_at_most_the_flush_timeout() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(stderr.contains("not delivered"), "{stderr}");
+    assert!(stderr.contains("gave up after 6 s"), "{stderr}");
     assert!(dir.join(format!("{FLAT_RUN}/result.json")).exists());
-    // The run itself takes about a second; closing waits at most 5 s + 1 s on top.
-    assert!(took < Duration::from_secs(60), "took {took:?}");
+    // Closing waits at most the 5 s flush timeout and a second on top of the run; 3 s more for
+    // a run on a busy machine (measured: about 6 s over the unrecorded run).
+    let over = took.saturating_sub(alone);
+    assert!(
+        over <= Duration::from_secs(9),
+        "took {took:?}, {over:?} more than the unrecorded run"
+    );
 }
 
 #[test]
@@ -442,22 +466,14 @@ fn recording_flags_out_of_range_are_refused() {
 }
 
 #[test]
+#[ignore = "needs the `rerun` command (pip install rerun-sdk==0.36.3); .ci/run installs it and runs this test"]
 fn the_rerun_command_line_verifies_a_recording() {
-    // CI installs the `rerun` command (.ci/run) and requires it; elsewhere it is optional.
-    let required = std::env::var_os("FCPS_REQUIRE_RERUN_CLI").is_some();
-    let version = std::process::Command::new("rerun")
+    let version = match std::process::Command::new("rerun")
         .arg("--version")
-        .output();
-    let Ok(version) = version
-        .as_ref()
-        .map(|o| String::from_utf8_lossy(&o.stdout).to_string())
-    else {
-        assert!(
-            !required,
-            "FCPS_REQUIRE_RERUN_CLI is set but there is no `rerun` on the PATH"
-        );
-        eprintln!("skipped: no `rerun` command (pip install rerun-sdk==0.36.3 gives it)");
-        return;
+        .output()
+    {
+        Ok(o) => String::from_utf8_lossy(&o.stdout).to_string(),
+        Err(e) => panic!("no `rerun` command on the PATH ({e}): pip install rerun-sdk==0.36.3"),
     };
     assert!(version.contains("0.36.3"), "rerun --version: {version}");
     let dir = scratch_dir("viewer-rerun-cli");

@@ -117,10 +117,11 @@ pub struct RunArgs {
 /// `OUT/WORLD-seedS-METHOD-SETTINGS-PHYSICS.rrd`.
 #[derive(Debug, Clone, Args)]
 pub struct RecordArgs {
-    /// Start a Rerun viewer (the `rerun` program on the PATH) and stream to it; if it cannot
-    /// start, the recording is saved instead.
-    #[arg(long, group = "sink")]
-    pub spawn: bool,
+    /// Start a Rerun viewer (the `rerun` program on the PATH) listening on PORT (default 9876)
+    /// and stream to it; a program already listening there is used instead (Rerun's rule). If
+    /// none can start, the recording is saved instead.
+    #[arg(long, group = "sink", num_args = 0..=1, value_name = "PORT", default_missing_value = "9876", value_parser = clap::value_parser!(u16).range(1..))]
+    pub spawn: Option<u16>,
     /// Stream to a running Rerun viewer: HOST:PORT or rerun+http://HOST:PORT/proxy (default
     /// 127.0.0.1:9876). The run finishes whether or not one is there.
     #[arg(long, group = "sink", num_args = 0..=1, value_name = "ADDR", default_missing_value = "")]

@@ -22,7 +22,7 @@ pub(super) fn options(posterior_every: usize) -> Result<RecordOptions> {
 
 /// The sink the flags ask for (`default_file` when none is named), or none.
 pub(super) fn sink(a: &RecordArgs, default_file: PathBuf) -> Result<Option<Sink>> {
-    let named = a.spawn || a.connect.is_some() || a.save.is_some();
+    let named = a.spawn.is_some() || a.connect.is_some() || a.save.is_some();
     if !viewer::AVAILABLE {
         if named {
             bail!(
@@ -34,8 +34,8 @@ pub(super) fn sink(a: &RecordArgs, default_file: PathBuf) -> Result<Option<Sink>
     if a.no_record {
         return Ok(None);
     }
-    Ok(Some(if a.spawn {
-        Sink::Spawn
+    Ok(Some(if let Some(port) = a.spawn {
+        Sink::Spawn { port }
     } else if let Some(addr) = &a.connect {
         Sink::connect(Some(addr))?
     } else {
@@ -71,8 +71,11 @@ impl Session {
             };
             match open(&sink) {
                 Ok(r) => Some(r),
-                Err(e) if sink == Sink::Spawn || matches!(e, viewer::OpenError::NoViewer(_)) => {
-                    let why = if sink == Sink::Spawn {
+                Err(e)
+                    if matches!(sink, Sink::Spawn { .. })
+                        || matches!(e, viewer::OpenError::NoViewer(_)) =>
+                {
+                    let why = if matches!(sink, Sink::Spawn { .. }) {
                         format!("could not start a viewer ({e})")
                     } else {
                         e.to_string()

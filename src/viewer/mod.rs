@@ -65,9 +65,16 @@ pub enum Sink {
     Save(PathBuf),
     /// Stream to a running viewer at this URL (`rerun+http://HOST:PORT/proxy`).
     Connect(String),
-    /// Start a viewer (the `rerun` program on the PATH) and stream to it.
-    Spawn,
+    /// Start a viewer (the `rerun` program on the PATH) listening on this port and stream to it;
+    /// a process already listening there is used instead (Rerun's own rule).
+    Spawn {
+        /// The viewer's port (Rerun's default: [`DEFAULT_PORT`]).
+        port: u16,
+    },
 }
+
+/// The port a Rerun viewer listens on unless told otherwise.
+pub const DEFAULT_PORT: u16 = 9876;
 
 impl Sink {
     /// `--connect [ADDR]`: a full `rerun+http://…` URL, or `HOST:PORT`, or nothing (the default).

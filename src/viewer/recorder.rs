@@ -130,8 +130,13 @@ impl Recorder {
                     Output::Stream(url.clone()),
                 )
             }
-            Sink::Spawn => (
-                builder.spawn().map_err(sink_err)?,
+            Sink::Spawn { port } => (
+                builder
+                    .spawn_opts(&re_sdk::SpawnOptions {
+                        port: *port,
+                        ..Default::default()
+                    })
+                    .map_err(sink_err)?,
                 Output::Stream("a spawned viewer".into()),
             ),
         };

@@ -93,8 +93,9 @@ pub struct TerrainSpec {
     /// ball centre leaves the square before landing ends as `left_terrain`.
     pub half_extent_m: f64,
     /// Heightfield cell size, metres (default 0.05; must divide `half_extent_m`). Measured on the
-    /// paper's worlds (README, "Terrain resolution"): the impact-point error the heightfield's
-    /// piecewise-linear surface causes is ~1 mm median at 0.05 m and grows as cell².
+    /// paper's worlds (README, "Parity and the choice of resolution"): rapier's impact gap to the
+    /// smooth surface for landings at incidence ≥ 0.1 rad is 0.03 mm median, 0.55 mm max at
+    /// 0.05 m, and grows about as cell² (0.11–0.14 mm median, 10.8 mm max at 0.2 m).
     pub cell_m: f64,
 }
 

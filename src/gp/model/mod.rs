@@ -19,7 +19,8 @@ use super::kernel::{Kernel, Stationary};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PriorMean {
-    /// m(x) = 0 (the authors': optimistic for a cost, pessimistic for a reward).
+    /// m(x) = 0 (the authors'). Every reward here is ≤ 0, so a zero prior is optimistic: away from
+    /// the data the model expects a perfect shot.
     Zero,
     /// m(x) = c for every column.
     Constant(f64),
