@@ -5,13 +5,13 @@
 //! - the acquisition optimiser comes within 1 % of a dense-grid optimum of a fixed posterior,
 //!   including an optimum across the azimuth wrap at 0 / 2π;
 //! - a real learning test: on paper worlds 1–3, FCPS-BO's mean grid reward after 60 episodes beats
-//!   BO-CPS's by more than 1.0 (measured here, analytic physics, authors' settings: FCPS −0.88 /
-//!   −1.05 / −0.53 against BO-CPS −4.49 / −4.51 / −3.77, gaps ≥ 3.2; with rapier −0.88 / −1.04 /
-//!   −0.53 against −4.49 / −4.54 / −3.74);
+//!   BO-CPS's by more than 1.0 (measured here, analytic physics, authors' settings with their DIRECT:
+//!   FCPS −0.41 / −0.25 / −0.37 against BO-CPS −4.08 / −3.52 / −3.08, gaps ≥ 2.7; rapier the same
+//!   to two decimals);
 //! - the environment path works: in `powder` (a 1-D environment context scaling the muzzle speed)
 //!   both learners take s^e as a GP input, evaluation covers three environments, FCPS-BO improves
-//!   (measured −4.84 → −3.03 over episodes 10–60) and commands more speed for weak powder than for
-//!   strong (measured 4.40 against 3.18 m/s for one far target);
+//!   (measured −5.85 → −1.68 over episodes 10–60) and commands more speed for weak powder than for
+//!   strong (measured 5.00 against 3.18 m/s for one far target);
 //! - the same seeds give the same run, bit for bit.
 
 use fcps::experiment::{NoObserver, RunConfig};
@@ -279,6 +279,7 @@ fn environment_context_reaches_the_learners() {
         assert_eq!(r.checkpoints[0].rewards.len(), 3 * 64);
         if name == "fcps" {
             let (first, last) = (r.checkpoints[0].mean_reward, r.checkpoints[5].mean_reward);
+            println!("powder: FCPS-BO {first:.2} -> {last:.2} over episodes 10-60");
             assert!(
                 last > first + 0.5,
                 "FCPS learns across environments: {first} -> {last}"
@@ -328,6 +329,10 @@ fn environment_context_reaches_the_learners() {
         learner.greedy(&ctx, &mut ChaCha8Rng::seed_from_u64(1))
     };
     let (weak, strong) = (at(0.8), at(1.2));
+    println!(
+        "powder: {:.2} m/s for weak powder, {:.2} for strong",
+        weak.speed_mps, strong.speed_mps
+    );
     assert!(
         weak.speed_mps > strong.speed_mps + 0.3,
         "weak {weak:?} strong {strong:?}"
