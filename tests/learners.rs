@@ -27,7 +27,10 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::common::{method, run_builtin, world};
 
-fn trained_fcps(shots: usize) -> (Fcps, fcps::world::World) {
+/// FCPS-BO after `shots` noisy analytic shots in paper world 2, and those shots. Each is observed
+/// with a reward that is no shot's (FCPS-BO must never use it) and a target that is none of the
+/// query targets.
+fn trained_fcps_with_shots(shots: usize) -> (Fcps, fcps::world::World, Vec<fcps::sim::Shot>) {
     let w = world("random", 2);
     let sim = Physics::Analytic.backend(&w);
     let mut learner = Fcps::new(
@@ -39,6 +42,7 @@ fn trained_fcps(shots: usize) -> (Fcps, fcps::world::World) {
     .unwrap_or_else(|e| panic!("{e}"));
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let launches = fcps::sim::parity::random_launches(&w.launch, shots, 5);
+    let mut flown = Vec::new();
     for l in &launches {
         let shot = sim
             .shoot(l, &w.noise, &mut rng, Record::ImpactOnly)
@@ -48,15 +52,27 @@ fn trained_fcps(shots: usize) -> (Fcps, fcps::world::World) {
             env: EnvContext::default(),
         };
         learner
-            .observe(&ctx, &shot, 0.0)
+            .observe(&ctx, &shot, 1234.5)
             .unwrap_or_else(|e| panic!("{e}"));
+        flown.push(shot);
     }
+    (learner, w, flown)
+}
+
+fn trained_fcps(shots: usize) -> (Fcps, fcps::world::World) {
+    let (learner, w, _) = trained_fcps_with_shots(shots);
     (learner, w)
 }
 
+/// Re-scoring is the reward of each real shot's impact point and *commanded* launch for the query
+/// target: it fails if `observe` stores another point (the realised launch, a wrong impact) or
+/// uses the reward it was given.
 #[test]
 fn rescoring_is_the_reward_of_stored_points() {
-    let (learner, w) = trained_fcps(30);
+    let (learner, w, shots) = trained_fcps_with_shots(30);
+    // The elevation noise makes commanded and realised launches differ: the test can tell them
+    // apart.
+    assert!(shots.iter().all(|s| s.commanded != s.realised));
     let targets = [
         TargetContext {
             x_m: 3.0,
@@ -68,11 +84,27 @@ fn rescoring_is_the_reward_of_stored_points() {
         },
     ];
     let y = learner.rescored(&targets);
-    for (i, s) in learner.shots().iter().enumerate() {
+    assert_eq!(y.nrows(), shots.len());
+    for (i, shot) in shots.iter().enumerate() {
         for (c, t) in targets.iter().enumerate() {
-            assert_eq!(y[(i, c)], w.reward.reward(t, s.impact_xy, &s.commanded));
+            let want = w.reward.reward(t, shot.flight.impact_xy(), &shot.commanded);
+            assert_eq!(y[(i, c)].to_bits(), want.to_bits(), "shot {i}, target {c}");
+            assert!(want < 0.0);
         }
     }
+    // And the posterior is that of these rewards: the mean at a stored launch is near them.
+    let outputs = learner.outputs_for(&targets[..1]);
+    let s0 = &shots[0].commanded;
+    let m = learner
+        .gp()
+        .mean_for(&outputs, &[s0.elevation_rad, s0.azimuth_rad, s0.speed_mps])
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        (m[(0, 0)] - y[(0, 0)]).abs() < 0.5,
+        "{} vs {}",
+        m[(0, 0)],
+        y[(0, 0)]
+    );
 }
 
 #[test]
@@ -350,4 +382,82 @@ fn environment_context_reaches_the_learners() {
             .unwrap_or_else(|e| panic!("{e}")),
     };
     assert!(learner.observe(&bad, &shot, 0.0).is_err());
+}
+
+/// The authors' constants (DESIGN.md, read from their code), pinned: a change to any of them is a
+/// change to what `authors` means.
+#[test]
+fn authors_settings_are_the_authors_constants() {
+    use fcps::gp::{Hyperparameters, PriorMean};
+    use fcps::learner::acquisition::{Acquisition, AcquisitionSpec, Sigma};
+    use fcps::learner::bocps::BocpsConfig;
+    use fcps::learner::direct::DirectOptions;
+    let ucb = Acquisition::Ucb {
+        kappa: 1.0,
+        sigma: Sigma::WithNoise,
+    };
+    let authors = AcquisitionSpec::AUTHORS;
+    assert_eq!(authors.training, ucb);
+    assert_eq!(
+        authors.training_search,
+        Search::DirectTwice {
+            first: DirectOptions {
+                max_evals: 100,
+                max_iters: 10,
+                epsilon: 1e-4
+            },
+            second: DirectOptions {
+                max_evals: 100,
+                max_iters: 10,
+                epsilon: 1e-4
+            },
+            half: 0.1,
+        }
+    );
+    assert!(matches!(
+        authors.greedy_search,
+        Search::DirectPolished {
+            direct: DirectOptions {
+                max_evals: 200,
+                max_iters: 15,
+                ..
+            },
+            ..
+        }
+    ));
+    assert!(!authors.wrap_azimuth);
+
+    let f = FcpsConfig::new(Settings::Authors, &[]);
+    assert_eq!(f.gp.kernel.profile, Profile::SquaredExp);
+    assert_eq!(f.gp.kernel.length_scales, [0.6453, 1.5913, 1.2515]);
+    assert_eq!(f.gp.kernel.signal_sd, 1.4872);
+    assert!(f.gp.kernel.periods.iter().all(Option::is_none));
+    assert_eq!(f.gp.noise_sd, 0.0548);
+    assert_eq!(f.gp.mean, PriorMean::Zero);
+    assert_eq!(f.gp.scaling.scale, [1.0; 3]);
+    assert_eq!(f.acquisition, authors);
+    assert_eq!(f.hyper, Hyperparameters::Fixed);
+
+    let b = BocpsConfig::new(Settings::Authors, &[]);
+    assert_eq!(b.gp.kernel.profile, Profile::SquaredExp);
+    assert_eq!(
+        b.gp.kernel.length_scales,
+        [0.9469, 0.9375, 1.1843, 1.7052, 1.7179]
+    );
+    assert_eq!(b.gp.kernel.signal_sd, 1.9085);
+    assert!(b.gp.kernel.periods.iter().all(Option::is_none));
+    assert_eq!(b.gp.noise_sd, 0.0548);
+    assert_eq!(b.gp.mean, PriorMean::Zero);
+    // Targets divided by 10, θ in raw units.
+    assert_eq!(b.gp.scaling.scale, [0.1, 0.1, 1.0, 1.0, 1.0]);
+    assert_eq!(b.gp.scaling.offset, [0.0; 5]);
+    assert_eq!(b.acquisition, authors);
+    assert_eq!(b.hyper, Hyperparameters::Fixed);
+
+    // The protocol's constants: 9 initial shots, a checkpoint every 10 episodes, an 8 × 8 grid.
+    let p = fcps::experiment::runner::Preset::Paper;
+    let spec = p.spec(&fcps::learner::registry::Registry::builtin());
+    assert_eq!((spec.initial, spec.eval_every, spec.grid), (9, 10, 8));
+    assert_eq!((spec.seeds.len(), spec.episodes), (50, 400));
+    assert_eq!(spec.seeds, (1..=50).collect::<Vec<u64>>());
 }
