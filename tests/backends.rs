@@ -182,37 +182,44 @@ fn documented_shot_lands_at_v_squared_over_g() {
 
 #[test]
 fn target_gives_the_reward() {
-    let out = fcps(&[
-        "shoot",
-        "--world",
-        "fixed-hills",
-        "--elevation-rad",
-        "0.5",
-        "--azimuth-rad",
-        "1",
-        "--speed-mps",
-        "3",
-        "--target",
-        "2,-1",
-        "--physics",
-        "analytic",
-        "--json",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_default();
-    let x = v["flight"]["impact_in_world"][0]
-        .as_f64()
-        .unwrap_or(f64::NAN);
-    let y = v["flight"]["impact_in_world"][1]
-        .as_f64()
-        .unwrap_or(f64::NAN);
-    let expected = -0.05 * ((x - 2.0).powi(2) + (y + 1.0).powi(2) + 0.1 * 3.0 + 3.0 * 0.25);
-    let r = v["reward"].as_f64().unwrap_or(f64::NAN);
-    assert!((r - expected).abs() < 1e-12, "{r} vs {expected}");
+    // On `flat` the ball starts and lands with its centre one radius above the ground, so the
+    // impact is the textbook range v²·sin 2θ / g along the azimuth: an expected value that does
+    // not come from the program under test.
+    let (e, az, v, g) = (0.5_f64, 1.0_f64, 3.0_f64, 0.981);
+    let range = v * v * (2.0 * e).sin() / g;
+    let (x, y) = (range * az.cos(), range * az.sin());
+    let (tx, ty) = (2.0, -1.0);
+    // R = −0.05·[|hit − target|² + 0.1·v + 3·θ_elev²] (worlds/flat.toml).
+    let expected = -0.05 * ((x - tx).powi(2) + (y - ty).powi(2) + 0.1 * v + 3.0 * e * e);
+    for physics in ["analytic", "rapier"] {
+        let out = fcps(&[
+            "shoot",
+            "--world",
+            "flat",
+            "--elevation-rad",
+            "0.5",
+            "--azimuth-rad",
+            "1",
+            "--speed-mps",
+            "3",
+            "--target",
+            "2,-1",
+            "--physics",
+            physics,
+            "--json",
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_default();
+        let r = v["reward"].as_f64().unwrap_or(f64::NAN);
+        // Analytic to its solver tolerance; rapier within its measured parity (2 mm moves this
+        // reward by < 1e-3).
+        let tol = if physics == "analytic" { 1e-9 } else { 1e-3 };
+        assert!((r - expected).abs() < tol, "{physics}: {r} vs {expected}");
+    }
 }
 
 /// The authors' marching with no horizontal speed (it once reported a null flight time at speed

@@ -225,8 +225,45 @@ fn quick_preset_end_to_end() {
         );
         assert!(f > b, "{settings}: fcps {f} vs bocps {b}");
     }
-    // Training regret = Σ(oracle − reward) = training cost + Σ oracle, with every oracle reward in
-    // (−0.1, 0): so 0 < cost − regret < 0.1 per episode.
+    // Training regret, per stored run: episode t's is the training oracle's reward for that
+    // episode's context minus the reward the run got, exactly; the summary's Σ columns are the
+    // means over worlds of Σ regret and Σ(−R) (to their one decimal).
+    let oracles: Vec<Vec<fcps::experiment::oracle::OracleTarget>> =
+        std::fs::read_dir(dir.join("oracle"))
+            .into_iter()
+            .flatten()
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.starts_with("training-"))
+            })
+            .filter_map(|p| fcps::experiment::results::read_oracle(&p))
+            .collect();
+    assert_eq!(oracles.len(), 4, "one training oracle per world");
+    let mut sums: std::collections::BTreeMap<String, (Vec<f64>, Vec<f64>)> = Default::default();
+    for entry in std::fs::read_dir(dir.join("runs")).into_iter().flatten() {
+        let Ok(path) = entry.map(|e| e.path()) else {
+            continue;
+        };
+        let stored = fcps::experiment::stored::read_stored(&path)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let eps = &stored.result.episodes;
+        assert_eq!(stored.training_regret.len(), eps.len());
+        let oracle = oracles
+            .iter()
+            .find(|o| o.len() == eps.len() && o.iter().zip(eps).all(|(o, e)| o.target == e.target))
+            .unwrap_or_else(|| panic!("{}: no training oracle for its targets", path.display()));
+        for ((r, o), e) in stored.training_regret.iter().zip(oracle).zip(eps) {
+            assert_eq!(r.to_bits(), (o.reward - e.reward).to_bits());
+        }
+        let c = &stored.result.config;
+        let label = format!("{}:{}", c.method.as_str(), c.settings.name());
+        let entry = sums.entry(label).or_default();
+        entry.0.push(stored.training_regret.iter().sum());
+        entry.1.push(eps.iter().map(|e| -e.reward).sum());
+    }
+    assert_eq!(sums.len(), 4);
     let summary = std::fs::read_to_string(dir.join("summary.md")).unwrap_or_default();
     let rows: Vec<Vec<&str>> = summary
         .lines()
@@ -234,15 +271,15 @@ fn quick_preset_end_to_end() {
         .filter(|c| c.len() == 12 && (c[1].starts_with("fcps:") || c[1].starts_with("bocps:")))
         .collect();
     assert_eq!(rows.len(), 4, "{summary}");
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     for cells in rows {
-        let (regret, cost): (f64, f64) = (
-            cells[8].parse().unwrap_or(f64::NAN),
-            cells[9].parse().unwrap_or(f64::NAN),
-        );
-        assert!(
-            cost - regret > 0.0 && cost - regret < 0.1 * 100.0,
-            "{cells:?}"
-        );
+        let (regret, cost) = sums
+            .iter()
+            .find(|(label, _)| cells[1].starts_with(label.as_str()))
+            .map(|(_, (r, c))| (mean(r), mean(c)))
+            .unwrap_or_else(|| panic!("{cells:?}: no runs"));
+        assert_eq!(cells[8], format!("{regret:.1}"), "{cells:?}");
+        assert_eq!(cells[9], format!("{cost:.1}"), "{cells:?}");
     }
     let png = std::fs::read(dir.join("curves.png")).unwrap_or_default();
     assert_eq!(&png[..4], b"\x89PNG");
