@@ -1,6 +1,7 @@
 //! Contract of the oracle: on a few targets it matches a brute-force grid search (it is never
 //! worse than the grid's best and within 0.01 of it), and no learner's evaluation shot beats it by
-//! more than 1e-3. Analytic physics throughout (the oracle's rapier decision is the same code).
+//! more than 1e-3, in analytic physics; in rapier its reward is rapier's for its launch, never
+//! below the analytic oracle's launch flown in rapier, and no rapier evaluation shot beats it.
 
 use fcps::experiment::oracle::{OracleProblem, solve_target};
 use fcps::experiment::{NoObserver, RunConfig, oracle_for};
@@ -99,6 +100,62 @@ fn no_evaluation_shot_beats_the_oracle() {
                 );
             }
             assert!(cp.mean_regret.is_some_and(|r| r >= -1e-3));
+        }
+    }
+}
+
+/// The oracle in rapier physics, apart from the analytic one it searches on: its reward is what
+/// rapier gives its launch (bit for bit), it is never worse in rapier than the analytic oracle's
+/// own launch, and no evaluation shot of a rapier run beats it.
+#[test]
+fn the_rapier_oracle_decides_in_rapier() {
+    let w = world("random", 2);
+    let grid = 4;
+    let rapier_oracle = oracle_for(&w, Physics::Rapier, grid, 2);
+    let analytic_oracle = oracle_for(&w, Physics::Analytic, grid, 2);
+    let rapier = Physics::Rapier.backend(&w);
+    let in_rapier = |t: &TargetContext, l: &Launch| {
+        let f = rapier.impact(l).unwrap_or_else(|e| panic!("{e}"));
+        w.reward.reward(t, f.impact_xy(), l)
+    };
+    assert_eq!(rapier_oracle.len(), grid * grid);
+    for (o, a) in rapier_oracle.iter().zip(&analytic_oracle) {
+        assert_eq!(o.target, a.target);
+        assert_eq!(
+            in_rapier(&o.target, &o.launch).to_bits(),
+            o.reward.to_bits(),
+            "{o:?}"
+        );
+        let analytic_in_rapier = in_rapier(&a.target, &a.launch);
+        assert!(
+            o.reward >= analytic_in_rapier,
+            "{:?}: rapier oracle {} < analytic oracle's launch in rapier {analytic_in_rapier}",
+            o.target,
+            o.reward
+        );
+    }
+    let config = RunConfig {
+        method: crate::common::method("fcps"),
+        settings: Settings::Authors,
+        episodes: 60,
+        initial: 9,
+        eval_every: 10,
+        grid,
+        physics: Physics::Rapier,
+        world_seed: 2,
+        learner_seed: 0,
+        overrides: Default::default(),
+    };
+    let r = crate::common::run_builtin(&w, &config, Some(rapier_oracle.clone()), &mut NoObserver)
+        .unwrap_or_else(|e| panic!("{e}"));
+    for cp in &r.checkpoints {
+        for (o, achieved) in rapier_oracle.iter().zip(&cp.rewards) {
+            assert!(
+                *achieved <= o.reward + 1e-3,
+                "episode {}: {achieved} beats the oracle {}",
+                cp.episode,
+                o.reward
+            );
         }
     }
 }
