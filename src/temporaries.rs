@@ -95,11 +95,6 @@ pub fn remove_all() -> usize {
 }
 
 impl Temporary {
-    /// The registered path.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     /// The file was renamed to its final name (or is to stay where it is): forget it.
     pub fn keep(mut self) {
         self.kept = true;

@@ -38,7 +38,7 @@ pub enum Acquisition {
 
 impl Acquisition {
     /// UCB with the authors' σ (noise included).
-    pub fn ucb(kappa: f64) -> Self {
+    pub const fn ucb(kappa: f64) -> Self {
         Acquisition::Ucb {
             kappa,
             sigma: Sigma::WithNoise,
@@ -118,10 +118,7 @@ impl AcquisitionSpec {
     /// the greedy launch by DIRECT (15 / 200) then a quasi-Newton polish; the azimuth a plain
     /// box coordinate.
     pub const AUTHORS: AcquisitionSpec = AcquisitionSpec {
-        training: Acquisition::Ucb {
-            kappa: 1.0,
-            sigma: Sigma::WithNoise,
-        },
+        training: Acquisition::ucb(1.0),
         training_search: Search::DirectTwice {
             first: DirectOptions::budget(100, 10),
             second: DirectOptions::budget(100, 10),
@@ -136,22 +133,18 @@ impl AcquisitionSpec {
 
     /// The tuned acquisition of every passive method: UCB with κ = 1, 512 random candidates and
     /// L-BFGS polish of the best 3 for both searches, the azimuth periodic.
-    pub const TUNED: AcquisitionSpec = AcquisitionSpec {
-        training: Acquisition::Ucb {
-            kappa: 1.0,
-            sigma: Sigma::WithNoise,
-        },
-        training_search: Search::Polished {
+    pub const TUNED: AcquisitionSpec = {
+        const POLISHED: Search = Search::Polished {
             candidates: 512,
             polish: 3,
             iters: 20,
-        },
-        greedy_search: Search::Polished {
-            candidates: 512,
-            polish: 3,
-            iters: 20,
-        },
-        wrap_azimuth: true,
+        };
+        AcquisitionSpec {
+            training: Acquisition::ucb(1.0),
+            training_search: POLISHED,
+            greedy_search: POLISHED,
+            wrap_azimuth: true,
+        }
     };
 }
 

@@ -107,7 +107,7 @@ pub fn minimise(
     while iters < opts.max_iters && evals <= opts.max_evals && d > 0 {
         let chosen = potentially_optimal(&rects, rects[best].value, opts.epsilon);
         // The samples of every chosen rectangle: c ± δ e_i on each of its longest sides.
-        let mut plan: Vec<(usize, Vec<usize>, f64)> = Vec::with_capacity(chosen.len());
+        let mut plan: Vec<(usize, Vec<usize>)> = Vec::with_capacity(chosen.len());
         let mut points: Vec<Vec<f64>> = Vec::new();
         for &r in &chosen {
             let rect = &rects[r];
@@ -121,28 +121,29 @@ pub fn minimise(
                     points.push(c);
                 }
             }
-            plan.push((r, long, delta));
+            plan.push((r, long));
         }
         let values = score(&points);
         evals += points.len();
         let mut next = 0;
-        for (r, long, _) in plan {
-            // (side, value at c + δe, value at c − δe), in order of increasing w.
-            let mut sides: Vec<(usize, f64, f64)> = long
+        for (r, long) in plan {
+            // (side, index of its point c + δe in `points`; c − δe follows), in order of
+            // increasing w = the better of the two values.
+            let mut sides: Vec<(usize, usize)> = long
                 .iter()
                 .enumerate()
-                .map(|(j, &k)| (k, values[next + 2 * j], values[next + 2 * j + 1]))
+                .map(|(j, &k)| (k, next + 2 * j))
                 .collect();
-            let firsts = next;
             next += 2 * long.len();
-            sides.sort_by(|a, b| a.1.min(a.2).total_cmp(&b.1.min(b.2)).then(a.0.cmp(&b.0)));
+            let w = |i: usize| values[i].min(values[i + 1]);
+            sides.sort_by(|a, b| w(a.1).total_cmp(&w(b.1)).then(a.0.cmp(&b.0)));
             let mut levels = rects[r].levels.clone();
-            for &(k, v_plus, v_minus) in &sides {
+            for &(k, i) in &sides {
                 levels[k] += 1;
-                let j = long.iter().position(|&l| l == k).unwrap_or(0);
-                for (sign, v) in [(0, v_plus), (1, v_minus)] {
+                for p in [i, i + 1] {
+                    let v = values[p];
                     rects.push(Rect {
-                        centre: points[firsts + 2 * j + sign].clone(),
+                        centre: points[p].clone(),
                         value: v,
                         levels: levels.clone(),
                         size: half_diagonal(&levels),

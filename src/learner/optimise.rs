@@ -110,13 +110,6 @@ pub enum Search {
     },
 }
 
-impl Search {
-    /// Whether it draws random numbers (DIRECT and the polish do not).
-    pub fn is_random(&self) -> bool {
-        matches!(self, Search::Polished { .. } | Search::RandomBudget { .. })
-    }
-}
-
 /// θ as an array.
 pub fn to_array(l: &Launch) -> [f64; 3] {
     [l.elevation_rad, l.azimuth_rad, l.speed_mps]
