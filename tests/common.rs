@@ -64,3 +64,36 @@ pub fn run_builtin(
 pub fn method(name: &str) -> fcps::learner::method::MethodId {
     fcps::learner::method::MethodId::new(name)
 }
+
+/// FCPS-BO after `shots` noisy analytic shots in paper world 2, and those shots. Each is observed
+/// with a reward that is no shot's (FCPS-BO must never use it) and a target that is none of the
+/// query targets.
+pub fn trained_fcps_with_shots(
+    shots: usize,
+) -> (fcps::learner::fcps::Fcps, World, Vec<fcps::sim::Shot>) {
+    let w = world("random", 2);
+    let sim = fcps::sim::Physics::Analytic.backend(&w);
+    let mut learner = fcps::learner::fcps::Fcps::new(
+        fcps::learner::fcps::FcpsConfig::new(fcps::learner::Settings::Authors, &[]),
+        w.launch,
+        w.targets,
+        w.reward,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
+    let launches = fcps::sim::parity::random_launches(&w.launch, shots, 5);
+    let mut flown = Vec::new();
+    for l in &launches {
+        let shot = sim
+            .shoot(l, &w.noise, &mut rng, fcps::sim::Record::ImpactOnly)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let ctx = fcps::learner::Context {
+            target: fcps::task::TargetContext { x_m: 0.0, y_m: 0.0 },
+            env: fcps::task::EnvContext::default(),
+        };
+        fcps::learner::Learner::observe(&mut learner, &ctx, &shot, 1234.5)
+            .unwrap_or_else(|e| panic!("{e}"));
+        flown.push(shot);
+    }
+    (learner, w, flown)
+}

@@ -4,10 +4,10 @@
 
 use fcps::learner::acquisition::{Acquisition, AcquisitionSpec};
 use fcps::learner::direct::{self, DirectOptions, minimise};
-use fcps::learner::fcps::{Fcps, FcpsConfig};
+use fcps::learner::fcps::Fcps;
 use fcps::learner::optimise::{Objective, Search, SearchBox, maximise};
 use fcps::learner::{Context, Learner, Settings};
-use fcps::sim::{Physics, Record};
+use fcps::sim::Physics;
 use fcps::task::{EnvContext, TargetContext};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -248,30 +248,9 @@ fn direct_evaluation_counts_on_standard_functions() {
     }
 }
 
-/// A fixed FCPS-BO posterior: 40 analytic shots in paper world 2, the authors' settings.
-fn fixed_posterior() -> (fcps::learner::fcps::Fcps, fcps::world::World) {
-    let w = crate::common::world("random", 2);
-    let sim = Physics::Analytic.backend(&w);
-    let mut learner = Fcps::new(
-        FcpsConfig::new(Settings::Authors, &[]),
-        w.launch,
-        w.targets,
-        w.reward,
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    for l in &fcps::sim::parity::random_launches(&w.launch, 40, 5) {
-        let shot = sim
-            .shoot(l, &w.noise, &mut rng, Record::ImpactOnly)
-            .unwrap_or_else(|e| panic!("{e}"));
-        let ctx = Context {
-            target: TargetContext { x_m: 0.0, y_m: 0.0 },
-            env: EnvContext::default(),
-        };
-        learner
-            .observe(&ctx, &shot, 0.0)
-            .unwrap_or_else(|e| panic!("{e}"));
-    }
+/// A fixed FCPS-BO posterior: 40 noisy analytic shots in paper world 2, the authors' settings.
+fn fixed_posterior() -> (Fcps, fcps::world::World) {
+    let (learner, w, _) = crate::common::trained_fcps_with_shots(40);
     (learner, w)
 }
 

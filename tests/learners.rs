@@ -27,40 +27,8 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::common::{method, run_builtin, world};
 
-/// FCPS-BO after `shots` noisy analytic shots in paper world 2, and those shots. Each is observed
-/// with a reward that is no shot's (FCPS-BO must never use it) and a target that is none of the
-/// query targets.
-fn trained_fcps_with_shots(shots: usize) -> (Fcps, fcps::world::World, Vec<fcps::sim::Shot>) {
-    let w = world("random", 2);
-    let sim = Physics::Analytic.backend(&w);
-    let mut learner = Fcps::new(
-        FcpsConfig::new(Settings::Authors, &[]),
-        w.launch,
-        w.targets,
-        w.reward,
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let launches = fcps::sim::parity::random_launches(&w.launch, shots, 5);
-    let mut flown = Vec::new();
-    for l in &launches {
-        let shot = sim
-            .shoot(l, &w.noise, &mut rng, Record::ImpactOnly)
-            .unwrap_or_else(|e| panic!("{e}"));
-        let ctx = Context {
-            target: TargetContext { x_m: 0.0, y_m: 0.0 },
-            env: EnvContext::default(),
-        };
-        learner
-            .observe(&ctx, &shot, 1234.5)
-            .unwrap_or_else(|e| panic!("{e}"));
-        flown.push(shot);
-    }
-    (learner, w, flown)
-}
-
 fn trained_fcps(shots: usize) -> (Fcps, fcps::world::World) {
-    let (learner, w, _) = trained_fcps_with_shots(shots);
+    let (learner, w, _) = crate::common::trained_fcps_with_shots(shots);
     (learner, w)
 }
 
@@ -69,7 +37,7 @@ fn trained_fcps(shots: usize) -> (Fcps, fcps::world::World) {
 /// uses the reward it was given.
 #[test]
 fn rescoring_is_the_reward_of_stored_points() {
-    let (learner, w, shots) = trained_fcps_with_shots(30);
+    let (learner, w, shots) = crate::common::trained_fcps_with_shots(30);
     // The elevation noise makes commanded and realised launches differ: the test can tell them
     // apart.
     assert!(shots.iter().all(|s| s.commanded != s.realised));
