@@ -452,6 +452,15 @@ fn recording_flags_out_of_range_are_refused() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("expected HOST:PORT"));
     let o = fcps(&["--world", "flat", "--spawn", "--no-record"]);
     assert_eq!(o.status.code(), Some(2));
+    for port in ["0", "65536", "-1"] {
+        let o = fcps(&["--world", "flat", "--episodes", "12", "--spawn", port]);
+        assert_eq!(o.status.code(), Some(2), "--spawn {port}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("--spawn") && err.contains("a whole number from 1 to 65535"),
+            "{err}"
+        );
+    }
     let garbage = crate::common::scratch_file("not-a-recording.rrd", "hello\n");
     let o = fcps(&["recording", garbage.to_str().expect("utf-8")]);
     assert!(!o.status.success());

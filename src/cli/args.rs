@@ -53,6 +53,10 @@ fn seed(s: &str) -> Result<u64, String> {
     whole(s, 0, u64::MAX)
 }
 
+fn port(s: &str) -> Result<u16, String> {
+    whole(s, 1, u64::from(u16::MAX)).map(|v| v as u16)
+}
+
 fn physics() -> impl TypedValueParser<Value = Physics> {
     named(&Physics::ALL, Physics::name, Physics::about)
 }
@@ -120,7 +124,7 @@ pub struct RecordArgs {
     /// Start a Rerun viewer (the `rerun` program on the PATH) listening on PORT (default 9876)
     /// and stream to it; a program already listening there is used instead (Rerun's rule). If
     /// none can start, the recording is saved instead.
-    #[arg(long, group = "sink", num_args = 0..=1, value_name = "PORT", default_missing_value = "9876", value_parser = clap::value_parser!(u16).range(1..))]
+    #[arg(long, group = "sink", num_args = 0..=1, value_name = "PORT", default_missing_value = "9876", allow_negative_numbers = true, value_parser = port)]
     pub spawn: Option<u16>,
     /// Stream to a running Rerun viewer: HOST:PORT or rerun+http://HOST:PORT/proxy (default
     /// 127.0.0.1:9876). The run finishes whether or not one is there.

@@ -1,7 +1,10 @@
 //! The command line: clap flags ([`args`]) → checked world and launch → the library → text or JSON.
 
 pub mod args;
+mod interrupt;
 mod record;
+
+pub use interrupt::{INTERRUPTED_EXIT, remove_unfinished_files_on_interrupt};
 
 use std::ffi::OsString;
 use std::io::Write;
@@ -22,26 +25,6 @@ use crate::sim::{Flight, Physics, Record};
 use crate::task::{Launch, LaunchNoise, TargetContext};
 use crate::world::{World, WorldSpec};
 use args::{Cli, Command, ExperimentArgs, ParityArgs, RunArgs, ShootArgs, WorldArgs};
-
-/// The exit status of a process stopped by SIGINT, SIGTERM or SIGHUP (the shells' 128 + SIGINT).
-pub const INTERRUPTED_EXIT: i32 = 130;
-
-/// On SIGINT, SIGTERM or SIGHUP: remove the files the run has begun and not finished (results
-/// being written, a recording's `.partial`; see [`crate::temporaries`]), say so, and exit with
-/// [`INTERRUPTED_EXIT`]. Finished files are never touched. Without a handler (one could not be
-/// installed) the stale temporaries are removed by the next run instead.
-pub fn remove_unfinished_files_on_interrupt() {
-    let installed = ctrlc::set_handler(|| {
-        let removed = crate::temporaries::remove_all();
-        eprintln!("interrupted: removed {removed} unfinished file(s); finished results are kept");
-        std::process::exit(INTERRUPTED_EXIT);
-    });
-    if let Err(e) = installed {
-        eprintln!(
-            "warning: no interrupt handler ({e}): an interrupted run leaves its unfinished files"
-        );
-    }
-}
 
 /// An error and its causes on one line, `outer: inner: …`, each cause once: a library error that
 /// already writes its cause into its own message (`cannot read X: Is a directory`) is not followed
