@@ -19,6 +19,24 @@ use fcps::sim::Physics;
 
 use crate::common::{fcps, method};
 
+/// A pool of two threads for `run_experiment`.
+fn two_threads() -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// One world, one arm, 10 episodes on a 2 × 2 grid.
+fn small_spec() -> ExperimentSpec {
+    let mut s = spec();
+    s.seeds = vec![1];
+    s.arms.truncate(1);
+    s.grid = 2;
+    s.episodes = 10;
+    s
+}
+
 fn spec() -> ExperimentSpec {
     ExperimentSpec {
         world: "paper".into(),
@@ -106,10 +124,7 @@ fn resume_shards_and_threads_give_identical_curves() {
     std::fs::remove_file(&files[3]).unwrap_or_else(|e| panic!("{e}"));
     std::fs::write(files[3].with_extension("json.tmp-999"), b"{\"half")
         .unwrap_or_else(|e| panic!("{e}"));
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
-        .build()
-        .unwrap_or_else(|e| panic!("{e}"));
+    let pool = two_threads();
     let out = pool
         .install(|| run_experiment(&Registry::builtin(), &spec(), &resumed, None, &Silent))
         .unwrap_or_else(|e| panic!("{e}"));
@@ -154,10 +169,7 @@ fn corrupted_and_foreign_files_are_reported_not_used() {
     let used: usize = loaded.curves.iter().map(|c| c.seeds.len()).sum();
     assert_eq!(used, 3, "the three bad files are left out");
     // A rerun reports all three, keeps them aside, and redoes those runs.
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
-        .build()
-        .unwrap_or_else(|e| panic!("{e}"));
+    let pool = two_threads();
     let out = pool
         .install(|| run_experiment(&Registry::builtin(), &spec(), &dir, None, &Silent))
         .unwrap_or_else(|e| panic!("{e}"));
@@ -351,16 +363,9 @@ fn an_edited_world_of_the_same_name_is_never_served_old_results() {
     let base = include_str!("../worlds/fixed-hills.toml");
     assert!(base.contains("gravity_mps2 = 0.981"), "fixture");
     let file = crate::common::scratch_file("edited-world.toml", base);
-    let mut s = spec();
+    let mut s = small_spec();
     s.world = file.to_string_lossy().to_string();
-    s.seeds = vec![1];
-    s.arms.truncate(1);
-    s.grid = 2;
-    s.episodes = 10;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
-        .build()
-        .unwrap_or_else(|e| panic!("{e}"));
+    let pool = two_threads();
     let run = |s: &ExperimentSpec| {
         pool.install(|| run_experiment(&Registry::builtin(), s, &dir, None, &Silent))
             .unwrap_or_else(|e| panic!("{e}"))
@@ -417,15 +422,8 @@ fn an_edited_world_of_the_same_name_is_never_served_old_results() {
 #[test]
 fn a_short_cached_oracle_is_not_used() {
     let dir = fresh("exp-short-oracle");
-    let mut s = spec();
-    s.seeds = vec![1];
-    s.arms.truncate(1);
-    s.grid = 2;
-    s.episodes = 10;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
-        .build()
-        .unwrap_or_else(|e| panic!("{e}"));
+    let s = small_spec();
+    let pool = two_threads();
     let run = || {
         pool.install(|| run_experiment(&Registry::builtin(), &s, &dir, None, &Silent))
             .unwrap_or_else(|e| panic!("{e}"))
