@@ -495,6 +495,7 @@ fn direct_makes_authors_runs_independent_of_the_learner_seed() {
                 physics: Physics::Analytic,
                 world_seed: 4,
                 learner_seed,
+                repeat: 0,
                 overrides: Default::default(),
             };
             crate::common::run_builtin(&w, &config, None, &mut fcps::experiment::NoObserver)

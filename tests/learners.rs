@@ -231,6 +231,7 @@ fn config(name: &str, episodes: usize, seed: u64) -> RunConfig {
         physics: Physics::Analytic,
         world_seed: seed,
         learner_seed: 0,
+        repeat: 0,
         overrides: Default::default(),
     }
 }

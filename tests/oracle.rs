@@ -86,6 +86,7 @@ fn no_evaluation_shot_beats_the_oracle() {
             physics: Physics::Analytic,
             world_seed: 2,
             learner_seed: 0,
+            repeat: 0,
             overrides: Default::default(),
         };
         let r = crate::common::run_builtin(&w, &config, Some(oracle.clone()), &mut NoObserver)
@@ -144,6 +145,7 @@ fn the_rapier_oracle_decides_in_rapier() {
         physics: Physics::Rapier,
         world_seed: 2,
         learner_seed: 0,
+        repeat: 0,
         overrides: Default::default(),
     };
     let r = crate::common::run_builtin(&w, &config, Some(rapier_oracle.clone()), &mut NoObserver)

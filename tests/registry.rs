@@ -287,6 +287,7 @@ fn a_learner_that_chooses_its_context_trains_there_and_only_inside_the_world() {
         physics: fcps::sim::Physics::Analytic,
         world_seed: 1,
         learner_seed: 0,
+        repeat: 0,
         overrides: Default::default(),
     };
     let picky = |x_m: f64| {

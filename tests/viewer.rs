@@ -31,6 +31,7 @@ fn config(episodes: usize) -> RunConfig {
         physics: Physics::Rapier,
         world_seed: 2,
         learner_seed: 0,
+        repeat: 0,
         overrides: Default::default(),
     }
 }

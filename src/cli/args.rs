@@ -179,6 +179,11 @@ pub struct ExperimentArgs {
     /// Number of worlds (seeds 1..=N), overriding the preset (1 to 10000).
     #[arg(long, allow_negative_numbers = true, value_parser = limit(limits::WORLDS))]
     pub worlds: Option<usize>,
+    /// Runs per arm and world, overriding the file (1 to 1000; default 1): repeat r re-seeds the
+    /// targets, initial shots, noise and learner of each world (same hills), and the report shows
+    /// the spread between worlds and within them.
+    #[arg(long, allow_negative_numbers = true, value_parser = limit(limits::REPEATS))]
+    pub repeats: Option<usize>,
     /// Episodes per run, overriding the preset (10 to 100000).
     #[arg(long, allow_negative_numbers = true, value_parser = limit(EXPERIMENT_EPISODES))]
     pub episodes: Option<usize>,
@@ -200,7 +205,8 @@ pub struct ExperimentArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
-    /// Record every run that runs now as DIR/WORLD-seedS-METHOD-SETTINGS-PHYSICS.rrd (Rerun).
+    /// Record every run that runs now as DIR/WORLD-seedS-METHOD-SETTINGS-PHYSICS[-rR][-pHASH].rrd
+    /// (Rerun; `-rR` for a repeat R > 0, `-pHASH` for a sweep point).
     #[arg(long, value_name = "DIR")]
     pub record: Option<std::path::PathBuf>,
     /// With --record: posterior images every N learner-chosen episodes (0: none).

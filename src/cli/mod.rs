@@ -293,6 +293,7 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
         physics: a.physics,
         world_seed: seed,
         learner_seed: a.learner_seed,
+        repeat: 0,
         overrides: Default::default(),
     };
     let learner = config.learner(registry, &world)?;
@@ -416,6 +417,9 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
     if let Some(e) = a.episodes {
         spec.episodes = limits::EXPERIMENT_EPISODES.check("--episodes", e)?;
     }
+    if let Some(r) = a.repeats {
+        spec.repeats = limits::REPEATS.check("--repeats", r)?;
+    }
     if let Some(p) = a.physics {
         spec.physics = p;
     }
@@ -426,6 +430,7 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
             .map(|m| Arm::named(registry, m).map_err(|e| anyhow::anyhow!("--methods: {e}")))
             .collect::<Result<_>>()?;
     }
+    spec.check_runs()?;
     let record_options = record::options(a.posterior_every)?;
     if a.record.is_some() && !crate::viewer::AVAILABLE {
         bail!(
@@ -519,11 +524,16 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
     progress.bar.finish_and_clear();
     if !a.quiet {
         eprintln!(
-            "{} runs done, {} already complete, in {:.1} s ({} worlds × {} arms × {} episodes, {} physics)",
+            "{} runs done, {} already complete, in {:.1} s ({} worlds{} × {} arms × {} episodes, {} physics)",
             outcome.ran,
             outcome.skipped,
             started.elapsed().as_secs_f64(),
             spec.seeds.len(),
+            if spec.repeats > 1 {
+                format!(" × {} repeats", spec.repeats)
+            } else {
+                String::new()
+            },
             spec.arms.len(),
             spec.episodes,
             spec.physics.name()

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::oracle::OracleTarget;
 use super::protocol::{Checkpoint, evaluate};
-use super::seeds::{self, stream};
+use super::seeds::{self, repeat_stream};
 use super::{Observer, Proposal};
 use crate::learner::method::{LearnerOverrides, MethodId, OverrideError};
 use crate::learner::optimise::to_launch;
@@ -43,6 +43,10 @@ pub struct RunConfig {
     pub world_seed: u64,
     /// Extra seed mixed into the learner's own stream.
     pub learner_seed: u64,
+    /// Repeat of the world (0: its own streams; r > 0 re-seeds targets, initial shots, noise, the
+    /// learner and the evaluation candidates, same hills: see [`seeds`]).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub repeat: usize,
     /// Sweep-point parameters (`world.<path>` and `learner.<name>`), empty for a plain run.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub overrides: BTreeMap<String, toml::Value>,
@@ -58,6 +62,11 @@ impl RunConfig {
         let overrides = LearnerOverrides::from_overrides(&self.overrides)?;
         Ok(registry.build(self.method.as_str(), self.settings, world, &overrides)?)
     }
+}
+
+/// Whether a count is 0 (what serde leaves out of a file).
+pub(crate) fn is_zero(r: &usize) -> bool {
+    *r == 0
 }
 
 /// The `world.*` entries of a sweep point as (path in the world file, value).
@@ -149,18 +158,19 @@ pub struct RunResult {
 }
 
 /// The contexts a world draws for a run's episodes, in order: the `targets` and `env` streams of
-/// the world seed (every method sees the same ones; a passive learner trains in exactly these).
+/// the world seed and repeat (every method sees the same ones; a passive learner trains in exactly
+/// these).
 pub struct DrawnContexts {
     targets: rand_chacha::ChaCha8Rng,
     env: rand_chacha::ChaCha8Rng,
 }
 
 impl DrawnContexts {
-    /// The stream of a world seed.
-    pub fn new(world_seed: u64) -> Self {
+    /// The stream of a world seed's repeat.
+    pub fn new(world_seed: u64, repeat: usize) -> Self {
         Self {
-            targets: stream(world_seed, "targets"),
-            env: stream(world_seed, "env"),
+            targets: repeat_stream(world_seed, repeat, "targets"),
+            env: repeat_stream(world_seed, repeat, "env"),
         }
     }
 
@@ -180,9 +190,9 @@ impl DrawnContexts {
         Context { target, env }
     }
 
-    /// The first `n` contexts of `world_seed` in `world`.
-    pub fn first(world: &World, world_seed: u64, n: usize) -> Vec<Context> {
-        let mut s = Self::new(world_seed);
+    /// The first `n` contexts of `world_seed`'s repeat in `world`.
+    pub fn first(world: &World, world_seed: u64, repeat: usize, n: usize) -> Vec<Context> {
+        let mut s = Self::new(world_seed, repeat);
         (0..n).map(|_| s.next(world)).collect()
     }
 }
@@ -223,14 +233,16 @@ pub fn run(
         });
     }
     let sim = config.physics.backend(world);
-    let seed = config.world_seed;
-    let mut drawn_contexts = DrawnContexts::new(seed);
-    let (mut initial_rng, mut noise_rng) = (stream(seed, "initial"), stream(seed, "noise"));
-    let mut learner_rng = stream(
+    let (seed, r) = (config.world_seed, config.repeat);
+    let mut drawn_contexts = DrawnContexts::new(seed, r);
+    let mut initial_rng = repeat_stream(seed, r, "initial");
+    let mut noise_rng = repeat_stream(seed, r, "noise");
+    let mut learner_rng = repeat_stream(
         seed ^ seeds::stream_seed(config.learner_seed, "learner-seed"),
+        r,
         "learner",
     );
-    let mut eval_rng = stream(seed, "eval");
+    let mut eval_rng = repeat_stream(seed, r, "eval");
     let contexts = world.evaluation_contexts(config.grid);
     let mut episodes = Vec::with_capacity(config.episodes);
     let mut checkpoints = Vec::new();

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::episode::world_overrides;
-use super::limits::{EXPERIMENT_EPISODES, OutOfRange, WORLDS};
+use super::limits::{EXPERIMENT_EPISODES, OutOfRange, REPEATS, WORLDS};
 use super::runner::{Arm, ExperimentSpec, Preset};
 use crate::learner::method::{LearnerOverrides, OverrideError};
 use crate::learner::registry::{Registry, RegistryError};
@@ -23,6 +23,7 @@ use crate::world::{World, WorldError};
 /// ```toml
 /// preset = "quick"
 /// worlds = 3
+/// repeats = 2
 /// methods = ["fcps:authors"]
 /// [sweep]
 /// "learner.kappa" = [0.5, 1.0, 2.0]
@@ -45,6 +46,10 @@ pub struct ExperimentFile {
     /// Episodes per run.
     #[serde(default)]
     pub episodes: Option<usize>,
+    /// Runs per (arm, world, point), each with re-seeded targets, initial shots, noise and
+    /// learner (default 1).
+    #[serde(default)]
+    pub repeats: Option<usize>,
     /// Physics.
     #[serde(default)]
     pub physics: Option<Physics>,
@@ -143,6 +148,9 @@ impl ExperimentSpec {
         if let Some(e) = f.episodes {
             spec.episodes = EXPERIMENT_EPISODES.check("episodes =", e)?;
         }
+        if let Some(r) = f.repeats {
+            spec.repeats = REPEATS.check("repeats =", r)?;
+        }
         if let Some(p) = f.physics {
             spec.physics = p;
         }
@@ -183,6 +191,7 @@ impl ExperimentSpec {
             World::load_with(&spec.world, seed, &world_overrides(p))?;
         }
         spec.points = points;
+        spec.check_runs()?;
         Ok(spec)
     }
 }

@@ -64,6 +64,16 @@ pub const WORLDS: Limit = Limit {
     max: 10_000,
 };
 
+/// Repeats per (arm, world, point) of an experiment.
+pub const REPEATS: Limit = Limit { min: 1, max: 1000 };
+
+/// Runs of one experiment (worlds × sweep points × repeats × arms): each leaves a result file of a
+/// few hundred kB at the paper's length.
+pub const RUNS: Limit = Limit {
+    min: 1,
+    max: 1_000_000,
+};
+
 /// Worker threads of an experiment.
 pub const THREADS: Limit = Limit { min: 1, max: 1024 };
 

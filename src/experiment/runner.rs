@@ -16,6 +16,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::episode::{DrawnContexts, world_overrides};
+use super::limits::{OutOfRange, RUNS};
 use super::oracle::{ORACLE_FAMILY, OracleBudget, OracleTarget, oracle_for, oracle_for_contexts};
 use super::results::{read_oracle, write_atomic, write_oracle};
 use super::seeds::stream_seed;
@@ -84,6 +85,30 @@ pub struct ExperimentSpec {
     /// Sweep points: each a set of `world.<path>` / `learner.<name>` values, its own curve per arm
     /// (one empty point for a plain experiment).
     pub points: Vec<BTreeMap<String, toml::Value>>,
+    /// Runs per (arm, world, point): repeat r = 0, 1, … re-seeds the world's streams, same hills
+    /// (see [`super::seeds`]); 1 for the paper's protocol.
+    #[serde(default = "one")]
+    pub repeats: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+impl ExperimentSpec {
+    /// Runs in all (worlds × sweep points × repeats × arms), checked against [`RUNS`].
+    pub fn check_runs(&self) -> Result<usize, OutOfRange> {
+        let n = [
+            self.seeds.len(),
+            self.points.len().max(1),
+            self.repeats.max(1),
+            self.arms.len(),
+        ]
+        .iter()
+        .try_fold(1usize, |acc, &k| acc.checked_mul(k))
+        .unwrap_or(usize::MAX);
+        RUNS.check("runs (worlds × sweep points × repeats × arms)", n)
+    }
 }
 
 /// The presets.
@@ -136,6 +161,7 @@ impl Preset {
             eval_every: 10,
             grid: 8,
             points: vec![BTreeMap::new()],
+            repeats: 1,
         }
     }
 }
@@ -176,19 +202,42 @@ pub enum ExperimentError {
     },
 }
 
-/// The (arm, world seed) list in its fixed order (world-major), and the shard's part of it: a
-/// shard K of N takes the worlds with index ≡ K − 1 (mod N), all arms of each, so each world's oracle
-/// is computed by one shard only.
-pub fn work_list(spec: &ExperimentSpec, shard: Option<(usize, usize)>) -> Vec<(Arm, u64, usize)> {
-    spec.seeds
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| shard.is_none_or(|(k, n)| i % n == k - 1))
-        .flat_map(|(_, &seed)| {
-            (0..spec.points.len().max(1))
-                .flat_map(move |p| spec.arms.iter().map(move |a| (a.clone(), seed, p)))
-        })
-        .collect()
+/// One run of an experiment: an arm in a world, at a sweep point, in a repeat.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Work {
+    /// The arm.
+    pub arm: Arm,
+    /// World seed.
+    pub seed: u64,
+    /// Index into [`ExperimentSpec::points`].
+    pub point: usize,
+    /// Repeat, 0 to [`ExperimentSpec::repeats`] − 1.
+    pub repeat: usize,
+}
+
+/// The run list in its fixed order (world-major, then point, repeat, arm), and the shard's part of
+/// it: a shard K of N takes the worlds with index ≡ K − 1 (mod N), every point, repeat and arm of
+/// each, so each world's oracle is computed by one shard only.
+pub fn work_list(spec: &ExperimentSpec, shard: Option<(usize, usize)>) -> Vec<Work> {
+    let mut work = Vec::new();
+    for (i, &seed) in spec.seeds.iter().enumerate() {
+        if shard.is_some_and(|(k, n)| i % n != k - 1) {
+            continue;
+        }
+        for point in 0..spec.points.len().max(1) {
+            for repeat in 0..spec.repeats.max(1) {
+                for arm in &spec.arms {
+                    work.push(Work {
+                        arm: arm.clone(),
+                        seed,
+                        point,
+                        repeat,
+                    });
+                }
+            }
+        }
+    }
+    work
 }
 
 /// Moves an unusable file aside so it is neither used nor lost: to `NAME.rejected`, or
@@ -378,8 +427,9 @@ pub fn run_experiment(
     }
     let problems = Mutex::new(Vec::new());
     let counts = Mutex::new((0usize, 0usize));
-    // (world seed, sweep point) groups in parallel; each group's arms in parallel after its oracles.
-    let mut groups: Vec<(u64, usize)> = work.iter().map(|(_, s, p)| (*s, *p)).collect();
+    // (world seed, sweep point) groups in parallel; each group's runs in parallel after its
+    // oracles (one evaluation oracle per world, one training oracle per repeat's drawn contexts).
+    let mut groups: Vec<(u64, usize)> = work.iter().map(|w| (w.seed, w.point)).collect();
     groups.dedup();
     let empty = BTreeMap::new();
     groups
@@ -392,11 +442,11 @@ pub fn run_experiment(
             let world = world_spec.check(&source_name, seed)?;
             let pending: Vec<(Arm, RunConfig, PathBuf)> = work
                 .iter()
-                .filter(|(_, s, p)| *s == seed && *p == point)
-                .filter_map(|(arm, _, _)| {
+                .filter(|w| w.seed == seed && w.point == point)
+                .filter_map(|w| {
                     let config = RunConfig {
-                        method: arm.method.clone(),
-                        settings: arm.settings,
+                        method: w.arm.method.clone(),
+                        settings: w.arm.settings,
                         episodes: spec.episodes,
                         initial: spec.initial,
                         eval_every: spec.eval_every,
@@ -404,6 +454,7 @@ pub fn run_experiment(
                         physics: spec.physics,
                         world_seed: seed,
                         learner_seed: 0,
+                        repeat: w.repeat,
                         overrides: overrides.clone(),
                     };
                     let id = RunIdentity::of(&world, &world_source, &config);
@@ -414,7 +465,7 @@ pub fn run_experiment(
                                 if let Ok(mut c) = counts.lock() {
                                     c.1 += 1;
                                 }
-                                progress.run_done(arm, true);
+                                progress.run_done(&w.arm, true);
                                 return None;
                             }
                             Err(problem) => {
@@ -425,30 +476,33 @@ pub fn run_experiment(
                             }
                         }
                     }
-                    Some((arm.clone(), config, path))
+                    Some((w.arm.clone(), config, path))
                 })
                 .collect();
             if pending.is_empty() {
                 return Ok(());
             }
             let oracle = cached_oracle(&world, spec.grid, spec.physics, seed, out, &|_| {})?;
-            let passive = pending.iter().any(|(arm, _, _)| {
-                registry
-                    .get(arm.method.as_str())
-                    .is_ok_and(|e| e.chooses == Chooses::Nothing)
-            });
-            let drawn = DrawnContexts::first(&world, seed, spec.episodes);
-            let drawn_oracle = if passive {
-                Some(cached_training_oracle(
-                    &world,
-                    spec.physics,
-                    &drawn,
-                    seed,
-                    out,
-                )?)
-            } else {
-                None
-            };
+            // Per repeat with a passive arm pending: the contexts it trains in and their oracle.
+            let mut passive_repeats: Vec<usize> = pending
+                .iter()
+                .filter(|(arm, _, _)| {
+                    registry
+                        .get(arm.method.as_str())
+                        .is_ok_and(|e| e.chooses == Chooses::Nothing)
+                })
+                .map(|(_, c, _)| c.repeat)
+                .collect();
+            passive_repeats.sort_unstable();
+            passive_repeats.dedup();
+            let drawn: BTreeMap<usize, (Vec<Context>, Vec<OracleTarget>)> = passive_repeats
+                .par_iter()
+                .map(|&r| {
+                    let contexts = DrawnContexts::first(&world, seed, r, spec.episodes);
+                    let o = cached_training_oracle(&world, spec.physics, &contexts, seed, out)?;
+                    Ok((r, (contexts, o)))
+                })
+                .collect::<Result<_, ExperimentError>>()?;
             pending
                 .par_iter()
                 .try_for_each(|(arm, config, path)| -> Result<(), ExperimentError> {
@@ -473,8 +527,8 @@ pub fn run_experiment(
                         p.push(problem);
                     }
                     let contexts = trained_in(&result);
-                    let training_regret = match &drawn_oracle {
-                        Some(o) if contexts == drawn => training_regret(&result, o),
+                    let training_regret = match drawn.get(&config.repeat) {
+                        Some((c, o)) if *c == contexts => training_regret(&result, o),
                         _ => training_regret(
                             &result,
                             &cached_training_oracle(&world, spec.physics, &contexts, seed, out)?,

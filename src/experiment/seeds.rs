@@ -6,6 +6,10 @@
 //! Streams: `targets` (one target per episode), `initial` (the random initial launches), `noise`
 //! (three normals per episode), `learner` (the learner's own choices, also mixed with
 //! `--learner-seed`), `eval` (candidates of the greedy searches at checkpoints).
+//!
+//! Repeats: repeat r > 0 of a world draws every one of these streams under the name `NAME-r{r}`
+//! (same hills, new targets, initial shots, noise and learner choices, still paired across
+//! methods); repeat 0 is the world's own streams, so a run without repeats is unchanged.
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -30,6 +34,15 @@ pub fn stream(world_seed: u64, name: &str) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(stream_seed(world_seed, name))
 }
 
+/// The RNG of stream `name` in repeat `repeat` of the world with seed `world_seed`.
+pub fn repeat_stream(world_seed: u64, repeat: usize, name: &str) -> ChaCha8Rng {
+    if repeat == 0 {
+        stream(world_seed, name)
+    } else {
+        stream(world_seed, &format!("{name}-r{repeat}"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -39,5 +52,19 @@ mod tests {
         assert_ne!(stream_seed(1, "targets"), stream_seed(1, "noise"));
         assert_ne!(stream_seed(1, "targets"), stream_seed(2, "targets"));
         assert_eq!(stream_seed(3, "initial"), stream_seed(3, "initial"));
+    }
+
+    #[test]
+    fn repeat_zero_is_the_world_stream_and_repeats_differ() {
+        use rand::RngExt;
+        let draw = |mut r: ChaCha8Rng| r.random::<u64>();
+        assert_eq!(draw(repeat_stream(5, 0, "noise")), draw(stream(5, "noise")));
+        let (a, b) = (
+            draw(repeat_stream(5, 1, "noise")),
+            draw(repeat_stream(5, 2, "noise")),
+        );
+        assert_ne!(a, draw(stream(5, "noise")));
+        assert_ne!(a, b);
+        assert_eq!(a, draw(repeat_stream(5, 1, "noise")));
     }
 }

@@ -79,6 +79,9 @@ pub struct RunIdentity {
     pub grid: usize,
     /// Learner seed.
     pub learner_seed: u64,
+    /// Repeat of the world (0, the world's own streams, is not written).
+    #[serde(default, skip_serializing_if = "super::episode::is_zero")]
+    pub repeat: usize,
     /// Sweep-point parameters (empty for a plain run).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub overrides: BTreeMap<String, toml::Value>,
@@ -108,22 +111,15 @@ impl RunIdentity {
             eval_every: c.eval_every,
             grid: c.grid,
             learner_seed: c.learner_seed,
+            repeat: c.repeat,
             overrides: c.overrides.clone(),
         }
     }
 
     /// The file name of its result.
     pub fn file_name(&self) -> String {
-        let point = if self.overrides.is_empty() {
-            String::new()
-        } else {
-            format!(
-                "-p{:016x}",
-                super::seeds::stream_seed(0, &point_label(&self.overrides))
-            )
-        };
         format!(
-            "{}-seed{}-w{}-{}-{}-{}-e{}-i{}-x{}-g{}-l{}{point}.json",
+            "{}-seed{}-w{}-{}-{}-{}-e{}-i{}-x{}-g{}-l{}{}.json",
             self.world,
             self.world_seed,
             self.world_content.get(..8).unwrap_or(&self.world_content),
@@ -134,9 +130,26 @@ impl RunIdentity {
             self.initial,
             self.eval_every,
             self.grid,
-            self.learner_seed
+            self.learner_seed,
+            run_suffix(self.repeat, &self.overrides)
         )
     }
+}
+
+/// What tells apart the runs of one arm in one world: `-rR` for a repeat R > 0, then `-pHASH` for
+/// a sweep point (a hash of its [`point_label`]); empty for a plain run.
+pub fn run_suffix(repeat: usize, overrides: &BTreeMap<String, toml::Value>) -> String {
+    let mut s = String::new();
+    if repeat > 0 {
+        s.push_str(&format!("-r{repeat}"));
+    }
+    if !overrides.is_empty() {
+        s.push_str(&format!(
+            "-p{:016x}",
+            super::seeds::stream_seed(0, &point_label(overrides))
+        ));
+    }
+    s
 }
 
 /// A result file.

@@ -12,7 +12,9 @@ use crate::learner::Settings;
 use crate::learner::method::MethodId;
 use crate::learner::registry::Registry;
 
-/// One arm's curve: per checkpoint episode, the per-world mean grid rewards and regrets.
+/// One arm's curve: per checkpoint episode, the per-world mean grid rewards and regrets. With
+/// repeats per world, a world's value is the mean over its repeats, and the runs themselves are
+/// kept for the within-world spread.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Curve {
     /// `method:settings@physics-eEPISODES[ [sweep point]]`.
@@ -25,20 +27,27 @@ pub struct Curve {
     pub rest: String,
     /// Checkpoint episodes.
     pub episodes: Vec<usize>,
-    /// rewards[k][w]: world w's mean grid reward at checkpoint k (worlds in seed order).
+    /// rewards[k][w]: world w's mean grid reward at checkpoint k (worlds in seed order; the mean
+    /// over its repeats).
     pub rewards: Vec<Vec<f64>>,
     /// Same for the mean regret (NaN without an oracle).
     pub regrets: Vec<Vec<f64>>,
+    /// run_rewards[k][w][i]: the mean grid reward of world w's i-th repeat (in repeat order).
+    pub run_rewards: Vec<Vec<Vec<f64>>>,
+    /// Same for the mean regret.
+    pub run_regrets: Vec<Vec<Vec<f64>>>,
     /// World seeds, in order.
     pub seeds: Vec<u64>,
+    /// Repeats present per world, in order.
+    pub repeats: Vec<Vec<usize>>,
     /// Mean oracle grid reward per world.
     pub oracle: Vec<f64>,
-    /// Σ −reward over training episodes, per world.
+    /// Σ −reward over training episodes, per world (mean over its repeats).
     pub training_cost: Vec<f64>,
-    /// Σ (oracle − reward) over training episodes, per world (NaN for a result written without
-    /// it).
+    /// Σ (oracle − reward) over training episodes, per world, mean over its repeats (NaN for a
+    /// result written without it).
     pub training_regret: Vec<f64>,
-    /// Wall time per world's run, seconds.
+    /// Wall time of each world's runs, seconds (summed over its repeats).
     pub wall_secs: Vec<f64>,
 }
 
@@ -187,62 +196,137 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
         .map(|(label, runs)| {
             let rest = runs[0].0.clone();
             let mut runs: Vec<StoredResult> = runs.into_iter().map(|(_, s)| s).collect();
-            runs.sort_by_key(|s| s.identity.world_seed);
-            let episodes: Vec<usize> = runs[0]
-                .result
-                .checkpoints
-                .iter()
-                .map(|c| c.episode)
-                .collect();
-            let k = episodes.len();
-            Curve {
-                label,
-                method: runs[0].identity.method.clone(),
-                settings: runs[0].identity.settings,
-                rest,
-                rewards: (0..k)
-                    .map(|i| {
-                        runs.iter()
-                            .map(|r| r.result.checkpoints[i].mean_reward)
-                            .collect()
-                    })
-                    .collect(),
-                regrets: (0..k)
-                    .map(|i| {
-                        runs.iter()
-                            .map(|r| r.result.checkpoints[i].mean_regret.unwrap_or(f64::NAN))
-                            .collect()
-                    })
-                    .collect(),
-                seeds: runs.iter().map(|r| r.identity.world_seed).collect(),
-                oracle: runs
-                    .iter()
-                    .map(|r| {
-                        r.result.oracle.as_ref().map_or(f64::NAN, |o| {
-                            mean(&o.iter().map(|t| t.reward).collect::<Vec<_>>())
-                        })
-                    })
-                    .collect(),
-                training_cost: runs
-                    .iter()
-                    .map(|r| -r.result.episodes.iter().map(|e| e.reward).sum::<f64>())
-                    .collect(),
-                training_regret: runs
-                    .iter()
-                    .map(|r| {
-                        if r.training_regret.is_empty() {
-                            f64::NAN
-                        } else {
-                            r.training_regret.iter().sum()
-                        }
-                    })
-                    .collect(),
-                wall_secs: runs.iter().map(|r| r.result.wall_secs).collect(),
-                episodes,
-            }
+            runs.sort_by_key(|s| (s.identity.world_seed, s.identity.repeat));
+            curve(label, rest, &runs)
         })
         .collect();
     Loaded { curves, problems }
+}
+
+/// The curve of one arm's runs (sorted by world seed, then repeat).
+fn curve(label: String, rest: String, runs: &[StoredResult]) -> Curve {
+    let episodes: Vec<usize> = runs[0]
+        .result
+        .checkpoints
+        .iter()
+        .map(|c| c.episode)
+        .collect();
+    // Runs grouped by world, in seed order.
+    let mut worlds: Vec<Vec<&StoredResult>> = Vec::new();
+    for r in runs {
+        match worlds.last_mut() {
+            Some(w) if w[0].identity.world_seed == r.identity.world_seed => w.push(r),
+            _ => worlds.push(vec![r]),
+        }
+    }
+    let per_run = |f: &dyn Fn(&StoredResult) -> f64| -> Vec<f64> {
+        worlds
+            .iter()
+            .map(|w| mean(&w.iter().map(|r| f(r)).collect::<Vec<_>>()))
+            .collect()
+    };
+    let at = |k: usize, f: &dyn Fn(&crate::experiment::protocol::Checkpoint) -> f64| {
+        worlds
+            .iter()
+            .map(|w| w.iter().map(|r| f(&r.result.checkpoints[k])).collect())
+            .collect::<Vec<Vec<f64>>>()
+    };
+    let run_rewards: Vec<Vec<Vec<f64>>> = (0..episodes.len())
+        .map(|k| at(k, &|c| c.mean_reward))
+        .collect();
+    let run_regrets: Vec<Vec<Vec<f64>>> = (0..episodes.len())
+        .map(|k| at(k, &|c| c.mean_regret.unwrap_or(f64::NAN)))
+        .collect();
+    let world_means = |v: &Vec<Vec<Vec<f64>>>| -> Vec<Vec<f64>> {
+        v.iter()
+            .map(|k| k.iter().map(|w| mean(w)).collect())
+            .collect()
+    };
+    Curve {
+        label,
+        method: runs[0].identity.method.clone(),
+        settings: runs[0].identity.settings,
+        rest,
+        rewards: world_means(&run_rewards),
+        regrets: world_means(&run_regrets),
+        run_rewards,
+        run_regrets,
+        seeds: worlds.iter().map(|w| w[0].identity.world_seed).collect(),
+        repeats: worlds
+            .iter()
+            .map(|w| w.iter().map(|r| r.identity.repeat).collect())
+            .collect(),
+        oracle: per_run(&|r| {
+            r.result.oracle.as_ref().map_or(f64::NAN, |o| {
+                mean(&o.iter().map(|t| t.reward).collect::<Vec<_>>())
+            })
+        }),
+        training_cost: per_run(&|r| -r.result.episodes.iter().map(|e| e.reward).sum::<f64>()),
+        training_regret: per_run(&|r| {
+            if r.training_regret.is_empty() {
+                f64::NAN
+            } else {
+                r.training_regret.iter().sum()
+            }
+        }),
+        wall_secs: worlds
+            .iter()
+            .map(|w| w.iter().map(|r| r.result.wall_secs).sum())
+            .collect(),
+        episodes,
+    }
+}
+
+/// How one checkpoint's values split into spread between worlds and within them (one-way
+/// random-effects analysis of variance over the runs, worlds as groups).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spread {
+    /// Worlds.
+    pub worlds: usize,
+    /// Runs in all.
+    pub runs: usize,
+    /// Sample sd of the world means (what the ±2 sd bands show).
+    pub sd_of_world_means: f64,
+    /// Pooled within-world sd: the spread of repeats of one world (NaN without a world of two
+    /// or more repeats).
+    pub within_sd: f64,
+    /// sd of the worlds' true means: the between-world component, max(0, var(world means) −
+    /// within² / mean repeats)^½ (NaN without within-world repeats).
+    pub between_sd: f64,
+}
+
+impl Spread {
+    /// Of `values[w][i]`: world w's i-th repeat.
+    pub fn of(values: &[Vec<f64>]) -> Spread {
+        let means: Vec<f64> = values.iter().map(|w| mean(w)).collect();
+        let runs: usize = values.iter().map(Vec::len).sum();
+        let (mut ss, mut df) = (0.0, 0usize);
+        for w in values.iter().filter(|w| w.len() > 1) {
+            let m = mean(w);
+            ss += w.iter().map(|x| (x - m).powi(2)).sum::<f64>();
+            df += w.len() - 1;
+        }
+        let within_var = if df > 0 { ss / df as f64 } else { f64::NAN };
+        // Harmonic mean of the repeat counts: the variance of a world mean is within² / n_w.
+        let inv_n = mean(
+            &values
+                .iter()
+                .map(|w| 1.0 / w.len().max(1) as f64)
+                .collect::<Vec<_>>(),
+        );
+        let sdm = sd(&means);
+        Spread {
+            worlds: values.len(),
+            runs,
+            sd_of_world_means: sdm,
+            within_sd: within_var.sqrt(),
+            between_sd: if within_var.is_nan() {
+                f64::NAN
+            } else {
+                (sdm * sdm - within_var * inv_n).max(0.0).sqrt()
+            },
+        }
+    }
 }
 
 /// Two-sided 97.5 % quantile of Student's t with `df` degrees of freedom.
@@ -262,21 +346,26 @@ pub fn t975(df: usize) -> f64 {
 
 /// `curves.csv`: one row per (arm, checkpoint).
 pub fn curves_csv(curves: &[Curve]) -> String {
-    let mut s = String::from("method,episode,mean,sd,n_worlds,mean_regret\n");
+    let mut s = String::from("method,episode,mean,sd,n_worlds,mean_regret,n_runs,within_sd\n");
+    let finite = |x: f64| {
+        if x.is_finite() {
+            x.to_string()
+        } else {
+            String::new()
+        }
+    };
     for c in curves {
         for (k, ep) in c.episodes.iter().enumerate() {
-            let regret = mean(&c.regrets[k]);
+            let spread = Spread::of(&c.run_rewards[k]);
             s.push_str(&format!(
-                "{},{ep},{},{},{},{}\n",
+                "{},{ep},{},{},{},{},{},{}\n",
                 c.label,
                 mean(&c.rewards[k]),
                 sd(&c.rewards[k]),
                 c.rewards[k].len(),
-                if regret.is_finite() {
-                    regret.to_string()
-                } else {
-                    String::new()
-                }
+                finite(mean(&c.regrets[k])),
+                spread.runs,
+                finite(spread.within_sd)
             ));
         }
     }
@@ -333,6 +422,13 @@ pub fn summary_md(registry: &Registry, loaded: &Loaded) -> String {
             oracle.len()
         ));
     }
+    if loaded
+        .curves
+        .iter()
+        .any(|c| c.repeats.iter().any(|r| r.len() > 1))
+    {
+        s.push_str(&spread_md(&loaded.curves));
+    }
     s.push_str(
         "\n## Paired per-world differences of the final mean reward (95 % CI, Student's t)\n\n",
     );
@@ -379,6 +475,50 @@ pub fn summary_md(registry: &Registry, loaded: &Loaded) -> String {
     s
 }
 
+/// The section on repeats: at the last checkpoint, how much of the spread of the final mean
+/// reward is between worlds and how much the luck of a run within one world.
+fn spread_md(curves: &[Curve]) -> String {
+    let mut s = String::from(
+        "\n## Spread of the final mean reward: between worlds and within them\n\n\
+         With repeats, a world's value is the mean of its repeats (the bands and the table above \
+         use it). Within-world sd: the pooled sd of one world's repeats (new targets, initial \
+         shots, noise and learner choices, same hills). Between-world sd: the sd of the worlds' \
+         own means, the within part removed (one-way random-effects ANOVA).\n\n\
+         | method | worlds | runs | sd of world means | within-world sd | between-world sd | within share of variance |\n\
+         |---|---|---|---|---|---|---|\n",
+    );
+    let cell = |x: f64| {
+        if x.is_finite() {
+            format!("{x:.4}")
+        } else {
+            "-".into()
+        }
+    };
+    for c in curves {
+        let Some(last) = c.run_rewards.last() else {
+            continue;
+        };
+        let sp = Spread::of(last);
+        let (w2, b2) = (sp.within_sd.powi(2), sp.between_sd.powi(2));
+        let share = w2 / (w2 + b2);
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} |\n",
+            c.label,
+            sp.worlds,
+            sp.runs,
+            cell(sp.sd_of_world_means),
+            cell(sp.within_sd),
+            cell(sp.between_sd),
+            if share.is_finite() {
+                format!("{:.0} %", 100.0 * share)
+            } else {
+                "-".into()
+            }
+        ));
+    }
+    s
+}
+
 /// Writes `curves.csv`, `summary.md`, `curves.png`, `curves.svg` into `out`; returns the summary.
 pub fn write_report(registry: &Registry, loaded: &Loaded, out: &Path) -> std::io::Result<String> {
     use crate::experiment::results::write_atomic;
@@ -394,7 +534,28 @@ pub fn write_report(registry: &Registry, loaded: &Loaded, out: &Path) -> std::io
 
 #[cfg(test)]
 mod tests {
-    use super::t975;
+    use super::{Spread, t975};
+
+    #[test]
+    fn spread_separates_worlds_from_repeats() {
+        // Three worlds at 0, 10, 20, each with two repeats ±1 around its mean: within-world
+        // variance 2, the world means' sd 10.
+        let v = vec![vec![-1.0, 1.0], vec![9.0, 11.0], vec![19.0, 21.0]];
+        let sp = Spread::of(&v);
+        assert_eq!((sp.worlds, sp.runs), (3, 6));
+        assert!((sp.sd_of_world_means - 10.0).abs() < 1e-12);
+        assert!((sp.within_sd - 2f64.sqrt()).abs() < 1e-12);
+        // var(world means) − within²/2 = 100 − 1.
+        assert!((sp.between_sd - 99f64.sqrt()).abs() < 1e-12);
+        // One run per world: no within part, so no between part either.
+        let one = Spread::of(&[vec![1.0], vec![3.0]]);
+        assert!(one.within_sd.is_nan() && one.between_sd.is_nan());
+        assert!((one.sd_of_world_means - 2f64.sqrt()).abs() < 1e-12);
+        // Worlds alike, all spread within: the between part is 0, not negative.
+        let alike = Spread::of(&[vec![0.0, 2.0], vec![2.0, 0.0]]);
+        assert_eq!(alike.between_sd.to_bits(), 0f64.to_bits());
+        assert!((alike.within_sd - 2f64.sqrt()).abs() < 1e-12);
+    }
 
     #[test]
     fn t_quantiles() {

@@ -207,14 +207,17 @@ pub fn recording_path(dir: &Path, world: &str, config: &RunConfig) -> PathBuf {
     dir.join(format!("{}.rrd", recording_name(world, config)))
 }
 
-/// A run's name: `WORLD-seedS-METHOD-SETTINGS-PHYSICS`.
+/// A run's name: `WORLD-seedS-METHOD-SETTINGS-PHYSICS`, then `-rR` for a repeat R > 0 and
+/// `-pHASH` for a sweep point (the hash its result file names too), so no two runs of an
+/// experiment share one.
 pub fn recording_name(world: &str, config: &RunConfig) -> String {
     format!(
-        "{world}-seed{}-{}-{}-{}",
+        "{world}-seed{}-{}-{}-{}{}",
         config.world_seed,
         config.method.as_str(),
         config.settings.name(),
-        config.physics.name()
+        config.physics.name(),
+        crate::experiment::stored::run_suffix(config.repeat, &config.overrides)
     )
 }
 
