@@ -64,13 +64,18 @@ impl BocpsConfig {
             ),
             // The same care as tuned FCPS-BO: the rewards' mean as prior mean (fitted
             // hyperparameters need it), the same refit schedule, priors and search effort.
-            Settings::Tuned => (
+            // `fixed` (not registered for BO-CPS): the same, hyperparameters held.
+            Settings::Tuned | Settings::Fixed => (
                 kernel.with_period(3 + env_dim, std::f64::consts::TAU),
                 PriorMean::OutputMean,
                 AcquisitionSpec::TUNED,
-                Hyperparameters::Fit {
-                    fit: tuned_fit(&authors_log, 23),
-                    schedule: RefitSchedule { first: 40 },
+                if settings == Settings::Fixed {
+                    Hyperparameters::Fixed
+                } else {
+                    Hyperparameters::Fit {
+                        fit: tuned_fit(&authors_log, 23),
+                        schedule: RefitSchedule { first: 40 },
+                    }
                 },
             ),
         };
@@ -92,7 +97,7 @@ impl BocpsConfig {
 pub const ENTRY: MethodEntry = MethodEntry {
     name: "bocps",
     about: "BO-CPS: GP of reward over (target, s^e, θ)",
-    settings: &Settings::ALL,
+    settings: &[Settings::Authors, Settings::Tuned],
     default_settings: Settings::Authors,
     baseline: None,
     chooses: Chooses::Nothing,

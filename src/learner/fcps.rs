@@ -83,7 +83,8 @@ impl FcpsConfig {
                 hyper: Hyperparameters::Fixed,
                 fit_grid: 4,
             },
-            Settings::Tuned => Self {
+            // `fixed` (not registered for FCPS-BO): the same, hyperparameters held.
+            Settings::Tuned | Settings::Fixed => Self {
                 // The mean of the re-scored rewards as prior mean: fitted hyperparameters need it
                 // (with a zero mean the marginal likelihood explains rewards of −20 as pure noise).
                 gp: GpSpec {
@@ -92,9 +93,13 @@ impl FcpsConfig {
                 },
                 env_dim,
                 acquisition: AcquisitionSpec::TUNED,
-                hyper: Hyperparameters::Fit {
-                    fit: tuned_fit(&authors_log, 17),
-                    schedule: RefitSchedule { first: 40 },
+                hyper: if settings == Settings::Fixed {
+                    Hyperparameters::Fixed
+                } else {
+                    Hyperparameters::Fit {
+                        fit: tuned_fit(&authors_log, 17),
+                        schedule: RefitSchedule { first: 40 },
+                    }
                 },
                 fit_grid: 4,
             },
@@ -106,7 +111,7 @@ impl FcpsConfig {
 pub const ENTRY: MethodEntry = MethodEntry {
     name: "fcps",
     about: "FCPS-BO: impact points re-scored per target, GP of reward over (s^e, θ)",
-    settings: &Settings::ALL,
+    settings: &[Settings::Authors, Settings::Tuned],
     default_settings: Settings::Authors,
     baseline: Some("bocps"),
     chooses: Chooses::Nothing,

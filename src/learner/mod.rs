@@ -12,6 +12,7 @@ pub mod direct;
 pub mod fcps;
 pub mod method;
 pub mod optimise;
+pub mod outcome;
 pub mod registry;
 
 use rand::Rng;
@@ -143,17 +144,20 @@ pub enum Settings {
     Authors,
     /// This project's: periodic azimuth, gradient-polished acquisition (see each method).
     Tuned,
+    /// This project's with the hyperparameters held at their starting values (no fit).
+    Fixed,
 }
 
 impl Settings {
     /// Every settings, in the order flags and reports list them.
-    pub const ALL: [Settings; 2] = [Settings::Authors, Settings::Tuned];
+    pub const ALL: [Settings; 3] = [Settings::Authors, Settings::Tuned, Settings::Fixed];
 
     /// Name in flags and files.
     pub fn name(self) -> &'static str {
         match self {
             Settings::Authors => "authors",
             Settings::Tuned => "tuned",
+            Settings::Fixed => "fixed",
         }
     }
 
@@ -166,14 +170,19 @@ impl Settings {
             Settings::Tuned => {
                 "this project's: periodic azimuth, gradient-polished acquisition, fitted hyperparameters"
             }
+            Settings::Fixed => {
+                "this project's, the hyperparameters held at their starting values (no fit)"
+            }
         }
     }
 
-    /// The settings these are compared against in the report (tuned against the authors').
+    /// The settings these are compared against in the report (tuned against the authors', fixed
+    /// against tuned).
     pub fn baseline(self) -> Option<Settings> {
         match self {
             Settings::Authors => None,
             Settings::Tuned => Some(Settings::Authors),
+            Settings::Fixed => Some(Settings::Tuned),
         }
     }
 }

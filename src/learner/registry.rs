@@ -11,7 +11,11 @@ use super::{Learner, LearnerError, Settings};
 use crate::world::World;
 
 /// The methods this build ships, in the order arms are listed and run.
-pub const BUILTIN: [MethodEntry; 2] = [super::fcps::ENTRY, super::bocps::ENTRY];
+pub const BUILTIN: [MethodEntry; 3] = [
+    super::fcps::ENTRY,
+    super::bocps::ENTRY,
+    super::outcome::ENTRY,
+];
 
 /// Why a method or an arm was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -217,8 +221,22 @@ mod tests {
             .collect();
         assert_eq!(
             labels,
-            ["fcps:authors", "fcps:tuned", "bocps:authors", "bocps:tuned"]
+            [
+                "fcps:authors",
+                "fcps:tuned",
+                "bocps:authors",
+                "bocps:tuned",
+                "outcome:tuned",
+                "outcome:fixed"
+            ]
         );
+        assert!(r.paired(("outcome", Settings::Tuned), ("fcps", Settings::Tuned)));
+        assert!(r.paired(("outcome", Settings::Fixed), ("outcome", Settings::Tuned)));
+        assert!(!r.paired(("outcome", Settings::Fixed), ("fcps", Settings::Tuned)));
+        assert!(matches!(
+            r.settings_for("outcome", Some(Settings::Authors)),
+            Err(RegistryError::UnsupportedSettings { supported, .. }) if supported == "tuned, fixed"
+        ));
         assert!(r.paired(("fcps", Settings::Tuned), ("bocps", Settings::Tuned)));
         assert!(!r.paired(("fcps", Settings::Tuned), ("bocps", Settings::Authors)));
         assert!(r.paired(("bocps", Settings::Tuned), ("bocps", Settings::Authors)));

@@ -1,0 +1,529 @@
+//! The outcome learner: models the impact point, not the reward (composite Bayesian optimisation,
+//! Astudillo & Frazier 2019). It stores exactly what FCPS-BO stores — environment context,
+//! commanded θ, impact point, the paper's f(τ) — and conditions one GP over (s^e, θ) with two
+//! output columns, the impact's x and y, sharing one factor and one set of hyperparameters. The
+//! reward is a known quadratic of the impact point, so for a Gaussian predictive impact its mean
+//! and variance are closed-form ([`reward_moments`]) for any target and reward weights.
+//!
+//! Nothing of the ballistics is assumed: the prior mean is the mean impact, the kernel stationary
+//! (azimuth periodic), the bearing free to differ from the azimuth (wind, azimuth noise).
+//!
+//! - Every outcome enters as what the episode was scored with: a `blocked` shot at the point under
+//!   the muzzle, a `left_terrain` or `timed_out` one at the point it was stopped — the reward of the
+//!   task is computed from that point, so the model predicts that point.
+//! - Launch noise: one fitted noise sd for both coordinates. The elevation noise's effect on the
+//!   impact grows with range (∂range/∂elevation); a homoscedastic noise averages it, so the
+//!   posterior is over-smoothed near the cannon and over-confident far from it. The greedy launch
+//!   uses the latent outcome (the evaluation shot is noise-free).
+//! - Greedy: argmax over θ of E[R] of the latent outcome. The prediction does not depend on the
+//!   target, so all targets of one environment share one batched prediction at one candidate set;
+//!   each target's best candidates are then polished with gradients.
+//! - Training: UCB on the reward's distribution, E[R] + κ·sd[R] (latent), κ = 1.
+
+use nalgebra::DMatrix;
+use rand::Rng;
+
+use super::acquisition::{Acquisition, AcquisitionSpec, Sigma};
+use super::fcps::StoredShot;
+use super::method::{Chooses, MethodEntry, Setup};
+use super::optimise::{Objective, Search, SearchBox, best_of, polish_one, to_array, to_launch};
+use super::optimise::{maximise, uniform_points};
+use super::{
+    Choice, Context, Inspection, Learner, LearnerError, Scale, Settings, SurfaceSpec, check_env,
+    prefixed, search_box,
+};
+use crate::gp::{
+    FitSpec, Gp, GpSpec, Hyperparameters, InputScaling, LogNormalPrior, PriorMean, Profile,
+    RefitSchedule, Stationary,
+};
+use crate::sim::Shot;
+use crate::task::{Launch, LaunchBounds, RewardWeights, TargetContext};
+
+/// The outcome learner's configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutcomeConfig {
+    /// The GP over (s^e, θ); its two output columns are the impact's x and y, metres.
+    pub gp: GpSpec,
+    /// Dimension of the environment context.
+    pub env_dim: usize,
+    /// Training acquisition (UCB's κ on the reward's distribution) and the searches.
+    pub acquisition: AcquisitionSpec,
+    /// Fitted on a schedule (`tuned`) or held (`fixed`).
+    pub hyper: Hyperparameters,
+}
+
+/// Starting hyperparameters, raw units: length scales of elevation (rad), azimuth (rad,
+/// periodic), speed (m/s); signal sd and noise sd of the impact coordinates (m).
+const START_LENGTH_SCALES: [f64; 3] = [0.4, 1.0, 1.5];
+const START_SIGNAL_SD: f64 = 8.0;
+const START_NOISE_SD: f64 = 0.2;
+
+impl OutcomeConfig {
+    /// `tuned` (fitted) or `fixed` (held at the starting values); environment contexts with these
+    /// length scales (empty: none). `authors` has no meaning here (the authors never built this
+    /// learner; the registry refuses it) and is built as `tuned`.
+    pub fn new(settings: Settings, env_length_scales: &[f64]) -> Self {
+        let env_dim = env_length_scales.len();
+        let length_scales: Vec<f64> = env_length_scales
+            .iter()
+            .copied()
+            .chain(START_LENGTH_SCALES)
+            .collect();
+        let start_log: Vec<f64> = length_scales
+            .iter()
+            .chain(&[START_SIGNAL_SD, START_NOISE_SD])
+            .map(|v| v.ln())
+            .collect();
+        let kernel = Stationary::new(Profile::Matern52, length_scales, START_SIGNAL_SD)
+            .with_period(env_dim + 1, std::f64::consts::TAU);
+        let gp = GpSpec {
+            kernel,
+            noise_sd: START_NOISE_SD,
+            mean: PriorMean::OutputMean,
+            scaling: InputScaling::identity(env_dim + 3),
+        };
+        let polished = Search::Polished {
+            candidates: 512,
+            polish: 2,
+            iters: 15,
+        };
+        let acquisition = AcquisitionSpec {
+            training: Acquisition::Ucb {
+                kappa: 1.0,
+                sigma: Sigma::Latent,
+            },
+            training_search: polished,
+            greedy_search: polished,
+            wrap_azimuth: true,
+        };
+        let hyper = match settings {
+            Settings::Fixed => Hyperparameters::Fixed,
+            Settings::Tuned | Settings::Authors => Hyperparameters::Fit {
+                fit: outcome_fit(&start_log, 29),
+                schedule: RefitSchedule { first: 10 },
+            },
+        };
+        Self {
+            gp,
+            env_dim,
+            acquisition,
+            hyper,
+        }
+    }
+
+    /// κ of the training UCB.
+    fn kappa(&self) -> f64 {
+        match self.acquisition.training {
+            Acquisition::Ucb { kappa, .. } => kappa,
+            Acquisition::Mean => 0.0,
+        }
+    }
+}
+
+/// The fit of the outcome GP: each log-parameter within ±2.3 (a factor of 10) of its start, the
+/// noise sd within [5 mm, 2 m], log-normal priors of sd 1 at the start (MAP), the warm start plus
+/// one seeded start, 30 L-BFGS iterations.
+fn outcome_fit(start_log: &[f64], seed: u64) -> FitSpec {
+    let n = start_log.len();
+    let mut log_bounds: Vec<[f64; 2]> = start_log.iter().map(|&p| [p - 2.3, p + 2.3]).collect();
+    log_bounds[n - 1] = [0.005_f64.ln(), 2.0_f64.ln()];
+    FitSpec {
+        log_bounds,
+        priors: start_log
+            .iter()
+            .map(|&mu| Some(LogNormalPrior { mu, sd: 1.0 }))
+            .collect(),
+        starts: 1,
+        max_iters: 30,
+        seed,
+    }
+}
+
+/// The outcome learner in the registry: paired with FCPS-BO (same settings) in the report.
+pub const ENTRY: MethodEntry = MethodEntry {
+    name: "outcome",
+    about: "outcome model: GP of the impact point over (s^e, θ), reward's mean and sd in closed form",
+    settings: &[Settings::Tuned, Settings::Fixed],
+    default_settings: Settings::Tuned,
+    baseline: Some("fcps"),
+    chooses: Chooses::Nothing,
+    build,
+};
+
+fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {
+    let mut c = OutcomeConfig::new(s.settings, &s.world.env_length_scales());
+    s.overrides
+        .apply(&mut c.acquisition, &mut c.gp, &mut c.hyper);
+    Ok(Box::new(OutcomeLearner::new(
+        c,
+        s.world.launch,
+        s.world.reward,
+    )?))
+}
+
+/// The mean and variance of the reward for an impact distributed N(μ, σ² I₂) at commanded θ
+/// (elevation, azimuth, speed): with d = μ − s and c = scale · distance_sq,
+/// E[R] = −c (|d|² + 2σ²) − penalties(θ) and Var[R] = c² (4σ⁴ + 4σ²|d|²)
+/// (each coordinate's (X − s)² has variance 2σ⁴ + 4 d² σ²; the coordinates are independent).
+pub fn reward_moments(
+    w: &RewardWeights,
+    target: &TargetContext,
+    mu: [f64; 2],
+    var: f64,
+    theta: &[f64],
+) -> (f64, f64) {
+    let (dx, dy) = (mu[0] - target.x_m, mu[1] - target.y_m);
+    let d2 = dx * dx + dy * dy;
+    let c = w.scale * w.distance_sq;
+    let penalty = w.scale * (w.speed * theta[2] + w.elevation_sq * theta[0] * theta[0]);
+    (
+        -c * (d2 + 2.0 * var) - penalty,
+        c * c * 4.0 * var * (var + d2),
+    )
+}
+
+/// The objective of one target: E[R] + κ·sd[R] of the latent outcome over θ (κ = 0: the greedy
+/// E[R]), the environment context pinned.
+struct RewardObjective<'a> {
+    gp: &'a Gp,
+    env: &'a [f64],
+    target: TargetContext,
+    weights: &'a RewardWeights,
+    kappa: f64,
+}
+
+impl RewardObjective<'_> {
+    fn combine(&self, mean: f64, var: f64) -> f64 {
+        if self.kappa > 0.0 {
+            mean + self.kappa * var.sqrt()
+        } else {
+            mean
+        }
+    }
+}
+
+impl Objective for RewardObjective<'_> {
+    fn values(&self, thetas: &[f64]) -> Vec<f64> {
+        match self.gp.predict(&prefixed(self.env, thetas, 3)) {
+            Ok(p) => thetas
+                .chunks_exact(3)
+                .enumerate()
+                .map(|(j, th)| {
+                    let mu = [p.mean[(0, j)], p.mean[(1, j)]];
+                    let (m, v) =
+                        reward_moments(self.weights, &self.target, mu, p.var_latent[j], th);
+                    self.combine(m, v)
+                })
+                .collect(),
+            Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
+        }
+    }
+
+    fn value_grad(&self, theta: &[f64]) -> (f64, Vec<f64>) {
+        let e = self.env.len();
+        let Ok(p) = self.gp.predict_with_grad(&prefixed(self.env, theta, 3)) else {
+            return (f64::NEG_INFINITY, vec![0.0; 3]);
+        };
+        let w = self.weights;
+        let (dx, dy) = (p.mean[0] - self.target.x_m, p.mean[1] - self.target.y_m);
+        let (d2, s2) = (dx * dx + dy * dy, p.var_latent);
+        let c = w.scale * w.distance_sq;
+        let (mean, var) = reward_moments(w, &self.target, [p.mean[0], p.mean[1]], s2, theta);
+        let sd = var.sqrt();
+        let grad = (0..3)
+            .map(|k| {
+                let (gx, gy, gv) = (
+                    p.mean_grad[(0, e + k)],
+                    p.mean_grad[(1, e + k)],
+                    p.var_grad[e + k],
+                );
+                let dd2 = 2.0 * (dx * gx + dy * gy);
+                let penalty = match k {
+                    0 => 2.0 * w.scale * w.elevation_sq * theta[0],
+                    2 => w.scale * w.speed,
+                    _ => 0.0,
+                };
+                let dmean = -c * (dd2 + 2.0 * gv) - penalty;
+                if self.kappa > 0.0 && sd > 0.0 {
+                    let dvar = c * c * 4.0 * (gv * (2.0 * s2 + d2) + s2 * dd2);
+                    dmean + self.kappa * dvar / (2.0 * sd)
+                } else {
+                    dmean
+                }
+            })
+            .collect();
+        (self.combine(mean, var), grad)
+    }
+}
+
+/// The outcome learner.
+#[derive(Clone)]
+pub struct OutcomeLearner {
+    config: OutcomeConfig,
+    sbox: SearchBox,
+    reward: RewardWeights,
+    shots: Vec<StoredShot>,
+    /// GP over (s^e, θ) of the impact (x, y).
+    gp: Gp,
+    /// Last fitted log-parameters (the warm start of the next fit).
+    warm: Option<Vec<f64>>,
+    /// Fits that failed (the previous hyperparameters were kept).
+    fit_failures: usize,
+}
+
+impl OutcomeLearner {
+    /// A learner with no shots.
+    pub fn new(
+        config: OutcomeConfig,
+        bounds: LaunchBounds,
+        reward: RewardWeights,
+    ) -> Result<Self, LearnerError> {
+        let gp = Gp::new(config.gp.clone(), &[], DMatrix::zeros(0, 2))?;
+        Ok(Self {
+            sbox: search_box(&bounds, &config.acquisition),
+            config,
+            reward,
+            shots: Vec::new(),
+            gp,
+            warm: None,
+            fit_failures: 0,
+        })
+    }
+
+    /// The stored shots.
+    pub fn shots(&self) -> &[StoredShot] {
+        &self.shots
+    }
+
+    /// The GP of the impact point.
+    pub fn gp(&self) -> &Gp {
+        &self.gp
+    }
+
+    /// Fits that failed so far.
+    pub fn fit_failures(&self) -> usize {
+        self.fit_failures
+    }
+
+    /// The predicted latent impact (x, y) and its sd per coordinate at `launch` in `env`.
+    pub fn predict_impact(
+        &self,
+        env: &[f64],
+        launch: &Launch,
+    ) -> Result<([f64; 2], f64), LearnerError> {
+        let p = self
+            .gp
+            .predict(&prefixed(env, &to_array(launch), 3))
+            .map_err(LearnerError::Inspect)?;
+        Ok(([p.mean[(0, 0)], p.mean[(1, 0)]], p.var_latent[0].sqrt()))
+    }
+
+    fn objective<'a>(
+        &'a self,
+        env: &'a [f64],
+        target: TargetContext,
+        kappa: f64,
+    ) -> RewardObjective<'a> {
+        RewardObjective {
+            gp: &self.gp,
+            env,
+            target,
+            weights: &self.reward,
+            kappa,
+        }
+    }
+
+    /// Refits on the summed marginal likelihood of both coordinates, then refactors. A failed fit
+    /// keeps the old hyperparameters.
+    fn refit(&mut self, fit: &FitSpec) -> Result<(), LearnerError> {
+        let warm = self
+            .warm
+            .clone()
+            .unwrap_or_else(|| crate::gp::fit::spec_log_params(self.gp.spec()));
+        match crate::gp::fit::fit_data(
+            self.gp.spec(),
+            self.gp.inputs_scaled(),
+            self.gp.outputs(),
+            fit,
+            Some(&warm),
+        ) {
+            Ok(out) => {
+                self.warm = Some(out.log_params);
+                self.config.gp = out.spec.clone();
+                let x = self.gp.inputs_scaled().to_vec();
+                self.gp = Gp::new_scaled(out.spec, &x, self.gp.outputs().clone())?;
+            }
+            Err(_) => self.fit_failures += 1,
+        }
+        Ok(())
+    }
+
+    /// Greedy launches for targets sharing one environment context: one candidate set, one
+    /// batched prediction, then each target's best candidates polished.
+    fn greedy_in_env(
+        &self,
+        env: &[f64],
+        targets: &[TargetContext],
+        rng: &mut dyn Rng,
+    ) -> Vec<Launch> {
+        let Search::Polished {
+            candidates,
+            polish,
+            iters,
+        } = self.config.acquisition.greedy_search
+        else {
+            return targets
+                .iter()
+                .map(|t| {
+                    let obj = self.objective(env, *t, 0.0);
+                    let search = self.config.acquisition.greedy_search;
+                    to_launch(&maximise(&obj, &self.sbox, &search, &[], rng).0)
+                })
+                .collect();
+        };
+        let cands = uniform_points(&self.sbox, None, 1.0, candidates.max(1), rng);
+        let Ok(p) = self.gp.predict(&prefixed(env, &cands, 3)) else {
+            return vec![to_launch(&cands); targets.len()];
+        };
+        targets
+            .iter()
+            .map(|t| {
+                let values: Vec<f64> = cands
+                    .chunks_exact(3)
+                    .enumerate()
+                    .map(|(j, th)| {
+                        let mu = [p.mean[(0, j)], p.mean[(1, j)]];
+                        reward_moments(&self.reward, t, mu, p.var_latent[j], th).0
+                    })
+                    .collect();
+                let obj = self.objective(env, *t, 0.0);
+                let mut best = best_of(&values, &cands, 3, 1).swap_remove(0);
+                for (start, _) in best_of(&values, &cands, 3, polish) {
+                    let (x, v) = polish_one(&obj, &self.sbox, start, iters);
+                    if v > best.1 {
+                        best = (x, v);
+                    }
+                }
+                to_launch(&best.0)
+            })
+            .collect()
+    }
+}
+
+/// The outcome learner's surfaces: the reward's expected value, its sd and the training
+/// acquisition for the context's target, and the predicted miss distance.
+pub const OUTCOME_SURFACES: &[SurfaceSpec] = &[
+    SurfaceSpec {
+        name: "mean",
+        title: "expected reward E[R] of the predicted impact (azimuth → , elevation ↑)",
+        scale: Scale::Auto,
+    },
+    SurfaceSpec {
+        name: "sd",
+        title: "sd of the reward, from the impact's predictive sd",
+        scale: Scale::Auto,
+    },
+    SurfaceSpec {
+        name: "acquisition",
+        title: "acquisition (UCB on the reward: E[R] + κ sd[R])",
+        scale: Scale::Auto,
+    },
+    SurfaceSpec {
+        name: "miss",
+        title: "predicted miss distance |E[impact] − target|, m",
+        scale: Scale::Auto,
+    },
+];
+
+impl Learner for OutcomeLearner {
+    fn name(&self) -> &'static str {
+        "outcome"
+    }
+
+    fn choose(&mut self, drawn: &Context, rng: &mut dyn Rng) -> Result<Choice, LearnerError> {
+        check_env(drawn, self.config.env_dim)?;
+        let obj = self.objective(&drawn.env.0, drawn.target, self.config.kappa());
+        let search = self.config.acquisition.training_search;
+        let launch = to_launch(&maximise(&obj, &self.sbox, &search, &[], rng).0);
+        Ok(Choice {
+            ctx: drawn.clone(),
+            launch,
+        })
+    }
+
+    fn observe(&mut self, ctx: &Context, shot: &Shot, _reward: f64) -> Result<(), LearnerError> {
+        check_env(ctx, self.config.env_dim)?;
+        let impact = shot.flight.impact_xy();
+        self.gp.append(
+            &prefixed(&ctx.env.0, &to_array(&shot.commanded), 3),
+            &impact,
+        )?;
+        self.shots.push(StoredShot {
+            env: ctx.env.0.clone(),
+            commanded: shot.commanded,
+            impact_xy: impact,
+        });
+        if let Some(fit) = self.config.hyper.due(self.shots.len()) {
+            let fit = fit.clone();
+            self.refit(&fit)?;
+        }
+        Ok(())
+    }
+
+    fn greedy(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch {
+        self.greedy_many(std::slice::from_ref(ctx), rng)[0]
+    }
+
+    fn greedy_many(&self, ctxs: &[Context], rng: &mut dyn Rng) -> Vec<Launch> {
+        // Group the contexts by environment (in order of first appearance); batch each group.
+        let mut out: Vec<Option<Launch>> = vec![None; ctxs.len()];
+        for i in 0..ctxs.len() {
+            if out[i].is_some() {
+                continue;
+            }
+            let members: Vec<usize> = (i..ctxs.len())
+                .filter(|&j| out[j].is_none() && ctxs[j].env == ctxs[i].env)
+                .collect();
+            let targets: Vec<TargetContext> = members.iter().map(|&j| ctxs[j].target).collect();
+            for (&j, l) in members
+                .iter()
+                .zip(self.greedy_in_env(&ctxs[i].env.0, &targets, rng))
+            {
+                out[j] = Some(l);
+            }
+        }
+        out.into_iter().flatten().collect()
+    }
+
+    fn surfaces(&self) -> &'static [SurfaceSpec] {
+        OUTCOME_SURFACES
+    }
+
+    fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Result<Inspection, LearnerError> {
+        let p = self
+            .gp
+            .predict(&prefixed(&ctx.env.0, thetas, 3))
+            .map_err(LearnerError::Inspect)?;
+        let kappa = self.config.kappa();
+        let t = ctx.target;
+        let m = p.var_latent.len();
+        let mut values = vec![Vec::with_capacity(m); 4];
+        for (j, th) in thetas.chunks_exact(3).enumerate() {
+            let mu = [p.mean[(0, j)], p.mean[(1, j)]];
+            let (mean, var) = reward_moments(&self.reward, &t, mu, p.var_latent[j], th);
+            values[0].push(mean);
+            values[1].push(var.sqrt());
+            values[2].push(mean + kappa * var.sqrt());
+            values[3].push((mu[0] - t.x_m).hypot(mu[1] - t.y_m));
+        }
+        Ok(Inspection { values })
+    }
+
+    fn n_observed(&self) -> usize {
+        self.shots.len()
+    }
+
+    fn snapshot(&self) -> Box<dyn Learner> {
+        Box::new(self.clone())
+    }
+}
