@@ -1,6 +1,8 @@
 //! FCPS-BO's hot paths on paper world 1 (authors' settings, analytic shots to build the history):
 //! one propose at n = 100 and 400 stored shots, and one evaluation checkpoint (64 greedy
 //! optimisations and 64 noise-free rapier shots) at n = 100 and 400. BO-CPS's propose beside it.
+//! The outcome learner (tuned): propose, and the 64 greedy searches of a checkpoint alone (the
+//! shots quoted apart, in the checkpoint bench), at n = 100 and 400.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -8,6 +10,7 @@ use std::hint::black_box;
 use fcps::experiment::evaluate;
 use fcps::learner::bocps::{Bocps, BocpsConfig};
 use fcps::learner::fcps::{Fcps, FcpsConfig};
+use fcps::learner::outcome::{OutcomeConfig, OutcomeLearner};
 use fcps::learner::{Context, Learner, Settings};
 use fcps::sim::parity::random_launches;
 use fcps::sim::{Physics, Record};
@@ -89,6 +92,27 @@ fn benches(c: &mut Criterion) {
             BenchmarkId::new("checkpoint (64 greedy + shots)", n),
             &n,
             |b, _| b.iter(|| evaluate(&b0, rapier.as_ref(), &w, &grid, None, n, &mut rng)),
+        );
+    }
+    g.finish();
+    let mut g = c.benchmark_group("outcome");
+    g.sample_size(20);
+    for n in [100, 400] {
+        let mut o =
+            OutcomeLearner::new(OutcomeConfig::new(Settings::Tuned, &[]), w.launch, w.reward)
+                .unwrap_or_else(|e| panic!("{e}"));
+        trained(&w, n, &mut o);
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        g.bench_with_input(BenchmarkId::new("propose", n), &n, |b, _| {
+            b.iter(|| o.choose(black_box(&ctx), &mut rng))
+        });
+        g.bench_with_input(BenchmarkId::new("64 greedy searches", n), &n, |b, _| {
+            b.iter(|| o.greedy_many(black_box(&grid), &mut rng))
+        });
+        g.bench_with_input(
+            BenchmarkId::new("checkpoint (64 greedy + shots)", n),
+            &n,
+            |b, _| b.iter(|| evaluate(&o, rapier.as_ref(), &w, &grid, None, n, &mut rng)),
         );
     }
     g.finish();

@@ -24,6 +24,9 @@ mod gp;
 /// BO-CPS and FCPS-BO: re-scoring, the shared factor, the optimiser, learning.
 mod learners;
 
+/// The outcome learner: closed-form reward moments, the impact model, greedy search, learning.
+mod outcome;
+
 /// DIRECT against the published evaluation counts; the `authors` searches on a fixed posterior.
 mod direct;
 

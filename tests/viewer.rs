@@ -515,3 +515,50 @@ fn the_rerun_command_line_verifies_a_recording() {
         String::from_utf8_lossy(&v.stderr)
     );
 }
+
+/// A learner that models impacts puts, at every checkpoint, its predicted impact of each greedy
+/// shot beside the actual one; a learner of rewards has none to show.
+#[test]
+fn recording_shows_predicted_against_actual_impacts_for_the_outcome_model() {
+    let w = world("random", 2);
+    let dir = scratch_dir("viewer-predicted");
+    for (name, settings, expect) in [
+        ("outcome", Settings::Tuned, true),
+        ("fcps", Settings::Authors, false),
+    ] {
+        let c = RunConfig {
+            method: method(name),
+            settings,
+            physics: Physics::Analytic,
+            ..config(20)
+        };
+        let learner = c
+            .learner(&fcps::learner::registry::Registry::builtin(), &w)
+            .expect("learner");
+        let path = dir.join(format!("{name}.rrd"));
+        let mut recorder = Recorder::open(
+            &w,
+            &c,
+            learner.surfaces(),
+            &Sink::Save(path.clone()),
+            RecordOptions::default(),
+            None,
+        )
+        .expect("recorder opens");
+        let result = fcps::experiment::run(&w, &c, learner, None, &mut recorder).expect("run");
+        assert_eq!(recorder.finish(), Finished::Saved(path.clone()));
+        let summary = summarise(&chunks(&path).expect("reads back"));
+        let episodes = |p: &str| summary.episodes.get(p).cloned().unwrap_or_default();
+        if expect {
+            assert_eq!(episodes(paths::EVAL_PREDICTED), BTreeSet::from([10, 20]));
+            assert_eq!(
+                episodes(paths::EVAL_PREDICTION_ERRORS),
+                BTreeSet::from([10, 20])
+            );
+            assert!(summary.rows.contains_key("posterior/miss/image"));
+        } else {
+            assert!(!summary.rows.contains_key(paths::EVAL_PREDICTED));
+        }
+        assert_eq!(result.checkpoints.len(), 2);
+    }
+}

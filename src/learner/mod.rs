@@ -215,6 +215,12 @@ pub trait Learner: Send {
     /// Each of [`Learner::surfaces`] at each θ (row-major m × 3) for `ctx`.
     fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Result<Inspection, LearnerError>;
 
+    /// The impact points (x, y) it predicts for `launches` in `ctxs` (one each), if it models
+    /// impacts (the outcome learner); `None` for a learner of rewards.
+    fn predicted_impacts(&self, _ctxs: &[Context], _launches: &[Launch]) -> Option<Vec<[f64; 2]>> {
+        None
+    }
+
     /// Shots observed so far.
     fn n_observed(&self) -> usize;
 

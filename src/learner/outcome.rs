@@ -26,7 +26,7 @@ use rand::Rng;
 use super::acquisition::{Acquisition, AcquisitionSpec, Sigma};
 use super::fcps::StoredShot;
 use super::method::{Chooses, MethodEntry, Setup};
-use super::optimise::{Objective, Search, SearchBox, best_of, polish_one, to_array, to_launch};
+use super::optimise::{Objective, Search, SearchBox, polish_best, to_array, to_launch};
 use super::optimise::{maximise, uniform_points};
 use super::{
     Choice, Context, Inspection, Learner, LearnerError, Scale, Settings, SurfaceSpec, check_env,
@@ -74,7 +74,8 @@ impl OutcomeConfig {
             .chain(&[START_SIGNAL_SD, START_NOISE_SD])
             .map(|v| v.ln())
             .collect();
-        let kernel = Stationary::new(Profile::Matern52, length_scales, START_SIGNAL_SD)
+        // Squared exponential: measured better than Matérn-5/2 at episodes 20–50 (20 paper worlds).
+        let kernel = Stationary::new(Profile::SquaredExp, length_scales, START_SIGNAL_SD)
             .with_period(env_dim + 1, std::f64::consts::TAU);
         let gp = GpSpec {
             kernel,
@@ -89,7 +90,7 @@ impl OutcomeConfig {
         };
         let acquisition = AcquisitionSpec {
             training: Acquisition::Ucb {
-                kappa: 1.0,
+                kappa: 0.5,
                 sigma: Sigma::Latent,
             },
             training_search: polished,
@@ -184,7 +185,7 @@ pub fn reward_moments(
 
 /// The objective of one target: E[R] + κ·sd[R] of the latent outcome over θ (κ = 0: the greedy
 /// E[R]), the environment context pinned.
-struct RewardObjective<'a> {
+pub struct RewardObjective<'a> {
     gp: &'a Gp,
     env: &'a [f64],
     target: TargetContext,
@@ -194,7 +195,7 @@ struct RewardObjective<'a> {
 
 impl RewardObjective<'_> {
     fn combine(&self, mean: f64, var: f64) -> f64 {
-        if self.kappa > 0.0 {
+        if self.kappa != 0.0 {
             mean + self.kappa * var.sqrt()
         } else {
             mean
@@ -244,7 +245,7 @@ impl Objective for RewardObjective<'_> {
                     _ => 0.0,
                 };
                 let dmean = -c * (dd2 + 2.0 * gv) - penalty;
-                if self.kappa > 0.0 && sd > 0.0 {
+                if self.kappa != 0.0 && sd > 0.0 {
                     let dvar = c * c * 4.0 * (gv * (2.0 * s2 + d2) + s2 * dd2);
                     dmean + self.kappa * dvar / (2.0 * sd)
                 } else {
@@ -318,7 +319,9 @@ impl OutcomeLearner {
         Ok(([p.mean[(0, 0)], p.mean[(1, 0)]], p.var_latent[0].sqrt()))
     }
 
-    fn objective<'a>(
+    /// The objective E[R] + κ·sd[R] over θ for `target` in `env` (κ = 0: what the greedy search
+    /// maximises).
+    pub fn objective<'a>(
         &'a self,
         env: &'a [f64],
         target: TargetContext,
@@ -358,56 +361,202 @@ impl OutcomeLearner {
         Ok(())
     }
 
-    /// Greedy launches for targets sharing one environment context: one candidate set, one
-    /// batched prediction, then each target's best candidates polished.
-    fn greedy_in_env(
+    /// The best launches for `targets` sharing one environment context, maximising E[R] + κ·sd[R]
+    /// (κ = 0: greedy). The prediction does not depend on the target, so one candidate set serves
+    /// them all: uniform candidates and the stored shots' launches in this environment (a real shot
+    /// that landed near a target is a good start), scored first by the mean part of E[R] alone
+    /// (one mean-only prediction, no variance); each target's [`KEEP`] best are then scored in
+    /// full (one batched prediction for all targets), and the best `polish` of those polished with
+    /// gradients. A search other than `Polished` runs per target.
+    fn best_in_env(
         &self,
         env: &[f64],
         targets: &[TargetContext],
+        kappa: f64,
+        search: Search,
         rng: &mut dyn Rng,
     ) -> Vec<Launch> {
         let Search::Polished {
             candidates,
             polish,
             iters,
-        } = self.config.acquisition.greedy_search
+        } = search
         else {
             return targets
                 .iter()
                 .map(|t| {
-                    let obj = self.objective(env, *t, 0.0);
-                    let search = self.config.acquisition.greedy_search;
+                    let obj = self.objective(env, *t, kappa);
                     to_launch(&maximise(&obj, &self.sbox, &search, &[], rng).0)
                 })
                 .collect();
         };
-        let cands = uniform_points(&self.sbox, None, 1.0, candidates.max(1), rng);
-        let Ok(p) = self.gp.predict(&prefixed(env, &cands, 3)) else {
-            return vec![to_launch(&cands); targets.len()];
+        let mut pts = uniform_points(&self.sbox, None, 1.0, candidates.max(1), rng);
+        for s in self.shots.iter().filter(|s| s.env == env) {
+            pts.extend(to_array(&s.commanded));
+        }
+        let m = pts.len() / 3;
+        let Ok(mean) = self
+            .gp
+            .mean_for(self.gp.outputs_ref(), &prefixed(env, &pts, 3))
+        else {
+            return vec![to_launch(&pts); targets.len()];
         };
-        targets
+        // Per target: the best screened candidates, and points on its ridge (launches whose
+        // predicted impact is the target) started from the best candidate of each elevation band.
+        let per_target: Vec<Vec<f64>> = targets
             .iter()
             .map(|t| {
-                let values: Vec<f64> = cands
-                    .chunks_exact(3)
-                    .enumerate()
-                    .map(|(j, th)| {
-                        let mu = [p.mean[(0, j)], p.mean[(1, j)]];
-                        reward_moments(&self.reward, t, mu, p.var_latent[j], th).0
+                let v: Vec<f64> = (0..m)
+                    .map(|j| {
+                        let mu = [mean[(0, j)], mean[(1, j)]];
+                        reward_moments(&self.reward, t, mu, 0.0, &pts[3 * j..3 * j + 3]).0
                     })
                     .collect();
-                let obj = self.objective(env, *t, 0.0);
-                let mut best = best_of(&values, &cands, 3, 1).swap_remove(0);
-                for (start, _) in best_of(&values, &cands, 3, polish) {
-                    let (x, v) = polish_one(&obj, &self.sbox, start, iters);
-                    if v > best.1 {
-                        best = (x, v);
-                    }
-                }
-                to_launch(&best.0)
+                let mut idx: Vec<usize> = (0..m).collect();
+                idx.sort_by(|a, b| v[*b].total_cmp(&v[*a]));
+                let mut out: Vec<f64> = idx
+                    .iter()
+                    .take(KEEP)
+                    .flat_map(|&j| pts[3 * j..3 * j + 3].iter().copied())
+                    .collect();
+                out.extend(self.ridge_points(env, t, &pts, &v));
+                out
+            })
+            .collect();
+        let all: Vec<f64> = per_target.iter().flatten().copied().collect();
+        let Ok(full) = self.gp.predict(&prefixed(env, &all, 3)) else {
+            return vec![to_launch(&pts); targets.len()];
+        };
+        let mut offset = 0;
+        targets
+            .iter()
+            .zip(&per_target)
+            .map(|(t, starts)| {
+                let obj = self.objective(env, *t, kappa);
+                let values: Vec<f64> = starts
+                    .chunks_exact(3)
+                    .enumerate()
+                    .map(|(k, th)| {
+                        let u = offset + k;
+                        let mu = [full.mean[(0, u)], full.mean[(1, u)]];
+                        let (mean, var) =
+                            reward_moments(&self.reward, t, mu, full.var_latent[u], th);
+                        obj.combine(mean, var)
+                    })
+                    .collect();
+                offset += values.len();
+                let (values, starts) = spread_out(&self.sbox, &values, starts, polish);
+                to_launch(&polish_best(&obj, &self.sbox, &values, &starts, polish, iters).0)
             })
             .collect()
     }
+
+    /// Points on the ridge of `target` (row-major, 3 per point): from the best of `pts` (by
+    /// `values`) in each of [`BANDS`] elevation bands, Gauss–Newton steps in (azimuth, speed) at
+    /// that elevation towards a predicted impact on the target (the posterior mean's Jacobian,
+    /// steps capped, speed kept in the box). The ridge is thin in θ (two equations in three
+    /// unknowns), so random candidates seldom lie on it; along it the penalties and the variance
+    /// decide, and the polish takes over.
+    fn ridge_points(
+        &self,
+        env: &[f64],
+        target: &TargetContext,
+        pts: &[f64],
+        values: &[f64],
+    ) -> Vec<f64> {
+        let (lo, width) = (self.sbox.lo[0], self.sbox.width(0));
+        let e = env.len();
+        let mut best: Vec<Option<usize>> = vec![None; BANDS];
+        for (j, th) in pts.chunks_exact(3).enumerate() {
+            let band = (((th[0] - lo) / width.max(1e-300)) * BANDS as f64) as usize;
+            let slot = &mut best[band.min(BANDS - 1)];
+            if slot.is_none_or(|b| values[j] > values[b]) {
+                *slot = Some(j);
+            }
+        }
+        let mut out = Vec::with_capacity(3 * BANDS);
+        for j in best.into_iter().flatten() {
+            let mut x = [pts[3 * j], pts[3 * j + 1], pts[3 * j + 2]];
+            for _ in 0..RIDGE_STEPS {
+                let Ok((mu, g)) = self
+                    .gp
+                    .means_with_grad_for(self.gp.outputs_ref(), &prefixed(env, &x, 3))
+                else {
+                    break;
+                };
+                let r = [mu[0] - target.x_m, mu[1] - target.y_m];
+                let (j00, j01, j10, j11) =
+                    (g[(0, e + 1)], g[(0, e + 2)], g[(1, e + 1)], g[(1, e + 2)]);
+                let det = j00 * j11 - j01 * j10;
+                if !det.is_finite() || det.abs() < 1e-12 {
+                    break;
+                }
+                let da = (-(j11 * r[0] - j01 * r[1]) / det).clamp(-0.5, 0.5);
+                let dv = (-(-j10 * r[0] + j00 * r[1]) / det).clamp(-1.0, 1.0);
+                x[1] = if self.sbox.periodic[1] {
+                    super::optimise::wrap(x[1] + da, self.sbox.lo[1], self.sbox.width(1))
+                } else {
+                    (x[1] + da).clamp(self.sbox.lo[1], self.sbox.hi[1])
+                };
+                x[2] = (x[2] + dv).clamp(self.sbox.lo[2], self.sbox.hi[2]);
+            }
+            out.extend(x);
+        }
+        out
+    }
+}
+
+/// Elevation bands of the ridge search, and its Gauss–Newton steps.
+const BANDS: usize = 16;
+const RIDGE_STEPS: usize = 4;
+
+/// Candidates per target scored in full (with the variance) after the mean-only screen.
+const KEEP: usize = 24;
+
+/// The best `k` of scored points (row-major, 3 per point) that lie apart: each farther than a tenth
+/// of the box (in box-normalised units, periodic coordinates by their shorter way round) from the
+/// better ones kept, so the polishes start in different basins; topped up with the best of the
+/// rest when too few are apart.
+fn spread_out(sbox: &SearchBox, values: &[f64], points: &[f64], k: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut idx: Vec<usize> = (0..values.len()).collect();
+    idx.sort_by(|a, b| values[*b].total_cmp(&values[*a]));
+    let gap = |a: usize, b: usize| -> f64 {
+        (0..3)
+            .map(|c| {
+                let w = sbox.width(c).max(1e-300);
+                let mut d = (points[3 * a + c] - points[3 * b + c]).abs() / w;
+                if sbox.periodic[c] {
+                    d = d.min(1.0 - d);
+                }
+                d * d
+            })
+            .sum::<f64>()
+            .sqrt()
+    };
+    let mut chosen: Vec<usize> = Vec::with_capacity(k);
+    for &i in &idx {
+        if chosen.len() == k {
+            break;
+        }
+        if chosen.iter().all(|&j| gap(i, j) > 0.1) {
+            chosen.push(i);
+        }
+    }
+    for &i in &idx {
+        if chosen.len() >= k {
+            break;
+        }
+        if !chosen.contains(&i) {
+            chosen.push(i);
+        }
+    }
+    (
+        chosen.iter().map(|&i| values[i]).collect(),
+        chosen
+            .iter()
+            .flat_map(|&i| points[3 * i..3 * i + 3].iter().copied())
+            .collect(),
+    )
 }
 
 /// The outcome learner's surfaces: the reward's expected value, its sd and the training
@@ -442,9 +591,10 @@ impl Learner for OutcomeLearner {
 
     fn choose(&mut self, drawn: &Context, rng: &mut dyn Rng) -> Result<Choice, LearnerError> {
         check_env(drawn, self.config.env_dim)?;
-        let obj = self.objective(&drawn.env.0, drawn.target, self.config.kappa());
         let search = self.config.acquisition.training_search;
-        let launch = to_launch(&maximise(&obj, &self.sbox, &search, &[], rng).0);
+        let kappa = self.config.kappa();
+        let targets = [drawn.target];
+        let launch = self.best_in_env(&drawn.env.0, &targets, kappa, search, rng)[0];
         Ok(Choice {
             ctx: drawn.clone(),
             launch,
@@ -485,10 +635,13 @@ impl Learner for OutcomeLearner {
                 .filter(|&j| out[j].is_none() && ctxs[j].env == ctxs[i].env)
                 .collect();
             let targets: Vec<TargetContext> = members.iter().map(|&j| ctxs[j].target).collect();
-            for (&j, l) in members
-                .iter()
-                .zip(self.greedy_in_env(&ctxs[i].env.0, &targets, rng))
-            {
+            for (&j, l) in members.iter().zip(self.best_in_env(
+                &ctxs[i].env.0,
+                &targets,
+                0.0,
+                self.config.acquisition.greedy_search,
+                rng,
+            )) {
                 out[j] = Some(l);
             }
         }
@@ -507,7 +660,7 @@ impl Learner for OutcomeLearner {
         let kappa = self.config.kappa();
         let t = ctx.target;
         let m = p.var_latent.len();
-        let mut values = vec![Vec::with_capacity(m); 4];
+        let mut values: Vec<Vec<f64>> = (0..4).map(|_| Vec::with_capacity(m)).collect();
         for (j, th) in thetas.chunks_exact(3).enumerate() {
             let mu = [p.mean[(0, j)], p.mean[(1, j)]];
             let (mean, var) = reward_moments(&self.reward, &t, mu, p.var_latent[j], th);
@@ -517,6 +670,13 @@ impl Learner for OutcomeLearner {
             values[3].push((mu[0] - t.x_m).hypot(mu[1] - t.y_m));
         }
         Ok(Inspection { values })
+    }
+
+    fn predicted_impacts(&self, ctxs: &[Context], launches: &[Launch]) -> Option<Vec<[f64; 2]>> {
+        ctxs.iter()
+            .zip(launches)
+            .map(|(c, l)| self.predict_impact(&c.env.0, l).ok().map(|p| p.0))
+            .collect()
     }
 
     fn n_observed(&self) -> usize {

@@ -344,6 +344,16 @@ pub fn t975(df: usize) -> f64 {
     }
 }
 
+/// A CSV field (RFC 4180): quoted when it holds a comma, a quote or a line break (a sweep point's
+/// list value does), inner quotes doubled.
+pub fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
 /// `curves.csv`: one row per (arm, checkpoint).
 pub fn curves_csv(curves: &[Curve]) -> String {
     let mut s = String::from("method,episode,mean,sd,n_worlds,mean_regret,n_runs,within_sd\n");
@@ -359,7 +369,7 @@ pub fn curves_csv(curves: &[Curve]) -> String {
             let spread = Spread::of(&c.run_rewards[k]);
             s.push_str(&format!(
                 "{},{ep},{},{},{},{},{},{}\n",
-                c.label,
+                csv_field(&c.label),
                 mean(&c.rewards[k]),
                 sd(&c.rewards[k]),
                 c.rewards[k].len(),
@@ -534,7 +544,20 @@ pub fn write_report(registry: &Registry, loaded: &Loaded, out: &Path) -> std::io
 
 #[cfg(test)]
 mod tests {
-    use super::{Spread, t975};
+    use super::{Spread, csv_field, t975};
+
+    #[test]
+    fn csv_fields_with_commas_are_quoted() {
+        assert_eq!(
+            csv_field("fcps:authors@rapier-e100"),
+            "fcps:authors@rapier-e100"
+        );
+        assert_eq!(
+            csv_field("a [world.hills.height_m=[0.1, 0.5]]"),
+            "\"a [world.hills.height_m=[0.1, 0.5]]\""
+        );
+        assert_eq!(csv_field("say \"x\", y"), "\"say \"\"x\"\", y\"");
+    }
 
     #[test]
     fn spread_separates_worlds_from_repeats() {

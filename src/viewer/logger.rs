@@ -34,6 +34,9 @@ pub(super) enum Msg {
     /// A checkpoint.
     Checkpoint {
         checkpoint: Box<Checkpoint>,
+        /// The impact points the learner predicted for the greedy launches (a learner that models
+        /// impacts).
+        predicted: Option<Vec<[f64; 2]>>,
         sim_clock_secs: f64,
     },
 }
@@ -86,6 +89,7 @@ impl Logger {
             Msg::Checkpoint {
                 checkpoint,
                 sim_clock_secs,
+                ..
             } => (checkpoint.episode, *sim_clock_secs),
         };
         rec.set_time_sequence("episode", episode as i64);
@@ -100,7 +104,11 @@ impl Logger {
             Msg::Shot {
                 record, trajectory, ..
             } => self.log_shot(rec, &record, &trajectory, sim_clock_secs),
-            Msg::Checkpoint { checkpoint, .. } => self.log_checkpoint(rec, &checkpoint),
+            Msg::Checkpoint {
+                checkpoint,
+                predicted,
+                ..
+            } => self.log_checkpoint(rec, &checkpoint, predicted.as_deref()),
         }
     }
 
@@ -248,6 +256,7 @@ impl Logger {
         &self,
         rec: &RecordingStream,
         cp: &Checkpoint,
+        predicted: Option<&[[f64; 2]]>,
     ) -> re_sdk::RecordingStreamResult<()> {
         let targets = &self.eval_points;
         let [lo, hi] = super::REWARD_COLOUR_RANGE;
@@ -275,6 +284,31 @@ impl Logger {
                 &LineStrips3D::new(targets.iter().zip(&impacts).map(|(t, i)| vec![*t, *i]))
                     .with_colors([colour::GRID])
                     .with_radii([0.01]),
+            )?;
+        }
+        if let Some(pred) = predicted.filter(|p| p.len() == cp.impacts_in_world.len()) {
+            // Predicted against actual: a point where the model expected each greedy shot to land,
+            // and a segment to where it did.
+            let points: Vec<[f32; 3]> = pred
+                .iter()
+                .map(|p| super::scene::on_ground(&self.world, p[0], p[1], 0.03))
+                .collect();
+            rec.log(
+                paths::EVAL_PREDICTED,
+                &Points3D::new(points.clone())
+                    .with_colors([colour::PREDICTED])
+                    .with_radii([0.08]),
+            )?;
+            rec.log(
+                paths::EVAL_PREDICTION_ERRORS,
+                &LineStrips3D::new(
+                    points
+                        .iter()
+                        .zip(&cp.impacts_in_world)
+                        .map(|(p, i)| vec![*p, f32x3(*i)]),
+                )
+                .with_colors([colour::PREDICTED])
+                .with_radii([0.01]),
             )?;
         }
         rec.log(paths::GRID_REWARD, &Scalars::single(cp.mean_reward))?;

@@ -255,6 +255,10 @@ pub mod paths {
     pub const EVAL_IMPACTS: &str = "world/eval/impacts";
     /// Target-to-impact segments of the greedy launches.
     pub const EVAL_MISSES: &str = "world/eval/misses";
+    /// Where a learner that models impacts predicted each greedy shot to land (checkpoints).
+    pub const EVAL_PREDICTED: &str = "world/eval/predicted";
+    /// From each predicted impact to the actual one (checkpoints).
+    pub const EVAL_PREDICTION_ERRORS: &str = "world/eval/prediction_errors";
     /// Posterior images: `posterior/NAME/{image,values,chosen}` for each surface the learner
     /// offers.
     pub const POSTERIOR: &str = "posterior";

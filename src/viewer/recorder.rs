@@ -60,6 +60,8 @@ pub struct Recorder {
     trajectory: Vec<TrajectorySample>,
     /// Cumulative simulated time at the start of the current flight.
     sim_clock_secs: f64,
+    /// The evaluation contexts, in checkpoint order.
+    eval_contexts: Vec<crate::learner::Context>,
 }
 
 /// A recorder could not start.
@@ -159,6 +161,7 @@ impl Recorder {
         };
         let (tx, rx) = std::sync::mpsc::sync_channel::<Msg>(CHANNEL_MESSAGES);
         let worker_rec = rec.clone();
+        let eval_contexts = world.evaluation_contexts(config.grid);
         let config = config.clone();
         let worker = std::thread::Builder::new()
             .name("fcps-recorder".into())
@@ -173,6 +176,7 @@ impl Recorder {
             })
             .map_err(|e| OpenError::Sink(format!("starting the recorder's thread: {e}")))?;
         Ok(Recorder {
+            eval_contexts,
             rec: Some(rec),
             tx: Some(tx),
             worker: Some(worker),
@@ -359,9 +363,11 @@ impl Observer for Recorder {
         self.sim_clock_secs += record.flight_secs + FLIGHT_GAP_SECS;
     }
 
-    fn on_checkpoint(&mut self, checkpoint: &Checkpoint, _learner: &dyn Learner) {
+    fn on_checkpoint(&mut self, checkpoint: &Checkpoint, learner: &dyn Learner) {
+        let predicted = learner.predicted_impacts(&self.eval_contexts, &checkpoint.greedy);
         self.send(Msg::Checkpoint {
             checkpoint: Box::new(checkpoint.clone()),
+            predicted,
             sim_clock_secs: self.sim_clock_secs,
         });
     }

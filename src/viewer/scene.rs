@@ -35,6 +35,8 @@ pub(super) mod colour {
     pub const CANNON: [u8; 3] = [60, 60, 70];
     /// Chosen θ on posterior images.
     pub const CHOSEN: [u8; 3] = [255, 255, 255];
+    /// Impact points a learner predicted for its greedy shots, and the segments to the actual ones.
+    pub const PREDICTED: [u8; 3] = [180, 90, 255];
 }
 
 /// A point `lift_m` above the ground at (x, y), as the viewer's f32.

@@ -106,9 +106,9 @@ impl Gp {
             .map(|(a, m)| a + m)
             .collect();
         let mut mean_grad = alpha_t * &dk;
-        // u = K⁻¹ k* (n); ∂σ²/∂x = −2 dkᵀ u, since k** does not depend on x.
-        let u = self.factor.solve_transposed(&k);
+        // v = W k*, u = K⁻¹ k* = Wᵀ v (n); ∂σ²/∂x = −2 dkᵀ u, since k** does not depend on x.
         let v = self.factor.w_mul(&k);
+        let u = self.factor.mul_w(&v.transpose());
         let var_latent = (self.spec.kernel.diag() - v.norm_squared()).max(0.0);
         let mut var_grad: Vec<f64> = (&u * &dk).iter().map(|x| -2.0 * x).collect();
         for (c, s) in self.spec.scaling.scale.iter().enumerate() {
@@ -162,6 +162,42 @@ impl Gp {
         }
         for (gr, s) in grad.iter_mut().zip(&self.spec.scaling.scale) {
             *gr *= s;
+        }
+        Ok((mean, grad))
+    }
+
+    /// Means of every output column (t) and their gradients in the raw inputs (t × d) at one
+    /// point: O(n d t), no variance work.
+    pub fn means_with_grad_for(
+        &self,
+        outputs: &Outputs,
+        x_raw: &[f64],
+    ) -> Result<(Vec<f64>, DMatrix<f64>), GpError> {
+        self.check_alpha(&outputs.alpha_t)?;
+        let xs = self.scale_points(x_raw)?;
+        let (d, t) = (self.dim, outputs.alpha_t.nrows());
+        if xs.len() != d {
+            return Err(GpError::Shape {
+                what: "point",
+                expected: d,
+                got: xs.len(),
+            });
+        }
+        let mut g = vec![0.0; d];
+        let mut grad = DMatrix::zeros(t, d);
+        let mut mean = outputs.means.clone();
+        for (i, xi) in self.x.chunks_exact(d.max(1)).enumerate() {
+            let k = self.spec.kernel.eval_grad_a(&xs, xi, &mut g);
+            for c in 0..t {
+                let a = outputs.alpha_t[(c, i)];
+                mean[c] += a * k;
+                for (col, gk) in g.iter().enumerate() {
+                    grad[(c, col)] += a * gk;
+                }
+            }
+        }
+        for (col, s) in self.spec.scaling.scale.iter().enumerate() {
+            grad.column_mut(col).scale_mut(*s);
         }
         Ok((mean, grad))
     }
