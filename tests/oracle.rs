@@ -161,3 +161,38 @@ fn the_rapier_oracle_decides_in_rapier() {
         }
     }
 }
+
+/// The flat-ground reference: on `flat` it is the oracle itself (nothing to not know); in a world
+/// with hills it is never better than the oracle and misses where hills are in the way. Measured
+/// (analytic): mean regret 3e-11 on flat, 0.103 in paper world 3 with 7 of 64 targets above 0.1.
+#[test]
+fn flat_ground_policy_is_the_oracle_without_hills_and_worse_with_them() {
+    use fcps::experiment::oracle::flat_ground_rewards;
+    for (name, hilly) in [("flat", false), ("random", true)] {
+        let w = world(name, 3);
+        let oracle = oracle_for(&w, Physics::Analytic, 8, 3);
+        let contexts = w.evaluation_contexts(8);
+        let flat = flat_ground_rewards(&w, Physics::Analytic, &contexts, 3);
+        assert_eq!(flat.len(), 64);
+        let regrets: Vec<f64> = oracle
+            .iter()
+            .zip(&flat)
+            .map(|(o, f)| o.reward - f.unwrap_or_else(|| panic!("every flight lands")))
+            .collect();
+        // The oracle's own record carries the same numbers.
+        for (o, f) in oracle.iter().zip(&flat) {
+            assert_eq!(o.flat_ground_reward, *f);
+        }
+        assert!(regrets.iter().all(|r| *r > -1e-3), "{name}: {regrets:?}");
+        let mean = regrets.iter().sum::<f64>() / 64.0;
+        let far = regrets.iter().filter(|r| **r > 0.1).count();
+        if hilly {
+            assert!(
+                mean > 0.02 && far >= 3,
+                "{name}: mean {mean}, {far} targets > 0.1"
+            );
+        } else {
+            assert!(mean < 1e-3 && far == 0, "{name}: mean {mean}");
+        }
+    }
+}

@@ -392,6 +392,15 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
     if let Some(o) = &result.oracle {
         let mean = o.iter().map(|t| t.reward).sum::<f64>() / o.len().max(1) as f64;
         writeln!(out, "oracle mean grid reward {mean:.4}")?;
+        let flat: Option<Vec<f64>> = o.iter().map(|t| t.flat_ground_reward).collect();
+        if let Some(flat) = flat {
+            let f = flat.iter().sum::<f64>() / flat.len().max(1) as f64;
+            writeln!(
+                out,
+                "flat-ground physics (best flat-ground launches, flown here) mean grid reward {f:.4}, regret {:.4}",
+                mean - f
+            )?;
+        }
     }
     writeln!(out, "results: {}", dir.display())?;
     drop(out);

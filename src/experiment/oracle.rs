@@ -28,6 +28,11 @@ pub struct OracleTarget {
     pub reward_analytic: f64,
     /// Its noise-free reward in the run's physics (the oracle value used for regret).
     pub reward: f64,
+    /// What knowing the physics without the hills buys: the noise-free reward, in the run's
+    /// physics and the real world, of the best launch for this target on flat ground (the same
+    /// world with its hills removed, solved on the analytic model). Grid oracles only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flat_ground_reward: Option<f64>,
 }
 
 /// How hard an oracle searches.
@@ -291,6 +296,7 @@ pub fn solve_target_with(
         launch,
         reward_analytic: on(analytic).value(&p),
         reward: v,
+        flat_ground_reward: None,
     }
 }
 
@@ -306,14 +312,60 @@ pub fn oracle_for(
     grid: usize,
     world_seed: u64,
 ) -> Vec<OracleTarget> {
-    oracle_for_contexts(
+    let contexts = world.evaluation_contexts(grid);
+    let mut oracle = oracle_for_contexts(
         world,
         physics,
-        &world.evaluation_contexts(grid),
+        &contexts,
         world_seed,
         "oracle",
         &OracleBudget::GRID,
-    )
+    );
+    for (o, r) in oracle
+        .iter_mut()
+        .zip(flat_ground_rewards(world, physics, &contexts, world_seed))
+    {
+        o.flat_ground_reward = r;
+    }
+    oracle
+}
+
+/// Per context, the noise-free reward in `world` (flown in `physics`) of the best launch on flat
+/// ground: the oracle of the same world with its hills removed, on the analytic model (a policy
+/// that knows the ballistics exactly and nothing of the hills). `None` where the flat world does
+/// not load or a flight fails.
+pub fn flat_ground_rewards(
+    world: &World,
+    physics: Physics,
+    contexts: &[Context],
+    world_seed: u64,
+) -> Vec<Option<f64>> {
+    let mut spec = world.to_spec();
+    spec.hills = crate::world::HillsSpec::Fixed { hill: Vec::new() };
+    let Ok(flat) = spec.check(&world.name, world_seed) else {
+        return vec![None; contexts.len()];
+    };
+    let on_flat = oracle_for_contexts(
+        &flat,
+        Physics::Analytic,
+        contexts,
+        world_seed,
+        "flat-ground",
+        &OracleBudget::TRAINING,
+    );
+    let sim = physics.backend(world);
+    on_flat
+        .iter()
+        .zip(contexts)
+        .map(|(o, c)| {
+            let flight = sim.impact(&world.flown(&o.launch, &c.env)).ok()?;
+            Some(
+                world
+                    .reward
+                    .reward(&c.target, flight.impact_xy(), &o.launch),
+            )
+        })
+        .collect()
 }
 
 /// The oracle for any contexts of `world`, each from its own stream (`{stream_name}-K`), so the

@@ -183,6 +183,7 @@ mod tests {
                     speed_mps: draw(),
                 },
                 reward_analytic: draw(),
+                flat_ground_reward: Some(draw()),
                 reward: draw(),
             })
             .collect();

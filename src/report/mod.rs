@@ -42,6 +42,9 @@ pub struct Curve {
     pub repeats: Vec<Vec<usize>>,
     /// Mean oracle grid reward per world.
     pub oracle: Vec<f64>,
+    /// Mean grid reward per world of the best flat-ground launches flown in the world (what
+    /// knowing the physics without the hills buys; NaN where the oracle has none).
+    pub flat_ground: Vec<f64>,
     /// Σ −reward over training episodes, per world (mean over its repeats).
     pub training_cost: Vec<f64>,
     /// Σ (oracle − reward) over training episodes, per world, mean over its repeats (NaN for a
@@ -261,6 +264,15 @@ fn curve(label: String, rest: String, runs: &[StoredResult]) -> Curve {
                 mean(&o.iter().map(|t| t.reward).collect::<Vec<_>>())
             })
         }),
+        flat_ground: per_run(&|r| {
+            r.result.oracle.as_ref().map_or(f64::NAN, |o| {
+                mean(
+                    &o.iter()
+                        .map(|t| t.flat_ground_reward.unwrap_or(f64::NAN))
+                        .collect::<Vec<_>>(),
+                )
+            })
+        }),
         training_cost: per_run(&|r| -r.result.episodes.iter().map(|e| e.reward).sum::<f64>()),
         training_regret: per_run(&|r| {
             if r.training_regret.is_empty() {
@@ -431,6 +443,18 @@ pub fn summary_md(registry: &Registry, loaded: &Loaded) -> String {
             mean(&oracle),
             oracle.len()
         ));
+        let flat: Vec<f64> = loaded
+            .curves
+            .first()
+            .map(|c| c.flat_ground.clone())
+            .unwrap_or_default();
+        if flat.iter().all(|f| f.is_finite()) {
+            s.push_str(&format!(
+                "Flat-ground physics (the best launch on flat ground, flown in the world: the ballistics known exactly, the hills not at all): mean grid reward {:.4}, mean regret {:.4}.\n",
+                mean(&flat),
+                mean(&oracle) - mean(&flat)
+            ));
+        }
     }
     if loaded
         .curves
