@@ -219,7 +219,13 @@ fn quick_preset_end_to_end() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    for f in ["curves.csv", "summary.md", "curves.png", "curves.svg"] {
+    for f in [
+        "curves.csv",
+        "summary.md",
+        "regret_map.md",
+        "curves.png",
+        "curves.svg",
+    ] {
         let len = std::fs::metadata(dir.join(f)).map(|m| m.len()).unwrap_or(0);
         assert!(len > 100, "{f} missing or empty");
     }
@@ -238,6 +244,9 @@ fn quick_preset_end_to_end() {
         );
         assert!(f > b, "{settings}: fcps {f} vs bocps {b}");
     }
+    // The outcome model ends above FCPS-BO (measured −0.054 against −0.226).
+    let (o, f) = (last("outcome:tuned@"), last("fcps:tuned@"));
+    assert!(o > f, "outcome {o} vs fcps {f}");
     // Training regret, per stored run: episode t's is the training oracle's reward for that
     // episode's context minus the reward the run got, exactly; the summary's Σ columns are the
     // means over worlds of Σ regret and Σ(−R) (to their one decimal).
@@ -276,14 +285,19 @@ fn quick_preset_end_to_end() {
         entry.0.push(stored.training_regret.iter().sum());
         entry.1.push(eps.iter().map(|e| -e.reward).sum());
     }
-    assert_eq!(sums.len(), 4);
+    assert_eq!(sums.len(), 6);
     let summary = std::fs::read_to_string(dir.join("summary.md")).unwrap_or_default();
     let rows: Vec<Vec<&str>> = summary
         .lines()
         .map(|l| l.split('|').map(str::trim).collect::<Vec<_>>())
-        .filter(|c| c.len() == 12 && (c[1].starts_with("fcps:") || c[1].starts_with("bocps:")))
+        .filter(|c| {
+            c.len() == 12
+                && ["fcps:", "bocps:", "outcome:"]
+                    .iter()
+                    .any(|m| c[1].starts_with(m))
+        })
         .collect();
-    assert_eq!(rows.len(), 4, "{summary}");
+    assert_eq!(rows.len(), 6, "{summary}");
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     for cells in rows {
         let (regret, cost) = sums
@@ -294,6 +308,24 @@ fn quick_preset_end_to_end() {
         assert_eq!(cells[8], format!("{regret:.1}"), "{cells:?}");
         assert_eq!(cells[9], format!("{cost:.1}"), "{cells:?}");
     }
+    // The regret map: 64 targets per arm whose mean is the final mean regret; the flat-ground
+    // reference's map beside them.
+    let loaded = load(std::slice::from_ref(&dir));
+    for c in &loaded.curves {
+        assert_eq!(c.target_regret.len(), 64, "{}", c.label);
+        let per_target = mean(&c.target_regret.iter().map(|t| t.regret).collect::<Vec<_>>());
+        let final_regret = mean(c.regrets.last().map_or(&[][..], |v| v.as_slice()));
+        assert!(
+            (per_target - final_regret).abs() < 1e-9,
+            "{}: {per_target} vs {final_regret}",
+            c.label
+        );
+        assert!(c.target_regret.iter().all(|t| t.flat_ground > -1e-3));
+    }
+    let map = std::fs::read_to_string(dir.join("regret_map.md")).unwrap_or_default();
+    assert!(
+        map.contains("## outcome:tuned@rapier-e100") && map.contains("## flat-ground reference")
+    );
     let png = std::fs::read(dir.join("curves.png")).unwrap_or_default();
     assert_eq!(&png[..4], b"\x89PNG");
 }

@@ -153,7 +153,7 @@ pub enum Command {
     Parity(ParityArgs),
     /// Run every arm on many worlds (resumable, shardable), then write the report.
     Experiment(ExperimentArgs),
-    /// Write curves.csv, summary.md, curves.png/svg from result directories (shards are merged).
+    /// Write curves.csv, summary.md, regret_map.md, curves.png/svg from result directories (shards are merged).
     Report(ReportArgs),
     /// Summarise a Rerun recording (.rrd): entity paths, rows, episodes.
     Recording(RecordingArgs),

@@ -608,7 +608,7 @@ fn report(
         .with_context(|| format!("writing the report into {}", out.display()))?;
     println!("{summary}");
     println!(
-        "report: {}/{{curves.csv, summary.md, curves.png, curves.svg}}",
+        "report: {}/{{curves.csv, summary.md, regret_map.md, curves.png, curves.svg}}",
         out.display()
     );
     Ok(ExitCode::SUCCESS)
