@@ -378,26 +378,7 @@ impl Learner for Fcps {
     }
 
     fn greedy_many(&self, ctxs: &[Context], rng: &mut dyn Rng) -> Vec<Launch> {
-        // Group the contexts by environment (in order of first appearance); batch each group.
-        let mut out: Vec<Option<Launch>> = vec![None; ctxs.len()];
-        let mut done = vec![false; ctxs.len()];
-        for i in 0..ctxs.len() {
-            if done[i] {
-                continue;
-            }
-            let members: Vec<usize> = (i..ctxs.len())
-                .filter(|&j| !done[j] && ctxs[j].env == ctxs[i].env)
-                .collect();
-            let targets: Vec<TargetContext> = members.iter().map(|&j| ctxs[j].target).collect();
-            for (&j, l) in members
-                .iter()
-                .zip(self.greedy_in_env(&ctxs[i].env.0, &targets, rng))
-            {
-                out[j] = Some(l);
-                done[j] = true;
-            }
-        }
-        out.into_iter().flatten().collect()
+        super::by_environment(ctxs, |env, targets| self.greedy_in_env(env, targets, rng))
     }
 
     fn surfaces(&self) -> &'static [SurfaceSpec] {

@@ -125,6 +125,30 @@ pub(crate) fn check_env(ctx: &Context, expected: usize) -> Result<(), LearnerErr
     }
 }
 
+/// Launches for `ctxs` from `per_env`, which is called once per distinct environment context (in
+/// order of first appearance) with the targets that share it: learners whose prediction does not
+/// depend on the target batch a checkpoint's targets this way.
+pub(crate) fn by_environment(
+    ctxs: &[Context],
+    mut per_env: impl FnMut(&[f64], &[crate::task::TargetContext]) -> Vec<Launch>,
+) -> Vec<Launch> {
+    let mut out: Vec<Option<Launch>> = vec![None; ctxs.len()];
+    for i in 0..ctxs.len() {
+        if out[i].is_some() {
+            continue;
+        }
+        let members: Vec<usize> = (i..ctxs.len())
+            .filter(|&j| out[j].is_none() && ctxs[j].env == ctxs[i].env)
+            .collect();
+        let targets: Vec<crate::task::TargetContext> =
+            members.iter().map(|&j| ctxs[j].target).collect();
+        for (&j, l) in members.iter().zip(per_env(&ctxs[i].env.0, &targets)) {
+            out[j] = Some(l);
+        }
+    }
+    out.into_iter().flatten().collect()
+}
+
 /// Each `width`-value row of `rows` with `prefix` in front (row-major).
 pub(crate) fn prefixed(prefix: &[f64], rows: &[f64], width: usize) -> Vec<f64> {
     let mut out = Vec::with_capacity(rows.len() / width * (prefix.len() + width));

@@ -625,27 +625,10 @@ impl Learner for OutcomeLearner {
     }
 
     fn greedy_many(&self, ctxs: &[Context], rng: &mut dyn Rng) -> Vec<Launch> {
-        // Group the contexts by environment (in order of first appearance); batch each group.
-        let mut out: Vec<Option<Launch>> = vec![None; ctxs.len()];
-        for i in 0..ctxs.len() {
-            if out[i].is_some() {
-                continue;
-            }
-            let members: Vec<usize> = (i..ctxs.len())
-                .filter(|&j| out[j].is_none() && ctxs[j].env == ctxs[i].env)
-                .collect();
-            let targets: Vec<TargetContext> = members.iter().map(|&j| ctxs[j].target).collect();
-            for (&j, l) in members.iter().zip(self.best_in_env(
-                &ctxs[i].env.0,
-                &targets,
-                0.0,
-                self.config.acquisition.greedy_search,
-                rng,
-            )) {
-                out[j] = Some(l);
-            }
-        }
-        out.into_iter().flatten().collect()
+        let search = self.config.acquisition.greedy_search;
+        super::by_environment(ctxs, |env, targets| {
+            self.best_in_env(env, targets, 0.0, search, rng)
+        })
     }
 
     fn surfaces(&self) -> &'static [SurfaceSpec] {
