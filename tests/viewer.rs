@@ -381,8 +381,9 @@ fn a_viewer_that_never_answers_costs_at_most_the_flush_timeout() {
         &flat_run("100", out, &["--connect", &addr]),
         Duration::from_secs(90),
     );
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stderr = String::from_utf8_lossy(&o.stderr);
+    // The recording asked for was not delivered: said, and the exit status is 1.
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("not delivered"), "{stderr}");
     assert!(stderr.contains("gave up after 6 s"), "{stderr}");
     assert!(dir.join(format!("{FLAT_RUN}/result.json")).exists());
@@ -561,4 +562,80 @@ fn recording_shows_predicted_against_actual_impacts_for_the_outcome_model() {
         }
         assert_eq!(result.checkpoints.len(), 2);
     }
+}
+
+/// `--save` checks its path before any work: a directory (or a path ending in `/`) is refused with
+/// status 2 and nothing run; a character device or a FIFO is written into and never replaced; a
+/// missing directory is created with a note; a recording that cannot be written is said and the
+/// exit status is 1, the results kept.
+#[test]
+fn save_never_replaces_what_is_not_a_regular_file() {
+    let dir = scratch_dir("viewer-save-targets");
+    let out = dir.join("out");
+    let out_s = out.to_str().expect("utf-8 path").to_string();
+    let result = out.join(format!("{FLAT_RUN}/result.json"));
+    let save = |path: &str| fcps(&flat_run("10", &out_s, &["--save", path]));
+    for (path, why) in [
+        (
+            dir.to_str().expect("utf-8").to_string(),
+            "it is a directory",
+        ),
+        (format!("{}/sub/", dir.display()), "a path ending in `/`"),
+    ] {
+        let o = save(&path);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{path}: {err}");
+        assert!(err.contains(why) && err.contains("allowed:"), "{err}");
+        assert!(!result.exists(), "refused before the run");
+        assert!(!std::path::Path::new(&format!("{path}.partial")).exists());
+    }
+    // A character device stays one.
+    let o = save("/dev/null");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    {
+        use std::os::unix::fs::FileTypeExt;
+        let t = std::fs::metadata("/dev/null")
+            .expect("/dev/null")
+            .file_type();
+        assert!(t.is_char_device());
+        assert!(!std::path::Path::new("/dev/null.partial").exists());
+    }
+    // A FIFO is written into: a reader gets the recording, the FIFO stays a FIFO.
+    let fifo = dir.join("pipe.rrd");
+    let c = std::ffi::CString::new(fifo.to_str().expect("utf-8")).expect("no NUL");
+    // SAFETY: mkfifo reads a NUL-terminated path; nothing else is touched.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0, "mkfifo");
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read(&fifo).map(|b| b.len()).unwrap_or(0))
+    };
+    let o = save(fifo.to_str().expect("utf-8"));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        reader.join().unwrap_or(0) > 1000,
+        "the reader got the recording"
+    );
+    {
+        use std::os::unix::fs::FileTypeExt;
+        let t = std::fs::symlink_metadata(&fifo).expect("fifo").file_type();
+        assert!(t.is_fifo(), "still a FIFO");
+    }
+    // A missing directory is created, and said.
+    let deep = dir.join("new/deeper/r.rrd");
+    let o = save(deep.to_str().expect("utf-8"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("note: creating") && deep.is_file(), "{err}");
+    // Under a regular file no directory can be made: said, exit status 1, the results kept.
+    let file = dir.join("plain.txt");
+    std::fs::write(&file, b"x").expect("write");
+    std::fs::remove_file(&result).expect("the last run's result");
+    let o = save(file.join("r.rrd").to_str().expect("utf-8"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("was not written") && err.contains("results are kept"),
+        "{err}"
+    );
+    assert!(result.exists(), "the results are kept");
 }

@@ -297,6 +297,9 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
         overrides: Default::default(),
     };
     let learner = config.learner(registry, &world)?;
+    let default_recording = crate::viewer::recording_path(&a.out, &world.name, &config);
+    let sink = record::sink(&a.record, default_recording.clone())?;
+    record::check(sink.as_ref(), a.record.save.is_some())?;
     writable_dir(&a.out, "--out")?;
     results::remove_stale_temporaries(&a.out.join("oracle"));
     let oracle = if a.no_oracle {
@@ -343,8 +346,6 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
         ));
         b
     };
-    let default_recording = crate::viewer::recording_path(&a.out, &world.name, &config);
-    let sink = record::sink(&a.record, default_recording.clone())?;
     let mut session = record::Session::open(
         &world,
         &config,
@@ -406,10 +407,12 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
     drop(out);
     if let Some((line, warning)) = session.finish() {
         if warning {
+            // A recording was asked for and not delivered: the run's results are kept, and the
+            // exit status says it.
             eprintln!("{line}");
-        } else {
-            println!("{line}");
+            return Ok(ExitCode::from(1));
         }
+        println!("{line}");
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -43,17 +43,35 @@ pub(super) fn sink(a: &RecordArgs, default_file: PathBuf) -> Result<Option<Sink>
     }))
 }
 
+/// Checks a `--save` path before any work is done (see [`viewer::save_mode`]); says when its
+/// directory will be created (`named`: the user gave the path).
+pub(super) fn check(sink: Option<&Sink>, named: bool) -> Result<()> {
+    if let Some(Sink::Save(path)) = sink {
+        viewer::save_mode(path)?;
+        if let Some(dir) = path
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty() && !d.exists())
+            && named
+        {
+            eprintln!("note: creating {} for the recording", dir.display());
+        }
+    }
+    Ok(())
+}
+
 /// A run's recorder, if it records.
 pub(super) struct Session {
     #[cfg(feature = "viewer")]
     recorder: Option<viewer::Recorder>,
+    /// Why the recording asked for could not be opened.
+    failed: Option<String>,
     none: NoObserver,
 }
 
 impl Session {
     /// Opens `sink`. A viewer that cannot be spawned, or no viewer at the `--connect` address,
-    /// falls back to saving `fallback`; any other failure to open is a warning and the run goes
-    /// on unrecorded.
+    /// falls back to saving `fallback`; any other failure to open is a warning, the run goes on
+    /// unrecorded and [`Session::finish`] reports it as a failure.
     #[cfg_attr(not(feature = "viewer"), allow(unused_variables))]
     pub(super) fn open(
         world: &World,
@@ -64,6 +82,7 @@ impl Session {
         oracle: Option<&[OracleTarget]>,
         fallback: &Path,
     ) -> Session {
+        let mut failed = None;
         #[cfg(feature = "viewer")]
         let recorder = sink.and_then(|sink| {
             let open = |s: &Sink| {
@@ -85,18 +104,25 @@ impl Session {
                         fallback.display()
                     );
                     open(&Sink::Save(fallback.to_path_buf()))
-                        .map_err(|e| eprintln!("warning: not recording: {e}"))
+                        .map_err(|e| {
+                            eprintln!("warning: not recording: {e}");
+                            failed = Some(e.to_string());
+                        })
                         .ok()
                 }
                 Err(e) => {
                     eprintln!("warning: not recording: {e}");
+                    failed = Some(e.to_string());
                     None
                 }
             }
         });
+        #[cfg(not(feature = "viewer"))]
+        let _ = &mut failed;
         Session {
             #[cfg(feature = "viewer")]
             recorder,
+            failed,
             none: NoObserver,
         }
     }
@@ -112,6 +138,14 @@ impl Session {
 
     /// Closes the recording; the line to print about it, and whether it is a warning.
     pub(super) fn finish(self) -> Option<(String, bool)> {
+        if let Some(why) = self.failed {
+            return Some((
+                format!(
+                    "warning: the recording asked for was not written ({why}); the results are kept"
+                ),
+                true,
+            ));
+        }
         #[cfg(feature = "viewer")]
         if let Some(r) = self.recorder {
             return Some(match r.finish() {

@@ -73,6 +73,61 @@ pub enum Sink {
     },
 }
 
+/// How a recording file is written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SaveMode {
+    /// To `PATH.partial`, renamed over `PATH` when the run ends (a new path or a regular file).
+    Rename,
+    /// Straight into the path, which is never replaced (a FIFO or a character device such as
+    /// `/dev/null` or `/dev/stdout`).
+    Direct,
+}
+
+/// A `--save` path that cannot be used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "--save {path}: {why}; allowed: a new or regular file (replaced when the run ends), a FIFO or a character device (written into)"
+)]
+pub struct SavePathError {
+    /// The path as given.
+    pub path: String,
+    /// What is wrong.
+    pub why: &'static str,
+}
+
+/// How a recording at `path` would be written, checked before any work: a path ending in `/`, a
+/// directory and any other non-regular file (a socket, a block device) are refused. A missing
+/// parent directory is not an error (the recorder creates it).
+pub fn save_mode(path: &Path) -> Result<SaveMode, SavePathError> {
+    let refuse = |why| SavePathError {
+        path: path.display().to_string(),
+        why,
+    };
+    if path.as_os_str().to_string_lossy().ends_with('/') {
+        return Err(refuse("a path ending in `/` names a directory"));
+    }
+    let Ok(meta) = std::fs::metadata(path) else {
+        return Ok(SaveMode::Rename);
+    };
+    let t = meta.file_type();
+    if t.is_dir() {
+        return Err(refuse("it is a directory"));
+    }
+    if t.is_file() {
+        return Ok(SaveMode::Rename);
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_fifo() || t.is_char_device() {
+            return Ok(SaveMode::Direct);
+        }
+    }
+    Err(refuse(
+        "it is neither a regular file nor a FIFO or character device",
+    ))
+}
+
 /// The port a Rerun viewer listens on unless told otherwise.
 pub const DEFAULT_PORT: u16 = 9876;
 

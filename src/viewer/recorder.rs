@@ -44,6 +44,8 @@ enum Output {
         _temporary: crate::temporaries::Temporary,
     },
     Stream(String),
+    /// Written straight into a FIFO or a device.
+    Direct(PathBuf),
 }
 
 /// Logs a run; see the module docs of [`crate::viewer`] for what and where. The episode loop only
@@ -102,6 +104,14 @@ impl Recorder {
             .with_default_blueprint(scene::blueprint(surfaces));
         let sink_err = |e: re_sdk::RecordingStreamError| OpenError::Sink(e.to_string());
         let (rec, output) = match sink {
+            Sink::Save(path)
+                if super::save_mode(path).map_err(|e| OpenError::Sink(e.to_string()))?
+                    == super::SaveMode::Direct =>
+            {
+                // A FIFO or a device: written into, never replaced.
+                let rec = builder.save(path).map_err(sink_err)?;
+                (rec, Output::Direct(path.clone()))
+            }
             Sink::Save(path) => {
                 if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
                     std::fs::create_dir_all(dir).map_err(|source| OpenError::Dir {
@@ -193,7 +203,7 @@ impl Recorder {
     fn send(&mut self, msg: Msg) {
         let Some(tx) = &self.tx else { return };
         match &self.output {
-            Output::File { .. } => {
+            Output::File { .. } | Output::Direct(_) => {
                 let _ = tx.send(msg);
             }
             Output::Stream(_) => {
@@ -243,6 +253,22 @@ impl Recorder {
                         to: path.display().to_string(),
                         why: format!("renaming {}: {e}", partial.display()),
                     },
+                }
+            }
+            Output::Direct(path) => {
+                let (errors, first) = join(worker);
+                let flushed = rec.flush_with_timeout(timeout);
+                drop(rec);
+                match (flushed, first) {
+                    (Err(e), _) => Finished::NotDelivered {
+                        to: path.display().to_string(),
+                        why: format!("writing {}: {e}", path.display()),
+                    },
+                    (Ok(()), Some(e)) => Finished::NotDelivered {
+                        to: path.display().to_string(),
+                        why: failed_logs(errors, &e),
+                    },
+                    (Ok(()), None) => Finished::Saved(path.clone()),
                 }
             }
             Output::Stream(url) => {
