@@ -639,3 +639,33 @@ fn save_never_replaces_what_is_not_a_regular_file() {
     );
     assert!(result.exists(), "the results are kept");
 }
+
+/// `--posterior-every N` images the learner-chosen episodes that are multiples of N (not every
+/// N-th chosen episode), and warns when no episode of the run is one.
+#[test]
+fn posterior_images_at_multiples_of_n() {
+    let dir = scratch_dir("viewer-posterior-every");
+    let out = dir.to_str().expect("utf-8 path");
+    for (n, want, warns) in [
+        ("3", BTreeSet::from([12, 15, 18]), false),
+        ("10", BTreeSet::from([10, 20]), false),
+        ("25", BTreeSet::new(), true),
+    ] {
+        let file = dir.join(format!("every-{n}.rrd"));
+        let o = fcps(&flat_run(
+            "20",
+            out,
+            &["--save", file.to_str().expect("utf-8"), "--posterior-every", n],
+        ));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        assert_eq!(err.contains("no posterior images"), warns, "{n}: {err}");
+        let summary = summarise(&chunks(&file).expect("reads back"));
+        let got = summary
+            .episodes
+            .get("posterior/mean/image")
+            .cloned()
+            .unwrap_or_default();
+        assert_eq!(got, want, "--posterior-every {n}");
+    }
+}

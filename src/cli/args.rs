@@ -136,7 +136,9 @@ pub struct RecordArgs {
     /// Do not record.
     #[arg(long, group = "sink")]
     pub no_record: bool,
-    /// Posterior images every N episodes the learner chose in (0: none; 1 to 100000 otherwise).
+    /// Posterior images at the episodes that are multiples of N and the learner chose in (not the
+    /// random initial ones): with N = 10 at the checkpoints' episodes (0: none; 1 to 100000
+    /// otherwise).
     #[arg(long, default_value_t = 10, value_name = "N", allow_negative_numbers = true, value_parser = limit(POSTERIOR_EVERY))]
     pub posterior_every: usize,
 }
@@ -209,7 +211,8 @@ pub struct ExperimentArgs {
     /// (Rerun; `-rR` for a repeat R > 0, `-pHASH` for a sweep point).
     #[arg(long, value_name = "DIR")]
     pub record: Option<std::path::PathBuf>,
-    /// With --record: posterior images every N learner-chosen episodes (0: none).
+    /// With --record: posterior images at the learner-chosen episodes that are multiples of N
+    /// (0: none).
     #[arg(long, default_value_t = 10, value_name = "N", requires = "record", allow_negative_numbers = true, value_parser = limit(POSTERIOR_EVERY))]
     pub posterior_every: usize,
 }

@@ -280,7 +280,8 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
     use crate::learner::method::MethodId;
     limits::RUN_EPISODES.check("--episodes", a.episodes)?;
     let settings = registry.settings_for(&a.method, a.settings)?;
-    let record_options = record::options(a.record.posterior_every)?;
+    let record_options =
+        record::options(a.record.posterior_every, a.episodes, 9, !a.record.no_record)?;
     let world = load(w)?;
     let seed = world.drawn_from.as_ref().map_or(w.seed, |d| d.seed);
     let config = RunConfig {
@@ -443,7 +444,12 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
             .collect::<Result<_>>()?;
     }
     spec.check_runs()?;
-    let record_options = record::options(a.posterior_every)?;
+    let record_options = record::options(
+        a.posterior_every,
+        spec.episodes,
+        spec.initial,
+        a.record.is_some(),
+    )?;
     if a.record.is_some() && !crate::viewer::AVAILABLE {
         bail!(
             "--record needs the viewer: this fcps was built without the `viewer` cargo feature (rebuild with default features)"

@@ -11,9 +11,22 @@ use crate::learner::SurfaceSpec;
 use crate::viewer::{self, RecordOptions, Sink};
 use crate::world::World;
 
-/// Checks `--posterior-every`.
-pub(super) fn options(posterior_every: usize) -> Result<RecordOptions> {
+/// Checks `--posterior-every` for runs of `episodes` episodes (the first `initial` of them random,
+/// never imaged); warns, when the run `records`, that no episode would get an image.
+pub(super) fn options(
+    posterior_every: usize,
+    episodes: usize,
+    initial: usize,
+    records: bool,
+) -> Result<RecordOptions> {
     crate::experiment::limits::POSTERIOR_EVERY.check("--posterior-every", posterior_every)?;
+    let imaged =
+        posterior_every > 0 && (initial + 1..=episodes).any(|e| e.is_multiple_of(posterior_every));
+    if records && posterior_every > 0 && !imaged {
+        eprintln!(
+            "warning: --posterior-every {posterior_every}: no posterior images, no learner-chosen episode of the {episodes} is a multiple of it"
+        );
+    }
     Ok(RecordOptions {
         posterior_every,
         ..RecordOptions::default()

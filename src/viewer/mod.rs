@@ -10,7 +10,8 @@
 //! - each episode: the target, the flown trajectory (and the ball along it on `sim_time`), the
 //!   impact point, the reward, the noise-free intended shot (flown by the analytic model), the
 //!   cannon turned to the commanded launch;
-//! - every [`RecordOptions::posterior_every`] episodes the learner chose in: each surface the
+//! - at each episode that is a multiple of [`RecordOptions::posterior_every`] and that the learner
+//!   chose in (not the random initial shots): each surface the
 //!   learner offers ([`crate::learner::Learner::surfaces`]; for the GP learners the posterior mean
 //!   and sd of reward and the acquisition) over an azimuth × elevation grid at the chosen speed
 //!   ([`PosteriorGrid`]), by the panel convention below;
@@ -238,7 +239,8 @@ impl PosteriorGrid {
 /// What a recorder logs and how long it waits for a viewer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecordOptions {
-    /// Posterior images every this many episodes the learner chose in (0 = never).
+    /// Posterior images at the episodes that are multiples of this and that the learner chose in
+    /// (0 = never).
     pub posterior_every: usize,
     /// Their resolution.
     pub grid: PosteriorGrid,
