@@ -451,7 +451,7 @@ fn recording_flags_out_of_range_are_refused() {
     );
     let o = fcps(&["--world", "flat", "--episodes", "12", "--connect", "nohost"]);
     assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("expected HOST:PORT"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("expected HOST:PORT; accepted: HOST:PORT"));
     let o = fcps(&["--world", "flat", "--spawn", "--no-record"]);
     assert_eq!(o.status.code(), Some(2));
     for port in ["0", "65536", "-1"] {
@@ -655,7 +655,12 @@ fn posterior_images_at_multiples_of_n() {
         let o = fcps(&flat_run(
             "20",
             out,
-            &["--save", file.to_str().expect("utf-8"), "--posterior-every", n],
+            &[
+                "--save",
+                file.to_str().expect("utf-8"),
+                "--posterior-every",
+                n,
+            ],
         ));
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(o.status.success(), "{err}");

@@ -126,8 +126,9 @@ pub struct RecordArgs {
     /// none can start, the recording is saved instead.
     #[arg(long, group = "sink", num_args = 0..=1, value_name = "PORT", default_missing_value = "9876", allow_negative_numbers = true, value_parser = port)]
     pub spawn: Option<u16>,
-    /// Stream to a running Rerun viewer: HOST:PORT or rerun+http://HOST:PORT/proxy (default
-    /// 127.0.0.1:9876). The run finishes whether or not one is there.
+    /// Stream to a running Rerun viewer: HOST:PORT, http://HOST:PORT or rerun+http://HOST:PORT[/proxy]
+    /// (default 127.0.0.1:9876; https and rerun:// are refused: no TLS in this build). With no
+    /// viewer there, the recording is saved instead; the run finishes either way.
     #[arg(long, group = "sink", num_args = 0..=1, value_name = "ADDR", default_missing_value = "")]
     pub connect: Option<String>,
     /// Save the recording to this file (by convention `.rrd`).

@@ -129,6 +129,9 @@ pub fn save_mode(path: &Path) -> Result<SaveMode, SavePathError> {
     ))
 }
 
+/// The `--connect` forms accepted, for error messages.
+pub const ACCEPTED_CONNECT_FORMS: &str = "accepted: HOST:PORT, http://HOST:PORT, rerun+http://HOST:PORT or rerun+http://HOST:PORT/proxy (what `rerun` prints)";
+
 /// The port a Rerun viewer listens on unless told otherwise.
 pub const DEFAULT_PORT: u16 = 9876;
 
@@ -138,11 +141,20 @@ impl Sink {
         let Some(a) = addr.map(str::trim).filter(|a| !a.is_empty()) else {
             return Ok(Sink::Connect(DEFAULT_CONNECT_URL.to_string()));
         };
-        if a.starts_with("rerun+http://") || a.starts_with("rerun+https://") {
-            return Ok(Sink::Connect(a.to_string()));
-        }
         let addr = || a.to_string();
-        let (host, port) = a
+        let rest = match a.split_once("://") {
+            None => a,
+            Some(("rerun+http" | "http", rest)) => rest,
+            Some(("rerun+https" | "https", _)) => return Err(ConnectError::Tls { addr: addr() }),
+            Some(("rerun", _)) => return Err(ConnectError::DataPlatform { addr: addr() }),
+            Some(_) => return Err(ConnectError::Form { addr: addr() }),
+        };
+        // HOST:PORT, then nothing, `/` or `/proxy` (the viewer's gRPC endpoint).
+        let (hostport, path) = rest.split_once('/').unwrap_or((rest, ""));
+        if !matches!(path, "" | "proxy" | "proxy/") {
+            return Err(ConnectError::Form { addr: addr() });
+        }
+        let (host, port) = hostport
             .rsplit_once(':')
             .ok_or_else(|| ConnectError::Form { addr: addr() })?;
         let port: u16 = port
@@ -163,14 +175,30 @@ impl Sink {
 /// A `--connect` address that is refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ConnectError {
-    /// Neither `HOST:PORT` nor a URL.
-    #[error("--connect `{addr}`: expected HOST:PORT or a rerun+http://HOST:PORT/proxy URL")]
+    /// Neither `HOST:PORT` nor a URL of an accepted form.
+    #[error("--connect `{addr}`: expected HOST:PORT; {ACCEPTED_CONNECT_FORMS}")]
     Form {
         /// As given.
         addr: String,
     },
+    /// TLS (`https`, `rerun+https`): not in this build.
+    #[error(
+        "--connect `{addr}`: TLS (https) cannot work in this build (the Rerun SDK here speaks plain http); {ACCEPTED_CONNECT_FORMS}"
+    )]
+    Tls {
+        /// As given.
+        addr: String,
+    },
+    /// `rerun://`: Rerun's data-platform address (TLS), not a viewer's.
+    #[error(
+        "--connect `{addr}`: rerun:// names a Rerun data platform over TLS, not a viewer; {ACCEPTED_CONNECT_FORMS}"
+    )]
+    DataPlatform {
+        /// As given.
+        addr: String,
+    },
     /// The port is not 1 to 65535.
-    #[error("--connect `{addr}`: port `{port}` is not 1 to 65535")]
+    #[error("--connect `{addr}`: port `{port}` is not 1 to 65535; {ACCEPTED_CONNECT_FORMS}")]
     Port {
         /// As given.
         addr: String,
@@ -178,7 +206,7 @@ pub enum ConnectError {
         port: String,
     },
     /// Nothing before the `:`.
-    #[error("--connect `{addr}`: the host is empty")]
+    #[error("--connect `{addr}`: the host is empty; {ACCEPTED_CONNECT_FORMS}")]
     EmptyHost {
         /// As given.
         addr: String,
@@ -347,6 +375,33 @@ mod tests {
             Sink::connect(Some("127.0.0.1:9000")),
             Ok(Sink::Connect("rerun+http://127.0.0.1:9000/proxy".into()))
         );
+        for (given, want) in [
+            ("http://127.0.0.1:9876", "rerun+http://127.0.0.1:9876/proxy"),
+            ("rerun+http://h:9877/proxy", "rerun+http://h:9877/proxy"),
+            ("rerun+http://h:9877", "rerun+http://h:9877/proxy"),
+            ("http://h:9877/", "rerun+http://h:9877/proxy"),
+            ("localhost:9000", "rerun+http://localhost:9000/proxy"),
+        ] {
+            assert_eq!(
+                Sink::connect(Some(given)),
+                Ok(Sink::Connect(want.to_string())),
+                "{given}"
+            );
+        }
+        for bad in [
+            "https://h:9876",
+            "rerun+https://h:9876/proxy",
+            "rerun://h:9876/proxy",
+            "ftp://h:1",
+            "http://h:9876/other",
+            "http://h",
+        ] {
+            let e = Sink::connect(Some(bad)).map_err(|e| e.to_string());
+            assert!(
+                e.as_ref().is_err_and(|m| m.contains("accepted: HOST:PORT")),
+                "{bad}: {e:?}"
+            );
+        }
         assert!(Sink::connect(Some("nohost")).is_err());
         assert!(Sink::connect(Some("h:0")).is_err());
         assert!(Sink::connect(Some("h:99999")).is_err());
