@@ -674,3 +674,48 @@ fn posterior_images_at_multiples_of_n() {
         assert_eq!(got, want, "--posterior-every {n}");
     }
 }
+
+/// `fcps recording` refuses a file cut short (no RRD footer, as `rerun rrd verify` does) and lists
+/// the recording's data entities without the viewer layout's.
+#[test]
+fn recording_summary_refuses_a_truncated_file_and_leaves_out_the_layout() {
+    let dir = scratch_dir("viewer-truncated");
+    let file = dir.join("whole.rrd");
+    let out = dir.to_str().expect("utf-8 path");
+    let o = fcps(&flat_run(
+        "12",
+        out,
+        &["--save", file.to_str().expect("utf-8")],
+    ));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (data, layout) = fcps::viewer::read::chunks_by_store(&file).expect("reads");
+    assert!(!data.is_empty() && !layout.is_empty());
+    let layout_paths: BTreeSet<String> =
+        layout.iter().map(|c| c.entity_path().to_string()).collect();
+    let o = fcps(&["recording", file.to_str().expect("utf-8")]);
+    let listed = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{listed}");
+    assert!(
+        listed.contains("of the viewer layout, not listed"),
+        "{listed}"
+    );
+    assert!(listed.contains("world/terrain"), "{listed}");
+    for p in &layout_paths {
+        let p = p.strip_prefix('/').unwrap_or(p);
+        assert!(
+            !listed
+                .lines()
+                .any(|l| l.split_whitespace().next() == Some(p)),
+            "layout entity {p} listed: {listed}"
+        );
+    }
+    let bytes = std::fs::read(&file).expect("read");
+    let cut = dir.join("cut.rrd");
+    std::fs::write(&cut, &bytes[..bytes.len() - 100]).expect("write");
+    assert!(!fcps::viewer::read::has_footer(&cut).expect("opens"));
+    assert!(fcps::viewer::read::has_footer(&file).expect("opens"));
+    let o = fcps(&["recording", cut.to_str().expect("utf-8")]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("is truncated: it has no RRD footer"), "{err}");
+}

@@ -199,10 +199,23 @@ fn shell_quote(s: &str) -> String {
 #[cfg(feature = "viewer")]
 pub(super) fn summary(file: &Path) -> Result<std::process::ExitCode> {
     use std::io::Write;
-    let chunks = viewer::read::chunks(file)?;
+    let (chunks, layout) = viewer::read::chunks_by_store(file)?;
+    if !viewer::read::has_footer(file)? {
+        bail!(
+            "{} is truncated: it has no RRD footer (a recording cut short, or still being written; `rerun rrd verify` rejects it); its {} data chunks were readable",
+            file.display(),
+            chunks.len()
+        );
+    }
     let s = viewer::read::summarise(&chunks);
     let mut out = std::io::stdout().lock();
-    writeln!(out, "{}: {} chunks", file.display(), chunks.len())?;
+    writeln!(
+        out,
+        "{}: {} data chunks (and {} of the viewer layout, not listed)",
+        file.display(),
+        chunks.len(),
+        layout.len()
+    )?;
     writeln!(out, "{:<40} {:>8}  episodes", "entity", "rows")?;
     for (path, rows) in &s.rows {
         let eps =

@@ -28,8 +28,15 @@ pub enum ReadError {
     },
 }
 
-/// Every data chunk of the recording in `path`, in file order.
+/// Every data chunk of the recording in `path` (the recording's own store, not the layout's
+/// blueprint), in file order.
 pub fn chunks(path: &Path) -> Result<Vec<Chunk>, ReadError> {
+    Ok(chunks_by_store(path)?.0)
+}
+
+/// The chunks of the recording in `path`: its data and its layout (the blueprint store), each in
+/// file order.
+pub fn chunks_by_store(path: &Path) -> Result<(Vec<Chunk>, Vec<Chunk>), ReadError> {
     let shown = path.display().to_string();
     let file = std::fs::File::open(path).map_err(|source| ReadError::Open {
         path: shown.clone(),
@@ -41,18 +48,44 @@ pub fn chunks(path: &Path) -> Result<Vec<Chunk>, ReadError> {
     };
     let messages = re_log_encoding::DecoderApp::decode_eager(std::io::BufReader::new(file))
         .map_err(|e| decode(e.to_string()))?;
-    let mut out = Vec::new();
+    let (mut data, mut layout) = (Vec::new(), Vec::new());
     let mut seen = 0usize;
     for msg in messages {
         seen += 1;
-        if let LogMsg::ArrowMsg(_, arrow) = msg.map_err(|e| decode(e.to_string()))? {
-            out.push(Chunk::from_arrow_msg(&arrow).map_err(|e| decode(e.to_string()))?);
+        if let LogMsg::ArrowMsg(store, arrow) = msg.map_err(|e| decode(e.to_string()))? {
+            let chunk = Chunk::from_arrow_msg(&arrow).map_err(|e| decode(e.to_string()))?;
+            if store.is_blueprint() {
+                layout.push(chunk);
+            } else {
+                data.push(chunk);
+            }
         }
     }
     if seen == 0 {
         return Err(decode("it holds no Rerun messages".into()));
     }
-    Ok(out)
+    Ok((data, layout))
+}
+
+/// Whether the file at `path` ends with an RRD stream footer, as a finished recording does (a
+/// truncated file, or one still being written, does not; `rerun rrd verify` rejects it).
+pub fn has_footer(path: &Path) -> Result<bool, ReadError> {
+    use re_log_encoding::{Decodable as _, StreamFooter};
+    use std::io::{Read as _, Seek as _, SeekFrom};
+    let open = |source| ReadError::Open {
+        path: path.display().to_string(),
+        source,
+    };
+    let mut file = std::fs::File::open(path).map_err(open)?;
+    let len = file.metadata().map_err(open)?.len();
+    let n = StreamFooter::ENCODED_SIZE_BYTES as u64;
+    if len < n {
+        return Ok(false);
+    }
+    file.seek(SeekFrom::End(-(n as i64))).map_err(open)?;
+    let mut tail = vec![0u8; n as usize];
+    file.read_exact(&mut tail).map_err(open)?;
+    Ok(StreamFooter::from_rrd_bytes(&tail).is_ok())
 }
 
 /// What a recording holds.
