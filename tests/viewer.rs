@@ -600,6 +600,25 @@ fn save_never_replaces_what_is_not_a_regular_file() {
         assert!(t.is_char_device());
         assert!(!std::path::Path::new("/dev/null.partial").exists());
     }
+    // `-`: standard output carries the whole recording (footer included); the run's own text goes
+    // to stderr, and no file named `-` appears.
+    let o = save("-");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert_eq!(o.stdout.get(..4), Some(&b"RRF2"[..]), "{err}");
+    assert!(
+        err.contains("results:") && err.contains("standard output"),
+        "{err}"
+    );
+    let piped = dir.join("from-stdout.rrd");
+    std::fs::write(&piped, &o.stdout).expect("write");
+    assert!(fcps::viewer::read::has_footer(&piped).expect("opens"));
+    assert!(
+        !fcps::viewer::read::chunks(&piped)
+            .expect("decodes")
+            .is_empty()
+    );
+    assert!(!out.join("-").exists() && !std::path::Path::new("-").exists());
     // A FIFO is written into: a reader gets the recording, the FIFO stays a FIFO.
     let fifo = dir.join("pipe.rrd");
     let c = std::ffi::CString::new(fifo.to_str().expect("utf-8")).expect("no NUL");

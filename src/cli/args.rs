@@ -131,7 +131,8 @@ pub struct RecordArgs {
     /// viewer there, the recording is saved instead; the run finishes either way.
     #[arg(long, group = "sink", num_args = 0..=1, value_name = "ADDR", default_missing_value = "")]
     pub connect: Option<String>,
-    /// Save the recording to this file (by convention `.rrd`).
+    /// Save the recording to this file (by convention `.rrd`; replaced only if a regular file; a
+    /// FIFO or a device is written into; `-` for standard output, the run's text then on stderr).
     #[arg(long, group = "sink", value_name = "FILE")]
     pub save: Option<std::path::PathBuf>,
     /// Do not record.

@@ -367,7 +367,13 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
     progress.0.finish_and_clear();
     let dir = results::write_run(&a.out, &result)
         .with_context(|| format!("writing results under {}", a.out.display()))?;
-    let mut out = std::io::stdout().lock();
+    // With the recording on standard output (`--save -`) the run's own text goes to stderr.
+    let to_stdout = a.record.save.as_deref() == Some(std::path::Path::new("-"));
+    let mut out: Box<dyn Write> = if to_stdout {
+        Box::new(std::io::stderr().lock())
+    } else {
+        Box::new(std::io::stdout().lock())
+    };
     writeln!(
         out,
         "{} ({} settings) in world {} seed {seed}, {} physics, {} episodes in {:.1} s",
@@ -413,7 +419,11 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
             eprintln!("{line}");
             return Ok(ExitCode::from(1));
         }
-        println!("{line}");
+        if to_stdout {
+            eprintln!("{line}");
+        } else {
+            println!("{line}");
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

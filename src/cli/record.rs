@@ -162,6 +162,10 @@ impl Session {
         #[cfg(feature = "viewer")]
         if let Some(r) = self.recorder {
             return Some(match r.finish() {
+                viewer::Finished::Saved(p) if p.as_os_str() == "-" => (
+                    "recording: written to standard output (`rerun -` reads it from a pipe)".into(),
+                    false,
+                ),
                 viewer::Finished::Saved(p) => (
                     format!(
                         "recording: {} (open it with: rerun {})",

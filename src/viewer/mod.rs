@@ -96,7 +96,8 @@ pub struct SavePathError {
     pub why: &'static str,
 }
 
-/// How a recording at `path` would be written, checked before any work: a path ending in `/`, a
+/// How a recording at `path` would be written (`-`: standard output, direct), checked before any
+/// work: a path ending in `/`, a
 /// directory and any other non-regular file (a socket, a block device) are refused. A missing
 /// parent directory is not an error (the recorder creates it).
 pub fn save_mode(path: &Path) -> Result<SaveMode, SavePathError> {
@@ -104,6 +105,9 @@ pub fn save_mode(path: &Path) -> Result<SaveMode, SavePathError> {
         path: path.display().to_string(),
         why,
     };
+    if path == Path::new("-") {
+        return Ok(SaveMode::Direct);
+    }
     if path.as_os_str().to_string_lossy().ends_with('/') {
         return Err(refuse("a path ending in `/` names a directory"));
     }

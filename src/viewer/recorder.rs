@@ -108,8 +108,12 @@ impl Recorder {
                 if super::save_mode(path).map_err(|e| OpenError::Sink(e.to_string()))?
                     == super::SaveMode::Direct =>
             {
-                // A FIFO or a device: written into, never replaced.
-                let rec = builder.save(path).map_err(sink_err)?;
+                // Standard output, a FIFO or a device: written into, never replaced.
+                let rec = if path.as_os_str() == "-" {
+                    builder.stdout().map_err(sink_err)?
+                } else {
+                    builder.save(path).map_err(sink_err)?
+                };
                 (rec, Output::Direct(path.clone()))
             }
             Sink::Save(path) => {
