@@ -276,7 +276,7 @@ impl Logger {
             rec.log(
                 paths::EVAL_IMPACTS,
                 &Points3D::new(impacts.clone())
-                    .with_colors([colour::IMPACT])
+                    .with_colors([colour::EVAL_IMPACT])
                     .with_radii([0.08]),
             )?;
             rec.log(

@@ -25,8 +25,11 @@ pub(super) mod colour {
     pub const TARGET: [u8; 3] = [230, 57, 70];
     /// Flown trajectories.
     pub const TRAJECTORY: [u8; 3] = [255, 159, 28];
-    /// Impact points.
-    pub const IMPACT: [u8; 3] = [255, 230, 90];
+    /// The training shot's impact point (pink: apart from the viridis yellow of well-hit
+    /// evaluation targets).
+    pub const IMPACT: [u8; 3] = [255, 80, 200];
+    /// The evaluation shots' impact points (cyan).
+    pub const EVAL_IMPACT: [u8; 3] = [0, 200, 255];
     /// The noise-free intended flight.
     pub const INTENDED: [u8; 3] = [120, 170, 255];
     /// Grid points and the target square.
@@ -280,4 +283,45 @@ pub(super) fn blueprint(surfaces: &[SurfaceSpec]) -> re_sdk::blueprint::Blueprin
             .with_timeline("episode")
             .with_play_state(PlayState::Following),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::colour;
+    use crate::viewer::colormap::viridis;
+
+    fn dist(a: [u8; 3], b: [u8; 3]) -> f64 {
+        a.iter()
+            .zip(&b)
+            .map(|(x, y)| (f64::from(*x) - f64::from(*y)).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    /// The scene's point and line colours are told apart from each other and from every colour
+    /// the evaluation targets take (viridis of their reward).
+    #[test]
+    fn scene_colours_are_distinct() {
+        let named = [
+            ("target", colour::TARGET),
+            ("trajectory", colour::TRAJECTORY),
+            ("impact", colour::IMPACT),
+            ("eval impact", colour::EVAL_IMPACT),
+            ("intended", colour::INTENDED),
+            ("predicted", colour::PREDICTED),
+        ];
+        for (i, (a, ca)) in named.iter().enumerate() {
+            for (b, cb) in &named[i + 1..] {
+                assert!(dist(*ca, *cb) > 70.0, "{a} and {b}: {}", dist(*ca, *cb));
+            }
+            for k in 0..=100 {
+                let v = viridis(f64::from(k) / 100.0);
+                assert!(
+                    dist(*ca, v) > 60.0,
+                    "{a} against viridis {k} %: {}",
+                    dist(*ca, v)
+                );
+            }
+        }
+    }
 }
