@@ -118,8 +118,8 @@ pub struct Bocps {
     /// The launch box (the azimuth periodic unless the settings keep it plain).
     sbox: SearchBox,
     gp: Gp,
-    warm: Option<Vec<f64>>,
-    fit_failures: usize,
+    /// Its hyperparameter refits.
+    refits: super::Refits,
 }
 
 impl Bocps {
@@ -130,8 +130,7 @@ impl Bocps {
             sbox: search_box(&bounds, &config.acquisition),
             config,
             gp,
-            warm: None,
-            fit_failures: 0,
+            refits: super::Refits::default(),
         })
     }
 
@@ -142,7 +141,7 @@ impl Bocps {
 
     /// Fits that failed so far (the previous hyperparameters were kept).
     pub fn fit_failures(&self) -> usize {
-        self.fit_failures
+        self.refits.failures()
     }
 }
 
@@ -247,20 +246,9 @@ impl Learner for Bocps {
             &[reward],
         )?;
         if let Some(fit) = self.config.hyper.due(self.gp.len()) {
-            let warm = self
-                .warm
-                .clone()
-                .unwrap_or_else(|| crate::gp::fit::spec_log_params(self.gp.spec()));
-            match crate::gp::fit::fit(&self.gp, fit, Some(&warm)) {
-                Ok(out) => {
-                    self.warm = Some(out.log_params);
-                    let x = self.gp.inputs_scaled().to_vec();
-                    let y = self.gp.outputs().clone();
-                    self.gp = Gp::new_scaled(out.spec.clone(), &x, y)?;
-                    self.config.gp = out.spec;
-                }
-                Err(_) => self.fit_failures += 1,
-            }
+            let y = self.gp.outputs().clone();
+            self.refits.refit(&mut self.gp, &y, y.clone(), fit)?;
+            self.config.gp = self.gp.spec().clone();
         }
         Ok(())
     }

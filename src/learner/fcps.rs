@@ -141,10 +141,8 @@ pub struct Fcps {
     shots: Vec<StoredShot>,
     /// GP over (s^e, θ) (its own outputs are unused: every query brings its own).
     gp: Gp,
-    /// Last fitted log-parameters (the warm start of the next fit).
-    warm: Option<Vec<f64>>,
-    /// Fits that failed (the previous hyperparameters were kept).
-    fit_failures: usize,
+    /// Its hyperparameter refits.
+    refits: super::Refits,
 }
 
 impl Fcps {
@@ -163,8 +161,7 @@ impl Fcps {
             reward,
             shots: Vec::new(),
             gp,
-            warm: None,
-            fit_failures: 0,
+            refits: super::Refits::default(),
         })
     }
 
@@ -180,7 +177,7 @@ impl Fcps {
 
     /// Fits that failed so far.
     pub fn fit_failures(&self) -> usize {
-        self.fit_failures
+        self.refits.failures()
     }
 
     /// Every stored shot re-scored for each target: n × t.
@@ -201,26 +198,9 @@ impl Fcps {
     fn refit(&mut self, fit: &crate::gp::FitSpec) -> Result<(), LearnerError> {
         let grid = self.targets.grid(self.config.fit_grid);
         let y = self.rescored(&grid);
-        // The first fit starts from the configured hyperparameters, later ones from the last fit.
-        let warm = self
-            .warm
-            .clone()
-            .unwrap_or_else(|| crate::gp::fit::spec_log_params(self.gp.spec()));
-        match crate::gp::fit::fit_data(
-            self.gp.spec(),
-            self.gp.inputs_scaled(),
-            &y,
-            fit,
-            Some(&warm),
-        ) {
-            Ok(out) => {
-                self.warm = Some(out.log_params);
-                self.config.gp = out.spec.clone();
-                let x = self.gp.inputs_scaled().to_vec();
-                self.gp = Gp::new_scaled(out.spec, &x, DMatrix::zeros(self.shots.len(), 0))?;
-            }
-            Err(_) => self.fit_failures += 1,
-        }
+        let outputs = DMatrix::zeros(self.shots.len(), 0);
+        self.refits.refit(&mut self.gp, &y, outputs, fit)?;
+        self.config.gp = self.gp.spec().clone();
         Ok(())
     }
 

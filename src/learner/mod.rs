@@ -18,7 +18,7 @@ pub mod registry;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::gp::GpError;
+use crate::gp::{Gp, GpError};
 use crate::sim::Shot;
 pub use crate::task::Context;
 use crate::task::Launch;
@@ -122,6 +122,46 @@ pub(crate) fn check_env(ctx: &Context, expected: usize) -> Result<(), LearnerErr
             expected,
             got: ctx.env.0.len(),
         })
+    }
+}
+
+/// Warm-started hyperparameter refits, as every fitted learner does them: the first fit starts from
+/// the spec's own hyperparameters, each later one from the last fit's; a fit that fails keeps the
+/// model as it was and is counted.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Refits {
+    warm: Option<Vec<f64>>,
+    failures: usize,
+}
+
+impl Refits {
+    /// Fits `gp`'s hyperparameters on the outputs `y` at its inputs, then replaces `gp` by the same
+    /// inputs conditioned on `outputs` under the fitted spec.
+    pub(crate) fn refit(
+        &mut self,
+        gp: &mut Gp,
+        y: &nalgebra::DMatrix<f64>,
+        outputs: nalgebra::DMatrix<f64>,
+        fit: &crate::gp::FitSpec,
+    ) -> Result<(), GpError> {
+        let warm = self
+            .warm
+            .clone()
+            .unwrap_or_else(|| crate::gp::fit::spec_log_params(gp.spec()));
+        match crate::gp::fit::fit_data(gp.spec(), gp.inputs_scaled(), y, fit, Some(&warm)) {
+            Ok(out) => {
+                self.warm = Some(out.log_params);
+                let x = gp.inputs_scaled().to_vec();
+                *gp = Gp::new_scaled(out.spec, &x, outputs)?;
+            }
+            Err(_) => self.failures += 1,
+        }
+        Ok(())
+    }
+
+    /// Fits that failed so far.
+    pub(crate) fn failures(&self) -> usize {
+        self.failures
     }
 }
 

@@ -266,10 +266,8 @@ pub struct OutcomeLearner {
     shots: Vec<StoredShot>,
     /// GP over (s^e, θ) of the impact (x, y).
     gp: Gp,
-    /// Last fitted log-parameters (the warm start of the next fit).
-    warm: Option<Vec<f64>>,
-    /// Fits that failed (the previous hyperparameters were kept).
-    fit_failures: usize,
+    /// Its hyperparameter refits.
+    refits: super::Refits,
 }
 
 impl OutcomeLearner {
@@ -286,8 +284,7 @@ impl OutcomeLearner {
             reward,
             shots: Vec::new(),
             gp,
-            warm: None,
-            fit_failures: 0,
+            refits: super::Refits::default(),
         })
     }
 
@@ -303,7 +300,7 @@ impl OutcomeLearner {
 
     /// Fits that failed so far.
     pub fn fit_failures(&self) -> usize {
-        self.fit_failures
+        self.refits.failures()
     }
 
     /// The predicted latent impact (x, y) and its sd per coordinate at `launch` in `env`.
@@ -339,25 +336,9 @@ impl OutcomeLearner {
     /// Refits on the summed marginal likelihood of both coordinates, then refactors. A failed fit
     /// keeps the old hyperparameters.
     fn refit(&mut self, fit: &FitSpec) -> Result<(), LearnerError> {
-        let warm = self
-            .warm
-            .clone()
-            .unwrap_or_else(|| crate::gp::fit::spec_log_params(self.gp.spec()));
-        match crate::gp::fit::fit_data(
-            self.gp.spec(),
-            self.gp.inputs_scaled(),
-            self.gp.outputs(),
-            fit,
-            Some(&warm),
-        ) {
-            Ok(out) => {
-                self.warm = Some(out.log_params);
-                self.config.gp = out.spec.clone();
-                let x = self.gp.inputs_scaled().to_vec();
-                self.gp = Gp::new_scaled(out.spec, &x, self.gp.outputs().clone())?;
-            }
-            Err(_) => self.fit_failures += 1,
-        }
+        let y = self.gp.outputs().clone();
+        self.refits.refit(&mut self.gp, &y, y.clone(), fit)?;
+        self.config.gp = self.gp.spec().clone();
         Ok(())
     }
 
