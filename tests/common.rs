@@ -60,6 +60,29 @@ pub fn run_builtin(
     fcps::experiment::run(w, config, learner, oracle, observer)
 }
 
+/// The paper's protocol (9 initial shots, a checkpoint every 10 episodes on the 8 × 8 grid) for
+/// `name` under `settings` in the world of `seed`, analytic physics.
+pub fn analytic_config(
+    name: &str,
+    settings: fcps::learner::Settings,
+    episodes: usize,
+    seed: u64,
+) -> fcps::experiment::RunConfig {
+    fcps::experiment::RunConfig {
+        method: method(name),
+        settings,
+        episodes,
+        initial: 9,
+        eval_every: 10,
+        grid: 8,
+        physics: fcps::sim::Physics::Analytic,
+        world_seed: seed,
+        learner_seed: 0,
+        repeat: 0,
+        overrides: Default::default(),
+    }
+}
+
 /// The id of a shipped method.
 pub fn method(name: &str) -> fcps::learner::method::MethodId {
     fcps::learner::method::MethodId::new(name)

@@ -25,7 +25,7 @@ use nalgebra::DMatrix;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::common::{method, run_builtin, world};
+use crate::common::{run_builtin, world};
 
 fn trained_fcps(shots: usize) -> (Fcps, fcps::world::World) {
     let (learner, w, _) = crate::common::trained_fcps_with_shots(shots);
@@ -221,19 +221,7 @@ fn acquisition_optimiser_is_within_one_percent_of_a_dense_grid() {
 }
 
 fn config(name: &str, episodes: usize, seed: u64) -> RunConfig {
-    RunConfig {
-        method: method(name),
-        settings: Settings::Authors,
-        episodes,
-        initial: 9,
-        eval_every: 10,
-        grid: 8,
-        physics: Physics::Analytic,
-        world_seed: seed,
-        learner_seed: 0,
-        repeat: 0,
-        overrides: Default::default(),
-    }
+    crate::common::analytic_config(name, Settings::Authors, episodes, seed)
 }
 
 #[test]

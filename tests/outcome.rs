@@ -20,7 +20,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::common::{fcps, method, run_builtin, world};
+use crate::common::{fcps, run_builtin, world};
 
 fn ctx(x_m: f64, y_m: f64) -> Context {
     Context {
@@ -265,19 +265,7 @@ fn stores_what_fcps_stores_and_scores_non_landings_at_their_point() {
 }
 
 fn config(name: &str, settings: Settings, episodes: usize, seed: u64) -> RunConfig {
-    RunConfig {
-        method: method(name),
-        settings,
-        episodes,
-        initial: 9,
-        eval_every: 10,
-        grid: 8,
-        physics: Physics::Analytic,
-        world_seed: seed,
-        learner_seed: 0,
-        repeat: 0,
-        overrides: Default::default(),
-    }
+    crate::common::analytic_config(name, settings, episodes, seed)
 }
 
 /// Azimuth noise of 0.1 rad: the impact bearing scatters about the azimuth. Measured: mean grid

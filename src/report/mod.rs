@@ -433,7 +433,8 @@ impl Spread {
             df += w.len() - 1;
         }
         let within_var = if df > 0 { ss / df as f64 } else { f64::NAN };
-        // Harmonic mean of the repeat counts: the variance of a world mean is within² / n_w.
+        // A world mean's variance holds within² / n_w of the within part: the mean of 1 / n_w over
+        // worlds (one over the harmonic mean of the repeat counts) carries it into the between part.
         let inv_n = mean(
             &values
                 .iter()
