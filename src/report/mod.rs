@@ -3,6 +3,13 @@
 //! merged); every file is validated, and one that cannot be used is reported, not mixed in.
 
 pub mod plot;
+mod regret_map;
+mod spread;
+
+use regret_map::target_regrets;
+pub use regret_map::{TargetRegret, regret_map_md};
+pub use spread::Spread;
+use spread::spread_md;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -210,115 +217,6 @@ pub fn load(dirs: &[PathBuf]) -> Loaded {
     Loaded { curves, problems }
 }
 
-/// One grid target's mean regret at the last checkpoint (see [`Curve::target_regret`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TargetRegret {
-    /// Target x, m.
-    pub x_m: f64,
-    /// Target y, m.
-    pub y_m: f64,
-    /// The arm's mean regret there.
-    pub regret: f64,
-    /// The flat-ground reference's mean regret there.
-    pub flat_ground: f64,
-}
-
-/// The same coordinate (grid targets are computed alike in every run: equal bit for bit).
-fn same(a: f64, b: f64) -> bool {
-    a.to_bits() == b.to_bits()
-}
-
-/// Per grid target, the mean regret over `runs` at their last checkpoint (and the flat-ground
-/// reference's), targets in the order of the first run's oracle.
-fn target_regrets(runs: &[StoredResult]) -> Vec<TargetRegret> {
-    let mut out: Vec<(TargetRegret, usize)> = Vec::new();
-    for r in runs {
-        let (Some(oracle), Some(cp)) = (&r.result.oracle, r.result.checkpoints.last()) else {
-            continue;
-        };
-        for (o, reward) in oracle.iter().zip(&cp.rewards) {
-            let regret = o.reward - reward;
-            let flat = o.flat_ground_reward.map_or(f64::NAN, |f| o.reward - f);
-            match out
-                .iter_mut()
-                .find(|(t, _)| same(t.x_m, o.target.x_m) && same(t.y_m, o.target.y_m))
-            {
-                Some((t, n)) => {
-                    t.regret += regret;
-                    t.flat_ground += flat;
-                    *n += 1;
-                }
-                None => out.push((
-                    TargetRegret {
-                        x_m: o.target.x_m,
-                        y_m: o.target.y_m,
-                        regret,
-                        flat_ground: flat,
-                    },
-                    1,
-                )),
-            }
-        }
-    }
-    out.into_iter()
-        .map(|(t, n)| TargetRegret {
-            regret: t.regret / n as f64,
-            flat_ground: t.flat_ground / n as f64,
-            ..t
-        })
-        .collect()
-}
-
-/// `regret_map.md`: per arm, the mean regret of each grid target at the last checkpoint, as a map
-/// (y down the rows from the top of the square, x across), and the flat-ground reference's map.
-pub fn regret_map_md(curves: &[Curve]) -> String {
-    let mut s = String::from(
-        "# Regret per grid target at the last checkpoint, mean over worlds\n\n\
-         Rows: target y from the top of the square down; columns: target x. Where the methods \
-         fail: compare with the flat-ground reference (the ballistics known, the hills not), \
-         whose regret is where the hills are in the way.\n",
-    );
-    let map =
-        |s: &mut String, title: &str, t: &[TargetRegret], f: &dyn Fn(&TargetRegret) -> f64| {
-            let mut xs: Vec<f64> = t.iter().map(|t| t.x_m).collect();
-            let mut ys: Vec<f64> = t.iter().map(|t| t.y_m).collect();
-            for v in [&mut xs, &mut ys] {
-                v.sort_by(f64::total_cmp);
-                v.dedup();
-            }
-            s.push_str(&format!("\n## {title}\n\n| y \\ x |"));
-            for x in &xs {
-                s.push_str(&format!(" {x:.1} |"));
-            }
-            s.push_str(&format!("\n|---|{}\n", "---|".repeat(xs.len())));
-            for y in ys.iter().rev() {
-                s.push_str(&format!("| {y:.1} |"));
-                for x in &xs {
-                    let v = t
-                        .iter()
-                        .find(|t| same(t.x_m, *x) && same(t.y_m, *y))
-                        .map_or(f64::NAN, f);
-                    s.push_str(&if v.is_finite() {
-                        format!(" {v:.3} |")
-                    } else {
-                        " - |".to_string()
-                    });
-                }
-                s.push('\n');
-            }
-        };
-    for c in curves.iter().filter(|c| !c.target_regret.is_empty()) {
-        map(&mut s, &c.label, &c.target_regret, &|t| t.regret);
-    }
-    if let Some(c) = curves.iter().find(|c| {
-        c.target_regret.iter().all(|t| t.flat_ground.is_finite()) && !c.target_regret.is_empty()
-    }) {
-        let title = format!("flat-ground reference (worlds of {})", c.label);
-        map(&mut s, &title, &c.target_regret, &|t| t.flat_ground);
-    }
-    s
-}
-
 /// The curve of one arm's runs (sorted by world seed, then repeat).
 fn curve(label: String, rest: String, runs: &[StoredResult]) -> Curve {
     let episodes: Vec<usize> = runs[0]
@@ -400,59 +298,6 @@ fn curve(label: String, rest: String, runs: &[StoredResult]) -> Curve {
             .collect(),
         target_regret: target_regrets(runs),
         episodes,
-    }
-}
-
-/// How one checkpoint's values split into spread between worlds and within them (one-way
-/// random-effects analysis of variance over the runs, worlds as groups).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Spread {
-    /// Worlds.
-    pub worlds: usize,
-    /// Runs in all.
-    pub runs: usize,
-    /// Sample sd of the world means (what the ±2 sd bands show).
-    pub sd_of_world_means: f64,
-    /// Pooled within-world sd: the spread of repeats of one world (NaN without a world of two
-    /// or more repeats).
-    pub within_sd: f64,
-    /// sd of the worlds' true means: the between-world component, max(0, var(world means) −
-    /// within² / mean repeats)^½ (NaN without within-world repeats).
-    pub between_sd: f64,
-}
-
-impl Spread {
-    /// Of `values[w][i]`: world w's i-th repeat.
-    pub fn of(values: &[Vec<f64>]) -> Spread {
-        let means: Vec<f64> = values.iter().map(|w| mean(w)).collect();
-        let runs: usize = values.iter().map(Vec::len).sum();
-        let (mut ss, mut df) = (0.0, 0usize);
-        for w in values.iter().filter(|w| w.len() > 1) {
-            let m = mean(w);
-            ss += w.iter().map(|x| (x - m).powi(2)).sum::<f64>();
-            df += w.len() - 1;
-        }
-        let within_var = if df > 0 { ss / df as f64 } else { f64::NAN };
-        // A world mean's variance holds within² / n_w of the within part: the mean of 1 / n_w over
-        // worlds (one over the harmonic mean of the repeat counts) carries it into the between part.
-        let inv_n = mean(
-            &values
-                .iter()
-                .map(|w| 1.0 / w.len().max(1) as f64)
-                .collect::<Vec<_>>(),
-        );
-        let sdm = sd(&means);
-        Spread {
-            worlds: values.len(),
-            runs,
-            sd_of_world_means: sdm,
-            within_sd: within_var.sqrt(),
-            between_sd: if within_var.is_nan() {
-                f64::NAN
-            } else {
-                (sdm * sdm - within_var * inv_n).max(0.0).sqrt()
-            },
-        }
     }
 }
 
@@ -620,50 +465,6 @@ pub fn summary_md(registry: &Registry, loaded: &Loaded) -> String {
         for p in &loaded.problems {
             s.push_str(&format!("- {p}\n"));
         }
-    }
-    s
-}
-
-/// The section on repeats: at the last checkpoint, how much of the spread of the final mean
-/// reward is between worlds and how much the luck of a run within one world.
-fn spread_md(curves: &[Curve]) -> String {
-    let mut s = String::from(
-        "\n## Spread of the final mean reward: between worlds and within them\n\n\
-         With repeats, a world's value is the mean of its repeats (the bands and the table above \
-         use it). Within-world sd: the pooled sd of one world's repeats (new targets, initial \
-         shots, noise and learner choices, same hills). Between-world sd: the sd of the worlds' \
-         own means, the within part removed (one-way random-effects ANOVA).\n\n\
-         | method | worlds | runs | sd of world means | within-world sd | between-world sd | within share of variance |\n\
-         |---|---|---|---|---|---|---|\n",
-    );
-    let cell = |x: f64| {
-        if x.is_finite() {
-            format!("{x:.4}")
-        } else {
-            "-".into()
-        }
-    };
-    for c in curves {
-        let Some(last) = c.run_rewards.last() else {
-            continue;
-        };
-        let sp = Spread::of(last);
-        let (w2, b2) = (sp.within_sd.powi(2), sp.between_sd.powi(2));
-        let share = w2 / (w2 + b2);
-        s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} |\n",
-            c.label,
-            sp.worlds,
-            sp.runs,
-            cell(sp.sd_of_world_means),
-            cell(sp.within_sd),
-            cell(sp.between_sd),
-            if share.is_finite() {
-                format!("{:.0} %", 100.0 * share)
-            } else {
-                "-".into()
-            }
-        ));
     }
     s
 }
