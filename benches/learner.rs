@@ -2,15 +2,22 @@
 //! one propose at n = 100 and 400 stored shots, and one evaluation checkpoint (64 greedy
 //! optimisations and 64 noise-free rapier shots) at n = 100 and 400. BO-CPS's propose beside it.
 //! The outcome learner (tuned): propose, and the 64 greedy searches of a checkpoint alone (the
-//! shots quoted apart, in the checkpoint bench), at n = 100 and 400.
+//! shots quoted apart, in the checkpoint bench), at n = 100 and 400. The active learners
+//! (authors' counts): one whole training episode (representers, p_opt, the DIRECT query search),
+//! the representer step alone and the query search alone, at n = 100 and 400.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
 use fcps::experiment::evaluate;
+use fcps::learner::active::EsModel;
 use fcps::learner::bocps::{Bocps, BocpsConfig};
+use fcps::learner::entropy::{EntropySearch, EsSpec, NegLoss, query_box, random_context};
 use fcps::learner::fcps::{Fcps, FcpsConfig};
+use fcps::learner::method::LearnerOverrides;
+use fcps::learner::optimise::maximise;
 use fcps::learner::outcome::{OutcomeConfig, OutcomeLearner};
+use fcps::learner::registry::Registry;
 use fcps::learner::{Context, Learner, Settings};
 use fcps::sim::parity::random_launches;
 use fcps::sim::{Physics, Record};
@@ -116,6 +123,96 @@ fn benches(c: &mut Criterion) {
         );
     }
     g.finish();
+    let mut g = c.benchmark_group("active");
+    g.sample_size(10);
+    let registry = Registry::builtin();
+    for n in [100, 400] {
+        for name in ["fcps-active", "aces"] {
+            let mut l = registry
+                .build(name, Settings::Authors, &w, &LearnerOverrides::default())
+                .unwrap_or_else(|e| panic!("{e}"));
+            trained(&w, n, l.as_mut());
+            let mut rng = ChaCha8Rng::seed_from_u64(2);
+            g.bench_with_input(
+                BenchmarkId::new(format!("{name} episode"), n),
+                &n,
+                |b, _| b.iter(|| l.choose(black_box(&ctx), &mut rng)),
+            );
+        }
+        let mut f = Fcps::new(
+            FcpsConfig::new(Settings::Authors, &[]),
+            w.launch,
+            w.targets,
+            w.reward,
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        trained(&w, n, &mut f);
+        let mut b0 = Bocps::new(BocpsConfig::new(Settings::Authors, &[]), w.launch)
+            .unwrap_or_else(|e| panic!("{e}"));
+        trained(&w, n, &mut b0);
+        let models: [(&str, &dyn EsModelRef, EsSpec, usize); 2] = [
+            (
+                "fcps-active",
+                &f,
+                fcps::learner::fcps_active::es_spec(Settings::Authors),
+                0,
+            ),
+            (
+                "aces",
+                &b0,
+                fcps::learner::aces::es_spec(Settings::Authors),
+                2,
+            ),
+        ];
+        for (name, m, spec, k) in models {
+            let mut rng = ChaCha8Rng::seed_from_u64(3);
+            let ctxs: Vec<Context> = (0..spec.contexts)
+                .map(|_| random_context(&w.targets, None, &mut rng))
+                .collect();
+            let (outputs, pairs) = m.outputs(&ctxs);
+            let theta = m.theta().clone();
+            g.bench_with_input(
+                BenchmarkId::new(format!("{name} representers"), n),
+                &n,
+                |b, _| {
+                    b.iter(|| {
+                        EntropySearch::new(m.gp(), outputs.clone(), &pairs, &theta, spec, &mut rng)
+                    })
+                },
+            );
+            let es = EntropySearch::new(m.gp(), outputs, &pairs, &theta, spec, &mut rng)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let intervals = [w.targets.x_m, w.targets.y_m];
+            let qbox = query_box(&intervals[..k], &theta);
+            g.bench_with_input(
+                BenchmarkId::new(format!("{name} query search"), n),
+                &n,
+                |b, _| {
+                    b.iter(|| maximise(&NegLoss { es: &es }, &qbox, &spec.search, &[], &mut rng))
+                },
+            );
+        }
+    }
+    g.finish();
+}
+
+/// The parts of an [`EsModel`] the benches use, object-safe.
+trait EsModelRef {
+    fn gp(&self) -> &fcps::gp::Gp;
+    fn theta(&self) -> &fcps::learner::optimise::SearchBox;
+    fn outputs(&self, ctxs: &[Context]) -> (fcps::gp::Outputs, Vec<(Vec<f64>, usize)>);
+}
+
+impl<M: EsModel> EsModelRef for M {
+    fn gp(&self) -> &fcps::gp::Gp {
+        self.es_gp()
+    }
+    fn theta(&self) -> &fcps::learner::optimise::SearchBox {
+        self.theta_box()
+    }
+    fn outputs(&self, ctxs: &[Context]) -> (fcps::gp::Outputs, Vec<(Vec<f64>, usize)>) {
+        self.representer_outputs(ctxs)
+    }
 }
 
 criterion_group!(learner, benches);

@@ -122,6 +122,26 @@ impl Stationary {
         }
     }
 
+    /// Whether k factorises over any split of the dimensions (k(a, b) = σ² Π_i f_i): true for
+    /// the squared exponential, whose f(r²) = exp(−r²/2) turns the sum r² = Σ r_i² into a product.
+    pub fn separable(&self) -> bool {
+        self.profile == Profile::SquaredExp
+    }
+
+    /// The factor exp(−½ Σ_{i ∈ dims} r_i²) of a separable kernel over the dimensions `dims`, for
+    /// points `a`, `b` given over those dimensions only (scaled units); with the factors of the
+    /// other dimensions and σ² it multiplies to k. `None` for a kernel that does not factorise.
+    pub fn partial(&self, dims: std::ops::Range<usize>, a: &[f64], b: &[f64]) -> Option<f64> {
+        if !self.separable() {
+            return None;
+        }
+        let r2: f64 = dims
+            .zip(a.iter().zip(b))
+            .map(|(i, (x, y))| self.component(i, x - y).0)
+            .sum();
+        Some((-0.5 * r2).exp())
+    }
+
     #[inline]
     fn r2(&self, a: &[f64], b: &[f64]) -> f64 {
         (0..a.len()).map(|i| self.component(i, a[i] - b[i]).0).sum()

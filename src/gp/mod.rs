@@ -16,4 +16,6 @@ pub mod model;
 pub use error::GpError;
 pub use fit::{FitOutcome, FitSpec, Hyperparameters, LogNormalPrior, RefitSchedule};
 pub use kernel::{Kernel, Profile, Stationary};
-pub use model::{Gp, GpSpec, InputScaling, Outputs, PointPrediction, Prediction, PriorMean};
+pub use model::{
+    Gp, GpSpec, InputScaling, Outputs, PointPrediction, Prediction, PriorMean, Whitened,
+};

@@ -139,6 +139,16 @@ impl Bocps {
         &self.gp
     }
 
+    /// The launch box it searches.
+    pub fn search_box(&self) -> &SearchBox {
+        &self.sbox
+    }
+
+    /// Its configuration.
+    pub fn config(&self) -> &BocpsConfig {
+        &self.config
+    }
+
     /// Fits that failed so far (the previous hyperparameters were kept).
     pub fn fit_failures(&self) -> usize {
         self.refits.failures()

@@ -175,6 +175,16 @@ impl Fcps {
         &self.gp
     }
 
+    /// The launch box it searches.
+    pub fn search_box(&self) -> &SearchBox {
+        &self.sbox
+    }
+
+    /// Its configuration.
+    pub fn config(&self) -> &FcpsConfig {
+        &self.config
+    }
+
     /// Fits that failed so far.
     pub fn fit_failures(&self) -> usize {
         self.refits.failures()

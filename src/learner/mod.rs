@@ -6,10 +6,14 @@
 //! the context to train in and the launch. A learner never sees the hills: only contexts,
 //! launches, impact points and rewards.
 
+pub mod aces;
 pub mod acquisition;
+pub mod active;
 pub mod bocps;
 pub mod direct;
+pub mod entropy;
 pub mod fcps;
+pub mod fcps_active;
 pub mod method;
 pub mod optimise;
 pub mod outcome;

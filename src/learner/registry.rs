@@ -11,10 +11,12 @@ use super::{Learner, LearnerError, Settings};
 use crate::world::World;
 
 /// The methods this build ships, in the order arms are listed and run.
-pub const BUILTIN: [MethodEntry; 3] = [
+pub const BUILTIN: [MethodEntry; 5] = [
     super::fcps::ENTRY,
     super::bocps::ENTRY,
     super::outcome::ENTRY,
+    super::fcps_active::ENTRY,
+    super::aces::ENTRY,
 ];
 
 /// Why a method or an arm was refused.

@@ -36,6 +36,13 @@ impl Environment {
         }
     }
 
+    /// The range of each dimension (an active learner searches its contexts there).
+    pub fn bounds(&self) -> Vec<Interval> {
+        match *self {
+            Environment::SpeedFactor { range } => vec![range],
+        }
+    }
+
     /// True when `env` is a context of this environment (right dimension, inside the range).
     pub fn contains(&self, env: &EnvContext) -> bool {
         match *self {

@@ -104,6 +104,29 @@ pub struct Outputs {
     pub alpha_t: DMatrix<f64>,
 }
 
+/// Points whitened against a GP's training data ([`Gp::whiten`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Whitened {
+    /// Scaled coordinates, row-major m × d.
+    pub xs: Vec<f64>,
+    /// K(X, X*), n × m.
+    pub kt: DMatrix<f64>,
+    /// W K(X, X*), n × m.
+    pub v: DMatrix<f64>,
+}
+
+impl Whitened {
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.kt.ncols()
+    }
+
+    /// True with no points.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
 /// A GP conditioned on data. Built from a [`GpSpec`] and data, so an unconditioned model cannot be
 /// asked to predict.
 #[derive(Debug, Clone)]

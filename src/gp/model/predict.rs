@@ -5,7 +5,7 @@ use nalgebra::DMatrix;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use super::{Gp, Outputs, PointPrediction, Prediction, gram};
+use super::{Gp, Outputs, PointPrediction, Prediction, Whitened, gram};
 use crate::gp::GpError;
 use crate::gp::factor::Factor;
 use crate::gp::kernel::Kernel;
@@ -200,6 +200,48 @@ impl Gp {
             grad.column_mut(col).scale_mut(*s);
         }
         Ok((mean, grad))
+    }
+
+    /// Raw points whitened against the training data: their scaled coordinates, K(X, X*) (n × m)
+    /// and V = W K(X, X*) (n × m). Posterior means, variances and cross-covariances between any two
+    /// whitened sets follow without touching the factor again ([`Gp::cross_cov`]).
+    pub fn whiten(&self, xs_raw: &[f64]) -> Result<Whitened, GpError> {
+        let xs = self.scale_points(xs_raw)?;
+        let kt = self.cross(&xs);
+        let v = self.factor.w_mul(&kt);
+        Ok(Whitened { xs, kt, v })
+    }
+
+    /// Posterior means of every column of `outputs` at whitened points (t × m).
+    pub fn mean_whitened(&self, outputs: &Outputs, w: &Whitened) -> Result<DMatrix<f64>, GpError> {
+        self.check_alpha(&outputs.alpha_t)?;
+        let mut mean = &outputs.alpha_t * &w.kt;
+        for (c, mu) in outputs.means.iter().enumerate() {
+            mean.row_mut(c).add_scalar_mut(*mu);
+        }
+        Ok(mean)
+    }
+
+    /// The latent posterior cross-covariance between two whitened sets (m_a × m_b):
+    /// K(A, B) − V_aᵀ V_b.
+    pub fn cross_cov(&self, a: &Whitened, b: &Whitened) -> DMatrix<f64> {
+        let d = self.dim.max(1);
+        let (ma, mb) = (a.len(), b.len());
+        let mut c = DMatrix::from_fn(ma, mb, |i, j| {
+            self.spec
+                .kernel
+                .eval(&a.xs[d * i..d * (i + 1)], &b.xs[d * j..d * (j + 1)])
+        });
+        c.gemm_tr(-1.0, &a.v, &b.v, 1.0);
+        c
+    }
+
+    /// Latent posterior variances at whitened points (m).
+    pub fn var_whitened(&self, w: &Whitened) -> Vec<f64> {
+        let kss = self.spec.kernel.diag();
+        w.v.column_iter()
+            .map(|c| (kss - c.norm_squared()).max(0.0))
+            .collect()
     }
 
     /// The latent posterior covariance over m raw points (m × m): K** − VᵀV, V = W K*.

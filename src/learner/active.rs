@@ -1,0 +1,156 @@
+//! The active learners' shared shape: a passive learner's model and greedy policy, with the
+//! training query chosen by entropy search ([`super::entropy`]) instead of UCB. Active FCPS-BO
+//! ([`super::fcps_active`]) chooses θ and the environment context; ACES ([`super::aces`]) the
+//! whole context and θ. Each supplies its model through [`EsModel`].
+
+use rand::Rng;
+
+use super::entropy::{EntropySearch, EsSpec, LastSearch, NegLoss, query_box, random_context};
+use super::method::Chooses;
+use super::optimise::{SearchBox, maximise, to_launch};
+use super::{Choice, Context, Inspection, Learner, LearnerError, SurfaceSpec};
+use crate::gp::{Gp, Outputs};
+use crate::sim::Shot;
+use crate::task::{EnvContext, Interval, Launch, TargetContext};
+use crate::world::{Environment, TargetBox};
+
+/// What entropy search needs of a passive learner's model.
+pub trait EsModel: Learner + Clone + 'static {
+    /// The GP whose p_opt is searched.
+    fn es_gp(&self) -> &Gp;
+    /// The θ box it searches.
+    fn theta_box(&self) -> &SearchBox;
+    /// The outputs for representer contexts and, per context, its GP-input prefix and column.
+    fn representer_outputs(&self, ctxs: &[Context]) -> (Outputs, Vec<(Vec<f64>, usize)>);
+}
+
+/// A passive model whose training queries are chosen by entropy search.
+#[derive(Clone)]
+pub struct Active<M> {
+    name: &'static str,
+    inner: M,
+    spec: EsSpec,
+    chooses: Chooses,
+    targets: TargetBox,
+    environment: Option<Environment>,
+    last: Option<LastSearch>,
+}
+
+impl<M: EsModel> Active<M> {
+    /// `inner` choosing what `chooses` says (the environment, or the whole context) by `spec`.
+    pub fn new(
+        name: &'static str,
+        inner: M,
+        spec: EsSpec,
+        chooses: Chooses,
+        targets: TargetBox,
+        environment: Option<Environment>,
+    ) -> Self {
+        Self {
+            name,
+            inner,
+            spec,
+            chooses,
+            targets,
+            environment,
+            last: None,
+        }
+    }
+
+    /// The passive model inside.
+    pub fn inner(&self) -> &M {
+        &self.inner
+    }
+
+    /// The episode's representer contexts, their p_opt and the query of the last training
+    /// choice.
+    pub fn last_search(&self) -> Option<&LastSearch> {
+        self.last.as_ref()
+    }
+
+    /// The intervals of the context part of a query.
+    fn context_intervals(&self) -> Vec<Interval> {
+        let env = self
+            .environment
+            .as_ref()
+            .map(Environment::bounds)
+            .unwrap_or_default();
+        match self.chooses {
+            Chooses::Context => [self.targets.x_m, self.targets.y_m]
+                .into_iter()
+                .chain(env)
+                .collect(),
+            Chooses::Environment => env,
+            Chooses::Nothing => Vec::new(),
+        }
+    }
+
+    /// The context a query (GP input) trains in.
+    fn query_context(&self, drawn: &Context, q: &[f64], k: usize) -> Context {
+        match self.chooses {
+            Chooses::Context => Context {
+                target: TargetContext {
+                    x_m: q[0],
+                    y_m: q[1],
+                },
+                env: EnvContext(q[2..k].to_vec()),
+            },
+            Chooses::Environment => Context {
+                target: drawn.target,
+                env: EnvContext(q[..k].to_vec()),
+            },
+            Chooses::Nothing => drawn.clone(),
+        }
+    }
+}
+
+impl<M: EsModel> Learner for Active<M> {
+    fn name(&self) -> &'static str {
+        self.name
+    }
+
+    fn choose(&mut self, drawn: &Context, rng: &mut dyn Rng) -> Result<Choice, LearnerError> {
+        let ctxs: Vec<Context> = (0..self.spec.contexts)
+            .map(|_| random_context(&self.targets, self.environment.as_ref(), rng))
+            .collect();
+        let (outputs, pairs) = self.inner.representer_outputs(&ctxs);
+        let theta = self.inner.theta_box().clone();
+        let es = EntropySearch::new(self.inner.es_gp(), outputs, &pairs, &theta, self.spec, rng)?;
+        let intervals = self.context_intervals();
+        let qbox = query_box(&intervals, &theta);
+        let (q, _) = maximise(&NegLoss { es: &es }, &qbox, &self.spec.search, &[], rng);
+        let k = intervals.len();
+        let ctx = self.query_context(drawn, &q, k);
+        let launch = to_launch(&q[k..]);
+        self.last = Some(LastSearch::of(&es, &ctxs, q));
+        Ok(Choice { ctx, launch })
+    }
+
+    fn observe(&mut self, ctx: &Context, shot: &Shot, reward: f64) -> Result<(), LearnerError> {
+        self.inner.observe(ctx, shot, reward)
+    }
+
+    fn greedy(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch {
+        self.inner.greedy(ctx, rng)
+    }
+
+    fn greedy_many(&self, ctxs: &[Context], rng: &mut dyn Rng) -> Vec<Launch> {
+        self.inner.greedy_many(ctxs, rng)
+    }
+
+    fn surfaces(&self) -> &'static [SurfaceSpec] {
+        self.inner.surfaces()
+    }
+
+    fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Result<Inspection, LearnerError> {
+        self.inner.inspect(ctx, thetas)
+    }
+
+    fn n_observed(&self) -> usize {
+        self.inner.n_observed()
+    }
+
+    fn snapshot(&self) -> Box<dyn Learner> {
+        Box::new(self.clone())
+    }
+}

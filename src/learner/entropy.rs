@@ -1,0 +1,741 @@
+//! Entropy search (Hennig & Schuler 2012) as the active learners use it — ACES (Metzen 2015) over
+//! the BO-CPS GP and active FCPS-BO over the FCPS-BO one (DESIGN.md "Active learning (ACES) as the
+//! authors built it"). A query is scored by how much a shot there is expected to lower the entropy
+//! of p_opt, the distribution of where the best launch lies, summed over representer contexts.
+//!
+//! Per episode ([`EntropySearch::new`]): one pool of uniform θ; per representer context the best
+//! fraction of the pool by posterior mean, a uniform subset of it, p_opt there by Monte Carlo
+//! (argmax counts of joint posterior samples), and the representers drawn from that subset without
+//! replacement weighted by it (their log weights `log u` enter the entropy
+//! H = −Σ p (log p + log u), log 0 taken as −50). The random numbers are drawn once per episode and
+//! shared by every context and every query (common random numbers).
+//!
+//! Per query ([`EntropySearch::loss`], many queries in one batch): a fantasised observation y at
+//! the query conditions the GP on one more point. Its covariance part does not depend on y, and
+//! samples of the conditioned posterior follow from the samples before it by the pathwise
+//! (Matheron) update F' = F + c (y − f̃_q − ε)/(s_q² + σ_n²), where c is the posterior
+//! cross-covariance of the representers with the query and f̃_q the query's latent drawn jointly
+//! with F — no refactorisation, the same distribution as conditioning and resampling. A sample
+//! whose best representer leads the runner-up by more than any shift can close keeps its argmax
+//! without a scan. The loss is the mean over fantasies of H' − H, summed over the contexts (ACES:
+//! the nearest ones to the query); lower is better.
+
+use nalgebra::DMatrix;
+use rand::{Rng, RngExt};
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use super::optimise::{Objective, Search, SearchBox, uniform_points};
+use crate::gp::factor::Factor;
+use crate::gp::{Gp, GpError, Outputs, Whitened};
+
+/// log 0, as the entropy takes it.
+pub const LOG_ZERO: f64 = -50.0;
+
+/// Counts and sizes of one episode's entropy search.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EsSpec {
+    /// Uniform θ drawn per episode, shared by the contexts.
+    pub pool: usize,
+    /// Fraction of the pool kept per context, best by posterior mean.
+    pub keep: f64,
+    /// Points taken uniformly from those kept, where p_opt is first estimated.
+    pub preselect: usize,
+    /// Joint samples for that first estimate.
+    pub preselect_samples: usize,
+    /// Representers per context, drawn from the preselected points weighted by that estimate.
+    pub representers: usize,
+    /// Joint samples for p_opt at the representers.
+    pub samples: usize,
+    /// Fantasised observations per query.
+    pub fantasies: usize,
+    /// Fantasies drawn from the observation's predictive (latent variance plus noise); the
+    /// authors drew them from the latent marginal alone.
+    pub fantasy_with_noise: bool,
+    /// Representer contexts per episode.
+    pub contexts: usize,
+    /// Only this many contexts, nearest the query in the kernel's metric, enter its loss (ACES:
+    /// 8); `None`: all.
+    pub nearest: Option<usize>,
+    /// How the query is searched.
+    pub search: Search,
+}
+
+impl EsSpec {
+    /// The authors' counts (DESIGN.md), for `contexts` representer contexts of which `nearest`
+    /// enter a query's loss; the query by DIRECT, 100 evaluations then 100 in a ±10 % box.
+    pub const fn authors(contexts: usize, nearest: Option<usize>) -> Self {
+        use super::direct::DirectOptions;
+        Self {
+            pool: 10_000,
+            keep: 0.1,
+            preselect: 200,
+            preselect_samples: 4_000,
+            representers: 40,
+            samples: 1_000,
+            fantasies: 10,
+            fantasy_with_noise: false,
+            contexts,
+            nearest,
+            search: Search::DirectTwice {
+                first: DirectOptions::budget(100, 10),
+                second: DirectOptions::budget(100, 10),
+                half: 0.1,
+            },
+        }
+    }
+}
+
+/// One representer context: where its optimum may lie and how sure the model is.
+#[derive(Debug, Clone)]
+pub struct ContextBelief {
+    /// The context part of the GP input (raw units; empty for FCPS-BO on the paper's cannon).
+    pub prefix: Vec<f64>,
+    /// Its column of the outputs (FCPS-BO: the context's re-scored rewards).
+    pub column: usize,
+    /// The representers, full GP inputs (row-major R × d).
+    pub points: Vec<f64>,
+    /// Their log proposal weights.
+    pub log_u: Vec<f64>,
+    /// p_opt over the representers (sums to 1).
+    pub p_opt: Vec<f64>,
+    /// H = −Σ p (log p + log u).
+    pub entropy: f64,
+    whitened: Whitened,
+    /// W = L⁻¹ of the posterior covariance at the representers.
+    w: DMatrix<f64>,
+    /// Joint posterior samples at the representers, R × S.
+    f: DMatrix<f64>,
+    /// Per sample: its best representers, best first, and the leader's lead over the rest.
+    leaders: Vec<[usize; LEADERS]>,
+    rest_gap: Vec<f64>,
+}
+
+/// Representers per sample whose lines the fast test of a query checks one by one.
+const LEADERS: usize = 5;
+
+/// The `LEADERS` largest entries of `col` (indices, largest first; fewer entries repeat the
+/// leader) and the largest's lead over every other entry.
+fn leaders_of(col: &[f64]) -> ([usize; LEADERS], f64) {
+    let mut top: Vec<usize> = Vec::with_capacity(LEADERS + 1);
+    for (i, &v) in col.iter().enumerate() {
+        let at = top.partition_point(|&k| col[k] >= v);
+        if at <= LEADERS {
+            top.insert(at, i);
+            top.truncate(LEADERS + 1);
+        }
+    }
+    let rest = if top.len() > LEADERS {
+        col[top[0]] - col[top[LEADERS]]
+    } else {
+        f64::INFINITY
+    };
+    let mut out = [top.first().copied().unwrap_or(0); LEADERS];
+    for (o, k) in out.iter_mut().zip(&top) {
+        *o = *k;
+    }
+    (out, rest)
+}
+
+/// One episode's entropy search over a GP.
+pub struct EntropySearch<'a> {
+    gp: &'a Gp,
+    spec: EsSpec,
+    /// The representer contexts.
+    pub contexts: Vec<ContextBelief>,
+    /// Per context, its prefix in the kernel's metric (for `nearest`).
+    located: Vec<Vec<f64>>,
+    /// Common random numbers: R × S normals behind every context's samples; per sample the
+    /// normals of the query's residual latent and of its noise; one normal per fantasy.
+    z: DMatrix<f64>,
+    xi: Vec<f64>,
+    eta: Vec<f64>,
+    fantasy_z: Vec<f64>,
+}
+
+/// The entropy −Σ p (log p + log u), log 0 taken as [`LOG_ZERO`].
+pub fn entropy(p: &[f64], log_u: &[f64]) -> f64 {
+    -p.iter()
+        .zip(log_u)
+        .filter(|(p, _)| **p > 0.0)
+        .map(|(p, lu)| p * (p.ln().max(LOG_ZERO) + lu))
+        .sum::<f64>()
+}
+
+/// Per column of `f` (one joint sample each) the row of its largest value and its lead over the
+/// second largest; and the argmax frequencies over the rows.
+pub fn argmax_counts(f: &DMatrix<f64>) -> (Vec<usize>, Vec<f64>, Vec<f64>) {
+    let (r, s) = f.shape();
+    let mut counts = vec![0usize; r];
+    let mut best = Vec::with_capacity(s);
+    let mut gap = Vec::with_capacity(s);
+    for col in f.column_iter() {
+        let (mut b, mut first, mut second) = (0, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for (i, &v) in col.iter().enumerate() {
+            if v > first {
+                second = first;
+                first = v;
+                b = i;
+            } else if v > second {
+                second = v;
+            }
+        }
+        counts[b] += 1;
+        best.push(b);
+        gap.push(first - second);
+    }
+    let p = counts.iter().map(|&c| c as f64 / s.max(1) as f64).collect();
+    (best, gap, p)
+}
+
+/// Pivoted (incomplete) Cholesky factor of a positive semi-definite matrix: L (m × r) with
+/// L Lᵀ = A up to a residual whose largest diagonal entry is below `tol` (Harbrecht, Peters &
+/// Schneider 2012). A posterior covariance over points close together is numerically of low rank:
+/// samples μ + L z then cost m·r per sample instead of m².
+pub fn pivoted_cholesky(a: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
+    let m = a.nrows();
+    let mut d: Vec<f64> = a.diagonal().iter().copied().collect();
+    let mut perm: Vec<usize> = (0..m).collect();
+    // Row-major rows of L, grown one column per step.
+    let mut rows: Vec<Vec<f64>> = vec![Vec::new(); m];
+    let mut r = 0;
+    while r < m {
+        let (k, dmax) = (r..m)
+            .map(|k| (k, d[perm[k]]))
+            .fold(
+                (r, f64::NEG_INFINITY),
+                |acc, x| if x.1 > acc.1 { x } else { acc },
+            );
+        if dmax <= tol {
+            break;
+        }
+        perm.swap(r, k);
+        let p = perm[r];
+        let lpp = dmax.sqrt();
+        let lp = rows[p].clone();
+        rows[p].push(lpp);
+        d[p] = 0.0;
+        for &q in &perm[r + 1..] {
+            let s: f64 = a[(q, p)] - rows[q].iter().zip(&lp).map(|(x, y)| x * y).sum::<f64>();
+            let v = s / lpp;
+            rows[q].push(v);
+            d[q] -= v * v;
+        }
+        for &q in &perm[..r] {
+            rows[q].push(0.0);
+        }
+        r += 1;
+    }
+    DMatrix::from_fn(m, r, |i, j| rows[i][j])
+}
+
+/// Standard normals, `rows` × `cols`.
+fn normals(rows: usize, cols: usize, rng: &mut dyn Rng) -> DMatrix<f64> {
+    DMatrix::from_fn(rows, cols, |_, _| StandardNormal.sample(rng))
+}
+
+/// Joint posterior samples of output column `column` at whitened points: μ + L Z with L the
+/// pivoted Cholesky factor of the covariance (relative tolerance 1e-10 of the prior variance) and
+/// Z the first rows of `z` (at least as many columns as samples wanted).
+fn joint_samples(
+    gp: &Gp,
+    outputs: &Outputs,
+    column: usize,
+    w: &Whitened,
+    z: &DMatrix<f64>,
+) -> Result<DMatrix<f64>, GpError> {
+    let mean = gp.mean_whitened(outputs, w)?;
+    let cov = gp.cross_cov(w, w);
+    let tol = 1e-10 * gp.spec().kernel.signal_sd.powi(2);
+    let l = pivoted_cholesky(&cov, tol);
+    let r = l.ncols().min(z.nrows());
+    let mut f = l.columns(0, r) * z.rows(0, r);
+    for (i, mut row) in f.row_iter_mut().enumerate() {
+        row.add_scalar_mut(mean[(column, i)]);
+    }
+    Ok(f)
+}
+
+impl<'a> EntropySearch<'a> {
+    /// One episode's beliefs: `contexts` are (prefix, output column) pairs; `theta_box` the box
+    /// the θ pool is drawn from (the GP input is prefix then θ).
+    pub fn new(
+        gp: &'a Gp,
+        outputs: Outputs,
+        contexts: &[(Vec<f64>, usize)],
+        theta_box: &SearchBox,
+        spec: EsSpec,
+        rng: &mut dyn Rng,
+    ) -> Result<Self, GpError> {
+        let td = theta_box.dim();
+        let pool = uniform_points(theta_box, None, 1.0, spec.pool.max(1), rng);
+        let means = pool_means(gp, &outputs, contexts, &pool, td)?;
+        let keep = ((spec.keep * spec.pool as f64).ceil() as usize)
+            .clamp(spec.preselect.min(spec.pool).max(1), spec.pool.max(1));
+        let pre_z = normals(spec.preselect, spec.preselect_samples, rng);
+        let z = normals(spec.representers, spec.samples, rng);
+        let xi = normals(1, spec.samples, rng).iter().copied().collect();
+        let eta = normals(1, spec.samples, rng).iter().copied().collect();
+        let mut fantasy_z: Vec<f64> = normals(1, spec.fantasies, rng).iter().copied().collect();
+        fantasy_z.sort_by(f64::total_cmp);
+        let mut beliefs = Vec::with_capacity(contexts.len());
+        for (c, (prefix, column)) in contexts.iter().enumerate() {
+            let mut order: Vec<usize> = (0..pool.len() / td).collect();
+            order.sort_by(|&a, &b| means[(c, b)].total_cmp(&means[(c, a)]));
+            order.truncate(keep);
+            let chosen: Vec<usize> =
+                rand::seq::index::sample(rng, order.len(), spec.preselect.min(order.len()))
+                    .into_iter()
+                    .map(|k| order[k])
+                    .collect();
+            let pre_points: Vec<f64> = chosen
+                .iter()
+                .flat_map(|&k| prefix.iter().chain(&pool[td * k..td * (k + 1)]).copied())
+                .collect();
+            let pre_w = gp.whiten(&pre_points)?;
+            let pre_f = joint_samples(gp, &outputs, *column, &pre_w, &pre_z)?;
+            let (_, _, pre_p) = argmax_counts(&pre_f);
+            let picked = weighted_without_replacement(&pre_p, spec.representers, rng);
+            let d = prefix.len() + td;
+            let points: Vec<f64> = picked
+                .iter()
+                .flat_map(|&k| pre_points[d * k..d * (k + 1)].iter().copied())
+                .collect();
+            let log_u: Vec<f64> = picked
+                .iter()
+                .map(|&k| pre_p[k].ln().max(LOG_ZERO))
+                .collect();
+            beliefs.push(ContextBelief::new(
+                gp, &outputs, prefix, *column, points, log_u, &z,
+            )?);
+        }
+        let located = contexts.iter().map(|(p, _)| locate(gp, p)).collect();
+        Ok(Self {
+            gp,
+            spec,
+            contexts: beliefs,
+            located,
+            z,
+            xi,
+            eta,
+            fantasy_z,
+        })
+    }
+
+    /// The loss of each query (GP inputs, row-major): Σ over its contexts of the mean over
+    /// fantasies of H' − H. Lower is better; 0 for a query that cannot move p_opt.
+    pub fn loss(&self, queries: &[f64]) -> Result<Vec<f64>, GpError> {
+        let wq = self.gp.whiten(queries)?;
+        let q = wq.len();
+        let s2 = self.gp.var_whitened(&wq);
+        let d = self.gp.spec().kernel.length_scales.len();
+        let members: Vec<Vec<usize>> = (0..q)
+            .map(|j| self.members(&queries[d * j..d * (j + 1)]))
+            .collect();
+        let mut loss = vec![0.0; q];
+        for (c, belief) in self.contexts.iter().enumerate() {
+            if !members.iter().any(|m| m.contains(&c)) {
+                continue;
+            }
+            let cc = self.gp.cross_cov(&belief.whitened, &wq);
+            let a = &belief.w * &cc;
+            let az = a.tr_mul(&self.z.rows(0, belief.w.nrows()));
+            for j in 0..q {
+                if !members[j].contains(&c) {
+                    continue;
+                }
+                loss[j] += self.context_loss(
+                    belief,
+                    s2[j],
+                    cc.column(j).as_slice(),
+                    a.column(j).norm_squared(),
+                    az.row(j).iter().copied(),
+                );
+            }
+        }
+        Ok(loss)
+    }
+
+    /// The contexts entering a query's loss: all, or the `nearest` in the kernel's metric.
+    fn members(&self, query: &[f64]) -> Vec<usize> {
+        let all: Vec<usize> = (0..self.contexts.len()).collect();
+        let Some(k) = self.spec.nearest else {
+            return all;
+        };
+        let at = locate(self.gp, &query[..self.located.first().map_or(0, Vec::len)]);
+        let dist = |c: usize| -> f64 {
+            self.located[c]
+                .iter()
+                .zip(&at)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum()
+        };
+        let mut order = all;
+        order.sort_by(|&a, &b| dist(a).total_cmp(&dist(b)).then(a.cmp(&b)));
+        order.truncate(k);
+        order
+    }
+
+    /// One context's mean change of entropy over the fantasies at one query: `s2_q` the query's
+    /// latent variance, `c` its cross-covariance with the representers, `a2` = |W c|², `az` per
+    /// sample (W c)ᵀ z_s. The fantasy y = m_q + z σ and the sample's ỹ = m_q + … share the query's
+    /// mean, so only their difference enters.
+    fn context_loss(
+        &self,
+        b: &ContextBelief,
+        s2_q: f64,
+        c: &[f64],
+        a2: f64,
+        az: impl Iterator<Item = f64>,
+    ) -> f64 {
+        let noise_var = self.gp.spec().noise_sd.powi(2);
+        let v_y = s2_q + noise_var;
+        if v_y <= 0.0 || c.iter().all(|&x| x == 0.0) {
+            return 0.0;
+        }
+        let g: Vec<f64> = c.iter().map(|x| x / v_y).collect();
+        let rho = (s2_q - a2).max(0.0).sqrt();
+        let sd_n = noise_var.sqrt();
+        let sd_f = if self.spec.fantasy_with_noise {
+            v_y.sqrt()
+        } else {
+            s2_q.sqrt()
+        };
+        let r = b.p_opt.len();
+        let jn = self.fantasy_z.len();
+        if jn == 0 || r == 0 {
+            return 0.0;
+        }
+        let (gmax, gmin) = (
+            g.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            g.iter().copied().fold(f64::INFINITY, f64::min),
+        );
+        let mut counts = vec![0usize; r * jn];
+        let mut deltas = vec![0.0; jn];
+        let mut winners = vec![0usize; jn];
+        for (s, az_s) in az.enumerate() {
+            // ỹ_s − m_q: the query's observation in this sample, jointly with F's column; the
+            // shift of each fantasy is y_j − ỹ_s, ascending with the sorted fantasy normals.
+            let base = az_s + rho * self.xi[s] + sd_n * self.eta[s];
+            for (d, zj) in deltas.iter_mut().zip(&self.fantasy_z) {
+                *d = zj * sd_f - base;
+            }
+            let lead = &b.leaders[s];
+            let w0 = lead[0];
+            let (lo, hi) = (deltas[0], deltas[jn - 1]);
+            // No shift in [lo, hi] lifts another representer past the leader: the runners-up
+            // checked at both ends (the lines are linear in the shift), the rest bounded.
+            let reach = lo.abs().max(hi.abs());
+            let rest_ok = reach * (gmax - g[w0]).max(g[w0] - gmin) < b.rest_gap[s];
+            let col = b.f.column(s);
+            let stays = rest_ok
+                && lead[1..].iter().all(|&k| {
+                    let gap = col[w0] - col[k];
+                    let e = g[w0] - g[k];
+                    gap + e * lo >= 0.0 && gap + e * hi >= 0.0
+                });
+            if stays {
+                for j in 0..jn {
+                    counts[j * r + w0] += 1;
+                }
+                continue;
+            }
+            envelope_winners(b.f.column(s).as_slice(), &g, w0, &deltas, &mut winners);
+            for (j, w) in winners.iter().enumerate() {
+                counts[j * r + w] += 1;
+            }
+        }
+        let n = b.f.ncols().max(1) as f64;
+        let mut total = 0.0;
+        for j in 0..jn {
+            let p: Vec<f64> = counts[j * r..(j + 1) * r]
+                .iter()
+                .map(|&k| k as f64 / n)
+                .collect();
+            total += entropy(&p, &b.log_u) - b.entropy;
+        }
+        total / jn.max(1) as f64
+    }
+}
+
+impl ContextBelief {
+    fn new(
+        gp: &Gp,
+        outputs: &Outputs,
+        prefix: &[f64],
+        column: usize,
+        points: Vec<f64>,
+        log_u: Vec<f64>,
+        z: &DMatrix<f64>,
+    ) -> Result<Self, GpError> {
+        let whitened = gp.whiten(&points)?;
+        let r = whitened.len();
+        let mean = gp.mean_whitened(outputs, &whitened)?;
+        let mut cov = gp.cross_cov(&whitened, &whitened);
+        let floor = 1e-10 * gp.spec().kernel.signal_sd.powi(2);
+        for i in 0..r {
+            cov[(i, i)] += floor;
+        }
+        let factor = Factor::new(&cov)?;
+        let mut f = factor.l() * z.rows(0, r);
+        for (i, mut row) in f.row_iter_mut().enumerate() {
+            row.add_scalar_mut(mean[(column, i)]);
+        }
+        let (_, _, p_opt) = argmax_counts(&f);
+        let (leaders, rest_gap) = f.column_iter().map(|c| leaders_of(c.as_slice())).unzip();
+        Ok(Self {
+            prefix: prefix.to_vec(),
+            column,
+            entropy: entropy(&p_opt, &log_u),
+            points,
+            log_u,
+            p_opt,
+            whitened,
+            w: factor.w(),
+            f,
+            leaders,
+            rest_gap,
+        })
+    }
+}
+
+/// The line on top of the lines f_r + g_r x at each of `xs` (ascending), given `w0`, the line on
+/// top at x = 0: walks the upper envelope outward from 0 in both directions, each step to the
+/// line that overtakes the current one first — O(R) per breakpoint crossed instead of per x.
+fn envelope_winners(f: &[f64], g: &[f64], w0: usize, xs: &[f64], out: &mut [usize]) {
+    // The first line to overtake line w beyond `from` (to the right if `right`), and where.
+    let next = |w: usize, from: f64, right: bool| -> (f64, usize) {
+        let mut best = (
+            if right {
+                f64::INFINITY
+            } else {
+                f64::NEG_INFINITY
+            },
+            w,
+        );
+        for (r, (fr, gr)) in f.iter().zip(g).enumerate() {
+            let e = gr - g[w];
+            if (right && e > 0.0) || (!right && e < 0.0) {
+                let x = (f[w] - fr) / e;
+                let x = if right { x.max(from) } else { x.min(from) };
+                if (right && x < best.0) || (!right && x > best.0) {
+                    best = (x, r);
+                }
+            }
+        }
+        best
+    };
+    let split = xs.partition_point(|&x| x < 0.0);
+    let (right, left) = first_crossings(f, g, w0);
+    let (mut w, mut at) = (w0, right);
+    for j in split..xs.len() {
+        while xs[j] > at.0 {
+            w = at.1;
+            at = next(w, at.0, true);
+        }
+        out[j] = w;
+    }
+    let (mut w, mut at) = (w0, left);
+    for j in (0..split).rev() {
+        while xs[j] < at.0 {
+            w = at.1;
+            at = next(w, at.0, false);
+        }
+        out[j] = w;
+    }
+}
+
+/// The first crossings of line `w` (on top at x = 0) to the right and to the left, and the lines
+/// that cross there: one pass, the crossings d/e compared by cross-multiplication (no division
+/// in the loop; d = f_w − f_r ≥ 0 because w is on top at 0).
+fn first_crossings(f: &[f64], g: &[f64], w: usize) -> ((f64, usize), (f64, usize)) {
+    let (fw, gw) = (f[w], g[w]);
+    // Each best as a fraction d/e; e = 0 stands for ±∞.
+    let (mut rd, mut re, mut ri) = (1.0, 0.0, w);
+    let (mut ld, mut le, mut li) = (1.0, 0.0, w);
+    for (r, (fr, gr)) in f.iter().zip(g).enumerate() {
+        let (d, e) = (fw - fr, gr - gw);
+        if e > 0.0 && d * re < rd * e {
+            (rd, re, ri) = (d, e, r);
+        } else if e < 0.0 && d * le > ld * e {
+            (ld, le, li) = (d, e, r);
+        }
+    }
+    let right = if re > 0.0 { rd / re } else { f64::INFINITY };
+    let left = if le < 0.0 { ld / le } else { f64::NEG_INFINITY };
+    ((right, ri), (left, li))
+}
+
+/// A prefix in the kernel's metric: scaled, over the length scales of its dimensions.
+fn locate(gp: &Gp, prefix: &[f64]) -> Vec<f64> {
+    let s = gp.spec();
+    prefix
+        .iter()
+        .enumerate()
+        .map(|(i, x)| (x - s.scaling.offset[i]) * s.scaling.scale[i] / s.kernel.length_scales[i])
+        .collect()
+}
+
+/// Posterior means of each context's column over the pool (contexts × pool). With a separable
+/// kernel k = σ² k_prefix·k_θ, K(X, pool) over θ is computed once and each context only weighs
+/// its rows: one matrix product for all contexts.
+fn pool_means(
+    gp: &Gp,
+    outputs: &Outputs,
+    contexts: &[(Vec<f64>, usize)],
+    pool: &[f64],
+    td: usize,
+) -> Result<DMatrix<f64>, GpError> {
+    let spec = gp.spec();
+    let kernel = &spec.kernel;
+    let d = kernel.length_scales.len();
+    let k = d - td;
+    let p = pool.len() / td;
+    let n = gp.len();
+    if !kernel.separable() || n == 0 {
+        let mut out = DMatrix::zeros(contexts.len(), p);
+        for (c, (prefix, column)) in contexts.iter().enumerate() {
+            let xs = super::prefixed(prefix, pool, td);
+            let m = gp.mean_for(outputs, &xs)?;
+            out.row_mut(c).copy_from(&m.row(*column));
+        }
+        return Ok(out);
+    }
+    let x = gp.inputs_scaled();
+    let scale = |v: &[f64], from: usize| -> Vec<f64> {
+        v.iter()
+            .enumerate()
+            .map(|(i, x)| (x - spec.scaling.offset[from + i]) * spec.scaling.scale[from + i])
+            .collect()
+    };
+    let pool_s: Vec<f64> = pool.chunks_exact(td).flat_map(|t| scale(t, k)).collect();
+    let k_theta = DMatrix::from_fn(n, p, |i, j| {
+        kernel
+            .partial(
+                k..d,
+                &x[d * i + k..d * (i + 1)],
+                &pool_s[td * j..td * (j + 1)],
+            )
+            .unwrap_or(0.0)
+    });
+    let s2 = kernel.signal_sd.powi(2);
+    let weights = DMatrix::from_fn(contexts.len(), n, |c, i| {
+        let (prefix, column) = &contexts[c];
+        let kp = kernel
+            .partial(0..k, &x[d * i..d * i + k], &scale(prefix, 0))
+            .unwrap_or(0.0);
+        s2 * kp * outputs.alpha_t[(*column, i)]
+    });
+    let mut out = weights * k_theta;
+    for (c, (_, column)) in contexts.iter().enumerate() {
+        out.row_mut(c).add_scalar_mut(outputs.means[*column]);
+    }
+    Ok(out)
+}
+
+/// `k` distinct indices drawn without replacement with probabilities proportional to `w`
+/// (Efraimidis & Spirakis 2006: the k largest keys ln(U)/w). Zero weights count as e^−50.
+pub fn weighted_without_replacement(w: &[f64], k: usize, rng: &mut dyn Rng) -> Vec<usize> {
+    let floor = LOG_ZERO.exp();
+    let mut keys: Vec<(f64, usize)> = w
+        .iter()
+        .enumerate()
+        .map(|(i, &wi)| {
+            let u: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
+            (u.ln() / wi.max(floor), i)
+        })
+        .collect();
+    keys.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    keys.into_iter().take(k).map(|(_, i)| i).collect()
+}
+
+/// The search's objective: minus the loss (so the optimiser maximises), over GP inputs. Not
+/// differentiable (p_opt is a frequency): searched by DIRECT or by batched candidates only.
+pub struct NegLoss<'s, 'a> {
+    /// The episode's search.
+    pub es: &'s EntropySearch<'a>,
+}
+
+impl Objective for NegLoss<'_, '_> {
+    fn values(&self, points: &[f64]) -> Vec<f64> {
+        match self.es.loss(points) {
+            Ok(l) => l.into_iter().map(|v| -v).collect(),
+            Err(_) => {
+                vec![f64::NEG_INFINITY; points.len() / self.es.gp.spec().kernel.length_scales.len()]
+            }
+        }
+    }
+
+    fn value_grad(&self, x: &[f64]) -> (f64, Vec<f64>) {
+        (self.values(x)[0], vec![0.0; x.len()])
+    }
+}
+
+/// A context drawn uniformly from the target square and the environment's range (a representer
+/// context of one episode).
+pub fn random_context(
+    targets: &crate::world::TargetBox,
+    environment: Option<&crate::world::Environment>,
+    rng: &mut dyn Rng,
+) -> super::Context {
+    let target = crate::task::TargetContext {
+        x_m: rng.random_range(targets.x_m.min..=targets.x_m.max),
+        y_m: rng.random_range(targets.y_m.min..=targets.y_m.max),
+    };
+    let env = environment.map_or_else(crate::task::EnvContext::default, |e| e.draw(rng));
+    super::Context { target, env }
+}
+
+/// The box a query is searched in: the chosen context's intervals, then the launch box.
+pub fn query_box(context: &[crate::task::Interval], theta: &SearchBox) -> SearchBox {
+    SearchBox {
+        lo: context
+            .iter()
+            .map(|i| i.min)
+            .chain(theta.lo.iter().copied())
+            .collect(),
+        hi: context
+            .iter()
+            .map(|i| i.max)
+            .chain(theta.hi.iter().copied())
+            .collect(),
+        periodic: context
+            .iter()
+            .map(|_| false)
+            .chain(theta.periodic.iter().copied())
+            .collect(),
+    }
+}
+
+/// What an active learner keeps of its last entropy search for inspection: per representer
+/// context its context, representers (θ) and p_opt over them, and the query chosen.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LastSearch {
+    /// Per representer context: the context, its representers' θ (row-major R × 3) and p_opt.
+    pub contexts: Vec<(super::Context, Vec<f64>, Vec<f64>)>,
+    /// The query chosen (GP input).
+    pub query: Vec<f64>,
+}
+
+impl LastSearch {
+    /// From an episode's search over representer `contexts` and the query it chose.
+    pub fn of(es: &EntropySearch<'_>, contexts: &[super::Context], query: Vec<f64>) -> Self {
+        Self {
+            contexts: es
+                .contexts
+                .iter()
+                .zip(contexts)
+                .map(|(b, c)| {
+                    let d = b.points.len() / b.p_opt.len().max(1);
+                    let thetas = b
+                        .points
+                        .chunks_exact(d.max(1))
+                        .flat_map(|p| p[d - 3..].iter().copied())
+                        .collect();
+                    (c.clone(), thetas, b.p_opt.clone())
+                })
+                .collect(),
+            query,
+        }
+    }
+}

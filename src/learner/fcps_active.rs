@@ -1,0 +1,74 @@
+//! Active FCPS-BO (the paper's third curve): FCPS-BO's model and greedy policy, the training θ
+//! (and the environment context, where the world has one) chosen by entropy search over p_opt of
+//! random representer targets ([`super::active`], [`super::entropy`]). The target of a training
+//! episode does not matter — every shot is re-scored for every target — so it keeps the drawn
+//! one. Each representer target's re-scored GP (all sharing one factor) fantasises its own reward
+//! at the query independently, the authors' approximation, kept under both settings.
+
+use super::active::{Active, EsModel};
+use super::entropy::EsSpec;
+use super::fcps::{Fcps, FcpsConfig};
+use super::method::{Chooses, MethodEntry, Setup};
+use super::optimise::SearchBox;
+use super::{Context, Learner, LearnerError, Settings};
+use crate::gp::{Gp, Outputs};
+use crate::task::TargetContext;
+
+/// Active FCPS-BO in the registry: paired with passive FCPS-BO in the report.
+pub const ENTRY: MethodEntry = MethodEntry {
+    name: "fcps-active",
+    about: "active FCPS-BO: FCPS-BO with θ (and s^e) chosen by entropy search over 10 representer targets",
+    settings: &[Settings::Authors, Settings::Tuned],
+    default_settings: Settings::Authors,
+    baseline: Some("fcps"),
+    chooses: Chooses::Environment,
+    build,
+};
+
+/// The entropy search of each settings: the authors' counts (10 representer targets); tuned
+/// draws the fantasies from the observation's predictive, noise included.
+pub fn es_spec(settings: Settings) -> EsSpec {
+    let authors = EsSpec::authors(10, None);
+    match settings {
+        Settings::Authors => authors,
+        Settings::Tuned | Settings::Fixed => EsSpec {
+            fantasy_with_noise: true,
+            ..authors
+        },
+    }
+}
+
+fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {
+    let mut c = FcpsConfig::new(s.settings, &s.world.env_length_scales());
+    s.overrides
+        .apply(&mut c.acquisition, &mut c.gp, &mut c.hyper);
+    let inner = Fcps::new(c, s.world.launch, s.world.targets, s.world.reward)?;
+    Ok(Box::new(Active::new(
+        ENTRY.name,
+        inner,
+        es_spec(s.settings),
+        ENTRY.chooses,
+        s.world.targets,
+        s.world.environment,
+    )))
+}
+
+impl EsModel for Fcps {
+    fn es_gp(&self) -> &Gp {
+        self.gp()
+    }
+
+    fn theta_box(&self) -> &SearchBox {
+        self.search_box()
+    }
+
+    fn representer_outputs(&self, ctxs: &[Context]) -> (Outputs, Vec<(Vec<f64>, usize)>) {
+        let targets: Vec<TargetContext> = ctxs.iter().map(|c| c.target).collect();
+        let pairs = ctxs
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (c.env.0.clone(), i))
+            .collect();
+        (self.outputs_for(&targets), pairs)
+    }
+}
