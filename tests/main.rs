@@ -27,6 +27,9 @@ mod learners;
 /// The outcome learner: closed-form reward moments, the impact model, greedy search, learning.
 mod outcome;
 
+/// Entropy search against brute force and the conditioned GP; the active learners' choices.
+mod active;
+
 /// DIRECT against the published evaluation counts; the `authors` searches on a fixed posterior.
 mod direct;
 

@@ -155,7 +155,7 @@ pub enum Command {
     World(WorldArgs),
     /// Fly random launches through two backends and report how far apart they land.
     Parity(ParityArgs),
-    /// Run every arm on many worlds (resumable, shardable), then write the report.
+    /// Run arms (a preset's passive ones, or those of --methods) on many worlds (resumable, shardable), then write the report.
     Experiment(ExperimentArgs),
     /// Write curves.csv, summary.md, regret_map.md, curves.png/svg from result directories (shards are merged).
     Report(ReportArgs),

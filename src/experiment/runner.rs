@@ -52,6 +52,20 @@ impl Arm {
             .collect()
     }
 
+    /// Every arm of the passive methods of `registry` (those that train in the drawn contexts):
+    /// what the presets run. The active ones cost hundreds of times more per episode and are
+    /// asked for by name (`--methods`).
+    pub fn passive(registry: &Registry) -> Vec<Arm> {
+        Self::all(registry)
+            .into_iter()
+            .filter(|a| {
+                registry
+                    .get(a.method.as_str())
+                    .is_ok_and(|e| e.chooses == Chooses::Nothing)
+            })
+            .collect()
+    }
+
     /// The arm named `method:settings` in `registry`.
     pub fn named(
         registry: &Registry,
@@ -114,9 +128,9 @@ impl ExperimentSpec {
 /// The presets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Preset {
-    /// The paper: 50 worlds × 400 episodes, every arm.
+    /// The paper: 50 worlds × 400 episodes, every passive arm.
     Paper,
-    /// A minute-long check: 4 worlds × 100 episodes, every arm.
+    /// A minute-long check: 4 worlds × 100 episodes, every passive arm.
     Quick,
 }
 
@@ -135,8 +149,12 @@ impl Preset {
     /// One line for help texts.
     pub fn about(self) -> &'static str {
         match self {
-            Preset::Paper => "the paper: 50 worlds × 400 episodes, every arm",
-            Preset::Quick => "a minute-long check: 4 worlds × 100 episodes, every arm",
+            Preset::Paper => {
+                "the paper: 50 worlds × 400 episodes, every passive arm (active arms by --methods)"
+            }
+            Preset::Quick => {
+                "a minute-long check: 4 worlds × 100 episodes, every passive arm (active arms by --methods)"
+            }
         }
     }
 
@@ -145,7 +163,7 @@ impl Preset {
         Preset::ALL.into_iter().find(|p| p.name() == name)
     }
 
-    /// The preset's spec, with every arm of `registry`.
+    /// The preset's spec, with every passive arm of `registry` ([`Arm::passive`]).
     pub fn spec(self, registry: &Registry) -> ExperimentSpec {
         let (n, episodes) = match self {
             Preset::Paper => (50, 400),
@@ -154,7 +172,7 @@ impl Preset {
         ExperimentSpec {
             world: "paper".into(),
             seeds: (1..=n).collect(),
-            arms: Arm::all(registry),
+            arms: Arm::passive(registry),
             episodes,
             physics: Physics::Rapier,
             initial: 9,

@@ -26,13 +26,15 @@ pub const ENTRY: MethodEntry = MethodEntry {
 
 /// The entropy search of each settings: the authors' counts (20 representer contexts, the 8
 /// nearest in each loss); tuned draws the fantasies from the observation's predictive, noise
-/// included.
+/// included, and estimates the proposal of the representers from 1,000 samples instead of 4,000
+/// (it only weighs the draw).
 pub fn es_spec(settings: Settings) -> EsSpec {
     let authors = EsSpec::authors(20, Some(8));
     match settings {
         Settings::Authors => authors,
         Settings::Tuned | Settings::Fixed => EsSpec {
             fantasy_with_noise: true,
+            preselect_samples: 1_000,
             ..authors
         },
     }

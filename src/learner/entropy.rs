@@ -137,9 +137,30 @@ fn leaders_of(col: &[f64]) -> ([usize; LEADERS], f64) {
     (out, rest)
 }
 
+/// The pathwise update of a context's samples for one query: sample s moves by g·(y − ỹ_s).
+struct Update {
+    /// Cross-covariance over the observation's variance, per representer.
+    g: Vec<f64>,
+    /// The query latent's sd given the representers' values.
+    rho: f64,
+    /// Noise sd.
+    sd_n: f64,
+    /// The fantasies' sd.
+    sd_f: f64,
+}
+
+impl Update {
+    /// ỹ_s − m_q: the query's observation in sample s, drawn jointly with the representers'
+    /// values through (W c)ᵀ z_s, plus its residual latent and its noise.
+    fn observed(&self, az_s: f64, xi_s: f64, eta_s: f64) -> f64 {
+        az_s + self.rho * xi_s + self.sd_n * eta_s
+    }
+}
+
 /// One episode's entropy search over a GP.
 pub struct EntropySearch<'a> {
     gp: &'a Gp,
+    outputs: Outputs,
     spec: EsSpec,
     /// The representer contexts.
     pub contexts: Vec<ContextBelief>,
@@ -312,6 +333,7 @@ impl<'a> EntropySearch<'a> {
         let located = contexts.iter().map(|(p, _)| locate(gp, p)).collect();
         Ok(Self {
             gp,
+            outputs,
             spec,
             contexts: beliefs,
             located,
@@ -376,6 +398,54 @@ impl<'a> EntropySearch<'a> {
         order
     }
 
+    /// The pathwise update of one context's samples for a query: `s2_q` its latent variance, `c`
+    /// its cross-covariance with the representers, `a2` = |W c|². `None` when the query cannot
+    /// move them (no covariance, or nothing random at the query).
+    fn update(&self, s2_q: f64, c: &[f64], a2: f64) -> Option<Update> {
+        let noise_var = self.gp.spec().noise_sd.powi(2);
+        let v_y = s2_q + noise_var;
+        if v_y <= 0.0 || c.iter().all(|&x| x == 0.0) {
+            return None;
+        }
+        Some(Update {
+            g: c.iter().map(|x| x / v_y).collect(),
+            rho: (s2_q - a2).max(0.0).sqrt(),
+            sd_n: noise_var.sqrt(),
+            sd_f: if self.spec.fantasy_with_noise {
+                v_y.sqrt()
+            } else {
+                s2_q.sqrt()
+            },
+        })
+    }
+
+    /// Joint samples at context `c`'s representers (R × S) after observing `y` at `query` (a GP
+    /// input): the pathwise update the loss applies to every fantasy, for one given value.
+    pub fn fantasy_samples(
+        &self,
+        c: usize,
+        query: &[f64],
+        y: f64,
+    ) -> Result<DMatrix<f64>, GpError> {
+        let b = &self.contexts[c];
+        let wq = self.gp.whiten(query)?;
+        let m_q = self.gp.mean_whitened(&self.outputs, &wq)?[(b.column, 0)];
+        let s2 = self.gp.var_whitened(&wq)[0];
+        let cc = self.gp.cross_cov(&b.whitened, &wq);
+        let a = &b.w * &cc;
+        let az = a.tr_mul(&self.z.rows(0, b.w.nrows()));
+        let mut f = b.f.clone();
+        if let Some(u) = self.update(s2, cc.as_slice(), a.norm_squared()) {
+            for (s, mut col) in f.column_iter_mut().enumerate() {
+                let delta = (y - m_q) - u.observed(az[(0, s)], self.xi[s], self.eta[s]);
+                for (v, g) in col.iter_mut().zip(&u.g) {
+                    *v += g * delta;
+                }
+            }
+        }
+        Ok(f)
+    }
+
     /// One context's mean change of entropy over the fantasies at one query: `s2_q` the query's
     /// latent variance, `c` its cross-covariance with the representers, `a2` = |W c|², `az` per
     /// sample (W c)ᵀ z_s. The fantasy y = m_q + z σ and the sample's ỹ = m_q + … share the query's
@@ -388,19 +458,10 @@ impl<'a> EntropySearch<'a> {
         a2: f64,
         az: impl Iterator<Item = f64>,
     ) -> f64 {
-        let noise_var = self.gp.spec().noise_sd.powi(2);
-        let v_y = s2_q + noise_var;
-        if v_y <= 0.0 || c.iter().all(|&x| x == 0.0) {
+        let Some(u) = self.update(s2_q, c, a2) else {
             return 0.0;
-        }
-        let g: Vec<f64> = c.iter().map(|x| x / v_y).collect();
-        let rho = (s2_q - a2).max(0.0).sqrt();
-        let sd_n = noise_var.sqrt();
-        let sd_f = if self.spec.fantasy_with_noise {
-            v_y.sqrt()
-        } else {
-            s2_q.sqrt()
         };
+        let g = &u.g;
         let r = b.p_opt.len();
         let jn = self.fantasy_z.len();
         if jn == 0 || r == 0 {
@@ -416,9 +477,9 @@ impl<'a> EntropySearch<'a> {
         for (s, az_s) in az.enumerate() {
             // ỹ_s − m_q: the query's observation in this sample, jointly with F's column; the
             // shift of each fantasy is y_j − ỹ_s, ascending with the sorted fantasy normals.
-            let base = az_s + rho * self.xi[s] + sd_n * self.eta[s];
+            let base = u.observed(az_s, self.xi[s], self.eta[s]);
             for (d, zj) in deltas.iter_mut().zip(&self.fantasy_z) {
-                *d = zj * sd_f - base;
+                *d = zj * u.sd_f - base;
             }
             let lead = &b.leaders[s];
             let w0 = lead[0];
@@ -440,7 +501,7 @@ impl<'a> EntropySearch<'a> {
                 }
                 continue;
             }
-            envelope_winners(b.f.column(s).as_slice(), &g, w0, &deltas, &mut winners);
+            envelope_winners(b.f.column(s).as_slice(), g, w0, &deltas, &mut winners);
             for (j, w) in winners.iter().enumerate() {
                 counts[j * r + w] += 1;
             }
