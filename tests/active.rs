@@ -264,3 +264,60 @@ fn active_runs_do_not_depend_on_the_thread_count() {
     assert_eq!(one.len(), 2);
     assert_eq!(one, curves(2));
 }
+
+/// After a training choice the p_opt panel holds the nearest representer context's whole
+/// distribution (it sums to 1 over the image); before any choice it is empty.
+#[test]
+fn p_opt_surface_holds_the_last_search() {
+    use fcps::learner::Context;
+    let w = world("random", 3);
+    let mut l = fcps::learner::registry::Registry::builtin()
+        .build(
+            "fcps-active",
+            Settings::Authors,
+            &w,
+            &fcps::learner::method::LearnerOverrides::default(),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+    let sim = fcps::sim::Physics::Analytic.backend(&w);
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let ctx = Context {
+        target: fcps::task::TargetContext {
+            x_m: 3.0,
+            y_m: -2.0,
+        },
+        env: Default::default(),
+    };
+    for launch in fcps::sim::parity::random_launches(&w.launch, 12, 7) {
+        let shot = sim
+            .shoot(&launch, &w.noise, &mut rng, fcps::sim::Record::ImpactOnly)
+            .unwrap_or_else(|e| panic!("{e}"));
+        l.observe(&ctx, &shot, 0.0)
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+    let grid: Vec<f64> = (0..20)
+        .flat_map(|i| (0..20).map(move |j| (i, j)))
+        .flat_map(|(i, j)| {
+            [
+                w.launch.elevation_rad.min
+                    + w.launch.elevation_rad.width() * (i as f64 + 0.5) / 20.0,
+                w.launch.azimuth_rad.min + w.launch.azimuth_rad.width() * (j as f64 + 0.5) / 20.0,
+                8.0,
+            ]
+        })
+        .collect();
+    let specs = l.surfaces();
+    let before = l.inspect(&ctx, &grid).unwrap_or_else(|e| panic!("{e}"));
+    let p0 = before.get(specs, "p_opt").unwrap_or_default().to_vec();
+    assert!(p0.iter().all(|&v| v == 0.0));
+    l.choose(&ctx, &mut rng).unwrap_or_else(|e| panic!("{e}"));
+    let after = l.inspect(&ctx, &grid).unwrap_or_else(|e| panic!("{e}"));
+    let p = after.get(specs, "p_opt").unwrap_or_default();
+    assert_eq!(p.len(), 400);
+    assert!(
+        (p.iter().sum::<f64>() - 1.0).abs() < 1e-9,
+        "{}",
+        p.iter().sum::<f64>()
+    );
+    assert!(after.get(specs, "mean").is_some() && after.get(specs, "sd").is_some());
+}

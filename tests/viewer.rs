@@ -564,6 +564,45 @@ fn recording_shows_predicted_against_actual_impacts_for_the_outcome_model() {
     }
 }
 
+/// An active learner's recording shows p_opt of its entropy search beside the posterior images,
+/// at the episodes the learner chose (10 and 20 here).
+#[test]
+fn recording_shows_p_opt_for_the_active_learners() {
+    let w = world("random", 2);
+    let dir = scratch_dir("viewer-p-opt");
+    for name in ["fcps-active", "aces"] {
+        let c = RunConfig {
+            method: method(name),
+            physics: Physics::Analytic,
+            eval_every: 0,
+            ..config(20)
+        };
+        let learner = c
+            .learner(&fcps::learner::registry::Registry::builtin(), &w)
+            .expect("learner");
+        let path = dir.join(format!("{name}.rrd"));
+        let mut recorder = Recorder::open(
+            &w,
+            &c,
+            learner.surfaces(),
+            &Sink::Save(path.clone()),
+            RecordOptions::default(),
+            None,
+        )
+        .expect("recorder opens");
+        fcps::experiment::run(&w, &c, learner, None, &mut recorder).expect("run");
+        assert_eq!(recorder.finish(), Finished::Saved(path.clone()));
+        let summary = summarise(&chunks(&path).expect("reads back"));
+        let episodes = |p: &str| summary.episodes.get(p).cloned().unwrap_or_default();
+        assert_eq!(
+            episodes("posterior/p_opt/image"),
+            BTreeSet::from([10, 20]),
+            "{name}"
+        );
+        assert!(summary.rows.contains_key("posterior/mean/image"));
+    }
+}
+
 /// `--save` checks its path before any work: a directory (or a path ending in `/`) is refused with
 /// status 2 and nothing run; a character device or a FIFO is written into and never replaced; a
 /// missing directory is created with a note; a recording that cannot be written is said and the

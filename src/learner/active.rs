@@ -8,7 +8,9 @@ use rand::Rng;
 use super::entropy::{EntropySearch, EsSpec, LastSearch, NegLoss, query_box, random_context};
 use super::method::Chooses;
 use super::optimise::{SearchBox, maximise, to_launch};
-use super::{Choice, Context, Inspection, Learner, LearnerError, SurfaceSpec};
+use super::{
+    Choice, Context, Inspection, Learner, LearnerError, REWARD_SURFACES, Scale, SurfaceSpec,
+};
 use crate::gp::{Gp, Outputs};
 use crate::sim::Shot;
 use crate::task::{EnvContext, Interval, Launch, TargetContext};
@@ -23,6 +25,18 @@ pub trait EsModel: Learner + Clone + 'static {
     /// The outputs for representer contexts and, per context, its GP-input prefix and column.
     fn representer_outputs(&self, ctxs: &[Context]) -> (Outputs, Vec<(Vec<f64>, usize)>);
 }
+
+/// What an active learner shows: the reward's posterior mean and sd (its passive model's), and
+/// p_opt of the episode's entropy search.
+pub const ACTIVE_SURFACES: &[SurfaceSpec] = &[
+    REWARD_SURFACES[0],
+    REWARD_SURFACES[1],
+    SurfaceSpec {
+        name: "p_opt",
+        title: "p_opt of the nearest representer context (each representer's mass at its nearest pixel, any speed)",
+        scale: Scale::Auto,
+    },
+];
 
 /// A passive model whose training queries are chosen by entropy search.
 #[derive(Clone)]
@@ -66,6 +80,55 @@ impl<M: EsModel> Active<M> {
     /// choice.
     pub fn last_search(&self) -> Option<&LastSearch> {
         self.last.as_ref()
+    }
+
+    /// p_opt of the last search's representer context nearest `ctx` (target and environment,
+    /// each over its range), each representer's mass put on the θ of `thetas` nearest it in
+    /// elevation and azimuth (over the box's widths); zeros before the first search.
+    fn p_opt_image(&self, ctx: &Context, thetas: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; thetas.len() / 3];
+        let Some(last) = &self.last else {
+            return out;
+        };
+        let t = &self.targets;
+        let env = self
+            .environment
+            .as_ref()
+            .map(Environment::bounds)
+            .unwrap_or_default();
+        let far = |c: &Context| -> f64 {
+            let mut d = ((c.target.x_m - ctx.target.x_m) / t.x_m.width().max(1e-12)).powi(2)
+                + ((c.target.y_m - ctx.target.y_m) / t.y_m.width().max(1e-12)).powi(2);
+            for ((a, b), iv) in c.env.0.iter().zip(&ctx.env.0).zip(&env) {
+                d += ((a - b) / iv.width().max(1e-12)).powi(2);
+            }
+            d
+        };
+        let Some((_, reps, p)) = last
+            .contexts
+            .iter()
+            .min_by(|a, b| far(&a.0).total_cmp(&far(&b.0)))
+        else {
+            return out;
+        };
+        let tb = self.inner.theta_box();
+        let (we, wa) = (tb.width(0).max(1e-12), tb.width(1).max(1e-12));
+        for (r, pr) in reps.chunks_exact(3).zip(p) {
+            let nearest = thetas
+                .chunks_exact(3)
+                .enumerate()
+                .map(|(k, th)| {
+                    (
+                        k,
+                        ((th[0] - r[0]) / we).powi(2) + ((th[1] - r[1]) / wa).powi(2),
+                    )
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((k, _)) = nearest {
+                out[k] += pr;
+            }
+        }
+        out
     }
 
     /// The intervals of the context part of a query.
@@ -139,11 +202,14 @@ impl<M: EsModel> Learner for Active<M> {
     }
 
     fn surfaces(&self) -> &'static [SurfaceSpec] {
-        self.inner.surfaces()
+        ACTIVE_SURFACES
     }
 
     fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Result<Inspection, LearnerError> {
-        self.inner.inspect(ctx, thetas)
+        let mut values = self.inner.inspect(ctx, thetas)?.values;
+        values.truncate(2);
+        values.push(self.p_opt_image(ctx, thetas));
+        Ok(Inspection { values })
     }
 
     fn n_observed(&self) -> usize {
