@@ -229,9 +229,19 @@ mod tests {
                 "bocps:authors",
                 "bocps:tuned",
                 "outcome:tuned",
-                "outcome:fixed"
+                "outcome:fixed",
+                "fcps-active:authors",
+                "fcps-active:tuned",
+                "aces:authors",
+                "aces:tuned"
             ]
         );
+        assert!(r.paired(
+            ("fcps-active", Settings::Authors),
+            ("fcps", Settings::Authors)
+        ));
+        assert!(r.paired(("aces", Settings::Tuned), ("bocps", Settings::Tuned)));
+        assert!(!r.paired(("aces", Settings::Tuned), ("fcps", Settings::Tuned)));
         assert!(r.paired(("outcome", Settings::Tuned), ("fcps", Settings::Tuned)));
         assert!(r.paired(("outcome", Settings::Fixed), ("outcome", Settings::Tuned)));
         assert!(!r.paired(("outcome", Settings::Fixed), ("fcps", Settings::Tuned)));

@@ -316,6 +316,56 @@ pub fn t975(df: usize) -> f64 {
     }
 }
 
+/// One-sided 95 % quantile of Student's t with `df` degrees of freedom (the bounds of a 90 %
+/// two-sided interval, as the two one-sided tests of equivalence use them).
+pub fn t95(df: usize) -> f64 {
+    const T: [f64; 30] = [
+        6.314, 2.920, 2.353, 2.132, 2.015, 1.943, 1.895, 1.860, 1.833, 1.812, 1.796, 1.782, 1.771,
+        1.761, 1.753, 1.746, 1.740, 1.734, 1.729, 1.725, 1.721, 1.717, 1.714, 1.711, 1.708, 1.706,
+        1.703, 1.701, 1.699, 1.697,
+    ];
+    match df {
+        0 => f64::NAN,
+        1..=30 => T[df - 1],
+        _ => 1.644_854 + (1.644_854_f64.powi(3) + 1.644_854) / (4.0 * df as f64),
+    }
+}
+
+/// A paired comparison: the mean of the per-world differences, the half-widths of its 95 % and
+/// 90 % intervals, and whether it is equivalent to 0 within [`EQUIVALENCE_MARGIN`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Paired {
+    /// Mean difference.
+    pub mean: f64,
+    /// Half-width of the 95 % interval.
+    pub half: f64,
+    /// Half-width of the 90 % interval.
+    pub half90: f64,
+    /// Both one-sided tests reject a difference of ±margin or more.
+    pub equivalent: bool,
+}
+
+impl Paired {
+    /// Of per-world differences `d` (at least two for a finite interval).
+    pub fn of(d: &[f64]) -> Self {
+        let n = d.len().max(1);
+        let se = sd(d) / (n as f64).sqrt();
+        let m = mean(d);
+        let half90 = t95(n - 1) * se;
+        Self {
+            mean: m,
+            half: t975(n - 1) * se,
+            half90,
+            equivalent: m - half90 > -EQUIVALENCE_MARGIN && m + half90 < EQUIVALENCE_MARGIN,
+        }
+    }
+}
+
+/// The margin of the equivalence tests of the paired comparisons: two arms whose final mean
+/// rewards differ by less than this are called equivalent (Schuirmann's two one-sided tests at
+/// 5 %: the 90 % interval of the paired difference inside ±margin).
+pub const EQUIVALENCE_MARGIN: f64 = 0.02;
+
 /// A CSV field (RFC 4180): quoted when it holds a comma, a quote or a line break (a sweep point's
 /// list value does), inner quotes doubled.
 pub fn csv_field(s: &str) -> String {
@@ -423,10 +473,13 @@ pub fn summary_md(registry: &Registry, loaded: &Loaded) -> String {
     {
         s.push_str(&spread_md(&loaded.curves));
     }
-    s.push_str(
-        "\n## Paired per-world differences of the final mean reward (95 % CI, Student's t)\n\n",
-    );
-    s.push_str("| a − b | worlds | mean | 95 % CI |\n|---|---|---|---|\n");
+    s.push_str(&format!(
+        "\n## Paired per-world differences of the final mean reward (95 % CI, Student's t)\n\n\
+         Equivalent: the two one-sided tests at 5 % (the 90 % interval inside ±{EQUIVALENCE_MARGIN}) — a 95 % interval that holds 0 is not evidence of no difference; this is.\n\n"
+    ));
+    s.push_str(&format!(
+        "| a − b | worlds | mean | 95 % CI | 90 % CI | equivalent within ±{EQUIVALENCE_MARGIN} |\n|---|---|---|---|---|---|\n"
+    ));
     for a in &loaded.curves {
         for b in &loaded.curves {
             let (la, lb) = (&a.label, &b.label);
@@ -450,13 +503,20 @@ pub fn summary_md(registry: &Registry, loaded: &Loaded) -> String {
             if d.is_empty() {
                 continue;
             }
-            let half = t975(d.len() - 1) * sd(&d) / (d.len() as f64).sqrt();
+            let Paired {
+                mean: m,
+                half,
+                half90,
+                equivalent,
+            } = Paired::of(&d);
             s.push_str(&format!(
-                "| {la} − {lb} | {} | {:.4} | [{:.4}, {:.4}] |\n",
+                "| {la} − {lb} | {} | {m:.4} | [{:.4}, {:.4}] | [{:.4}, {:.4}] | {} |\n",
                 d.len(),
-                mean(&d),
-                mean(&d) - half,
-                mean(&d) + half
+                m - half,
+                m + half,
+                m - half90,
+                m + half90,
+                if equivalent { "yes" } else { "no" }
             ));
         }
     }
@@ -488,7 +548,22 @@ pub fn write_report(registry: &Registry, loaded: &Loaded, out: &Path) -> std::io
 
 #[cfg(test)]
 mod tests {
-    use super::{Spread, csv_field, t975};
+    use super::{Paired, Spread, csv_field, t975};
+
+    /// Equivalence needs the 90 % interval inside ±0.02: a small, tight difference is; a mean of 0
+    /// with a wide spread is not (its 95 % interval holds 0 all the same); nor is a tight 0.03.
+    #[test]
+    fn equivalence_needs_a_tight_interval_inside_the_margin() {
+        let around = |c: f64, w: f64| -> Vec<f64> {
+            (0..50).map(|i| c + w * ((i % 5) as f64 - 2.0)).collect()
+        };
+        let tight = Paired::of(&around(0.004, 0.01));
+        assert!(tight.equivalent && tight.half90 < tight.half);
+        let wide = Paired::of(&around(0.0, 0.2));
+        assert!(!wide.equivalent && wide.mean.abs() < wide.half);
+        assert!(!Paired::of(&around(0.03, 0.001)).equivalent);
+        assert!(!Paired::of(&[0.0]).equivalent);
+    }
 
     #[test]
     fn csv_fields_with_commas_are_quoted() {
