@@ -106,35 +106,19 @@ pub struct ContextBelief {
     w: DMatrix<f64>,
     /// Joint posterior samples at the representers, R × S.
     f: DMatrix<f64>,
-    /// Per sample: its best representers, best first, and the leader's lead over the rest.
-    leaders: Vec<[usize; LEADERS]>,
-    rest_gap: Vec<f64>,
+    /// Per sample, its representers by value, best first (row-major S × R).
+    order: Vec<u16>,
 }
 
-/// Representers per sample whose lines the fast test of a query checks one by one.
+/// Runners-up per sample whose lines the fast test of a query checks one by one (the leader
+/// included in the count).
 const LEADERS: usize = 5;
 
-/// The `LEADERS` largest entries of `col` (indices, largest first; fewer entries repeat the
-/// leader) and the largest's lead over every other entry.
-fn leaders_of(col: &[f64]) -> ([usize; LEADERS], f64) {
-    let mut top: Vec<usize> = Vec::with_capacity(LEADERS + 1);
-    for (i, &v) in col.iter().enumerate() {
-        let at = top.partition_point(|&k| col[k] >= v);
-        if at <= LEADERS {
-            top.insert(at, i);
-            top.truncate(LEADERS + 1);
-        }
-    }
-    let rest = if top.len() > LEADERS {
-        col[top[0]] - col[top[LEADERS]]
-    } else {
-        f64::INFINITY
-    };
-    let mut out = [top.first().copied().unwrap_or(0); LEADERS];
-    for (o, k) in out.iter_mut().zip(&top) {
-        *o = *k;
-    }
-    (out, rest)
+/// The rows of `col` by value, largest first (ties: the lower row first, as the argmax counts).
+fn by_value(col: &[f64]) -> Vec<u16> {
+    let mut idx: Vec<u16> = (0..col.len() as u16).collect();
+    idx.sort_by(|&a, &b| col[b as usize].total_cmp(&col[a as usize]).then(a.cmp(&b)));
+    idx
 }
 
 /// The pathwise update of a context's samples for one query: sample s moves by g·(y − ỹ_s).
@@ -474,6 +458,7 @@ impl<'a> EntropySearch<'a> {
         let mut counts = vec![0usize; r * jn];
         let mut deltas = vec![0.0; jn];
         let mut winners = vec![0usize; jn];
+        let (mut sub_f, mut sub_g, mut sub_i) = (Vec::new(), Vec::new(), Vec::new());
         for (s, az_s) in az.enumerate() {
             // ỹ_s − m_q: the query's observation in this sample, jointly with F's column; the
             // shift of each fantasy is y_j − ỹ_s, ascending with the sorted fantasy normals.
@@ -481,16 +466,21 @@ impl<'a> EntropySearch<'a> {
             for (d, zj) in deltas.iter_mut().zip(&self.fantasy_z) {
                 *d = zj * u.sd_f - base;
             }
-            let lead = &b.leaders[s];
-            let w0 = lead[0];
+            let order = &b.order[s * r..(s + 1) * r];
+            let w0 = order[0] as usize;
             let (lo, hi) = (deltas[0], deltas[jn - 1]);
-            // No shift in [lo, hi] lifts another representer past the leader: the runners-up
-            // checked at both ends (the lines are linear in the shift), the rest bounded.
+            // A representer whose value is more than `cutoff` below the leader's cannot pass it
+            // for any shift in [lo, hi] (the lines are linear in the shift).
             let reach = lo.abs().max(hi.abs());
-            let rest_ok = reach * (gmax - g[w0]).max(g[w0] - gmin) < b.rest_gap[s];
+            let cutoff = reach * (gmax - g[w0]).max(g[w0] - gmin);
             let col = b.f.column(s);
+            let rest_ok = order
+                .get(LEADERS)
+                .is_none_or(|&k| col[w0] - col[k as usize] > cutoff);
+            // The runners-up checked at both ends, the rest bounded.
             let stays = rest_ok
-                && lead[1..].iter().all(|&k| {
+                && order[1..LEADERS.min(r)].iter().all(|&k| {
+                    let k = k as usize;
                     let gap = col[w0] - col[k];
                     let e = g[w0] - g[k];
                     gap + e * lo >= 0.0 && gap + e * hi >= 0.0
@@ -501,9 +491,22 @@ impl<'a> EntropySearch<'a> {
                 }
                 continue;
             }
-            envelope_winners(b.f.column(s).as_slice(), g, w0, &deltas, &mut winners);
+            // The envelope among those within reach of the leader only, best first.
+            sub_f.clear();
+            sub_g.clear();
+            sub_i.clear();
+            for &k in order {
+                let k = k as usize;
+                if col[w0] - col[k] > cutoff {
+                    break;
+                }
+                sub_f.push(col[k]);
+                sub_g.push(g[k]);
+                sub_i.push(k);
+            }
+            envelope_winners(&sub_f, &sub_g, 0, &deltas, &mut winners);
             for (j, w) in winners.iter().enumerate() {
-                counts[j * r + w] += 1;
+                counts[j * r + sub_i[*w]] += 1;
             }
         }
         let n = b.f.ncols().max(1) as f64;
@@ -543,7 +546,10 @@ impl ContextBelief {
             row.add_scalar_mut(mean[(column, i)]);
         }
         let (_, _, p_opt) = argmax_counts(&f);
-        let (leaders, rest_gap) = f.column_iter().map(|c| leaders_of(c.as_slice())).unzip();
+        let order = f
+            .column_iter()
+            .flat_map(|c| by_value(c.as_slice()))
+            .collect();
         Ok(Self {
             prefix: prefix.to_vec(),
             column,
@@ -554,8 +560,7 @@ impl ContextBelief {
             whitened,
             w: factor.w(),
             f,
-            leaders,
-            rest_gap,
+            order,
         })
     }
 }
