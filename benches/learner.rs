@@ -10,9 +10,9 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
 use fcps::experiment::evaluate;
-use fcps::learner::active::EsModel;
+use fcps::learner::active::{EsModel, query_box, random_context};
 use fcps::learner::bocps::{Bocps, BocpsConfig};
-use fcps::learner::entropy::{EntropySearch, EsSpec, NegLoss, query_box, random_context};
+use fcps::learner::entropy::{EntropySearch, EsSpec, NegLoss};
 use fcps::learner::fcps::{Fcps, FcpsConfig};
 use fcps::learner::method::LearnerOverrides;
 use fcps::learner::optimise::maximise;

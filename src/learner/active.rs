@@ -5,7 +5,9 @@
 
 use rand::Rng;
 
-use super::entropy::{EntropySearch, EsSpec, LastSearch, NegLoss, query_box, random_context};
+use rand::RngExt;
+
+use super::entropy::{EntropySearch, EsSpec, NegLoss};
 use super::method::Chooses;
 use super::optimise::{SearchBox, maximise, to_launch};
 use super::{
@@ -218,5 +220,74 @@ impl<M: EsModel> Learner for Active<M> {
 
     fn snapshot(&self) -> Box<dyn Learner> {
         Box::new(self.clone())
+    }
+}
+
+/// A context drawn uniformly from the target square and the environment's range (a representer
+/// context of one episode).
+pub fn random_context(
+    targets: &crate::world::TargetBox,
+    environment: Option<&crate::world::Environment>,
+    rng: &mut dyn Rng,
+) -> Context {
+    let target = crate::task::TargetContext {
+        x_m: rng.random_range(targets.x_m.min..=targets.x_m.max),
+        y_m: rng.random_range(targets.y_m.min..=targets.y_m.max),
+    };
+    let env = environment.map_or_else(crate::task::EnvContext::default, |e| e.draw(rng));
+    Context { target, env }
+}
+
+/// The box a query is searched in: the chosen context's intervals, then the launch box.
+pub fn query_box(context: &[crate::task::Interval], theta: &SearchBox) -> SearchBox {
+    SearchBox {
+        lo: context
+            .iter()
+            .map(|i| i.min)
+            .chain(theta.lo.iter().copied())
+            .collect(),
+        hi: context
+            .iter()
+            .map(|i| i.max)
+            .chain(theta.hi.iter().copied())
+            .collect(),
+        periodic: context
+            .iter()
+            .map(|_| false)
+            .chain(theta.periodic.iter().copied())
+            .collect(),
+    }
+}
+
+/// What an active learner keeps of its last entropy search for inspection: per representer
+/// context its context, representers (θ) and p_opt over them, and the query chosen.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LastSearch {
+    /// Per representer context: the context, its representers' θ (row-major R × 3) and p_opt.
+    pub contexts: Vec<(Context, Vec<f64>, Vec<f64>)>,
+    /// The query chosen (GP input).
+    pub query: Vec<f64>,
+}
+
+impl LastSearch {
+    /// From an episode's search over representer `contexts` and the query it chose.
+    pub fn of(es: &EntropySearch<'_>, contexts: &[Context], query: Vec<f64>) -> Self {
+        Self {
+            contexts: es
+                .contexts
+                .iter()
+                .zip(contexts)
+                .map(|(b, c)| {
+                    let d = b.points.len() / b.p_opt.len().max(1);
+                    let thetas = b
+                        .points
+                        .chunks_exact(d.max(1))
+                        .flat_map(|p| p[d - 3..].iter().copied())
+                        .collect();
+                    (c.clone(), thetas, b.p_opt.clone())
+                })
+                .collect(),
+            query,
+        }
     }
 }

@@ -21,9 +21,13 @@
 //! the nearest ones to the query); lower is better.
 
 use nalgebra::DMatrix;
-use rand::{Rng, RngExt};
-use rand_distr::{Distribution, StandardNormal};
+use rand::Rng;
 use serde::{Deserialize, Serialize};
+
+mod sampling;
+
+pub use sampling::{argmax_counts, entropy, pivoted_cholesky, weighted_without_replacement};
+use sampling::{by_value, envelope_winners, joint_samples, normals};
 
 use super::optimise::{Objective, Search, SearchBox, uniform_points};
 use crate::gp::factor::Factor;
@@ -114,13 +118,6 @@ pub struct ContextBelief {
 /// included in the count).
 const LEADERS: usize = 5;
 
-/// The rows of `col` by value, largest first (ties: the lower row first, as the argmax counts).
-fn by_value(col: &[f64]) -> Vec<u16> {
-    let mut idx: Vec<u16> = (0..col.len() as u16).collect();
-    idx.sort_by(|&a, &b| col[b as usize].total_cmp(&col[a as usize]).then(a.cmp(&b)));
-    idx
-}
-
 /// The pathwise update of a context's samples for one query: sample s moves by g·(y − ỹ_s).
 struct Update {
     /// Cross-covariance over the observation's variance, per representer.
@@ -156,109 +153,6 @@ pub struct EntropySearch<'a> {
     xi: Vec<f64>,
     eta: Vec<f64>,
     fantasy_z: Vec<f64>,
-}
-
-/// The entropy −Σ p (log p + log u), log 0 taken as [`LOG_ZERO`].
-pub fn entropy(p: &[f64], log_u: &[f64]) -> f64 {
-    -p.iter()
-        .zip(log_u)
-        .filter(|(p, _)| **p > 0.0)
-        .map(|(p, lu)| p * (p.ln().max(LOG_ZERO) + lu))
-        .sum::<f64>()
-}
-
-/// Per column of `f` (one joint sample each) the row of its largest value and its lead over the
-/// second largest; and the argmax frequencies over the rows.
-pub fn argmax_counts(f: &DMatrix<f64>) -> (Vec<usize>, Vec<f64>, Vec<f64>) {
-    let (r, s) = f.shape();
-    let mut counts = vec![0usize; r];
-    let mut best = Vec::with_capacity(s);
-    let mut gap = Vec::with_capacity(s);
-    for col in f.column_iter() {
-        let (mut b, mut first, mut second) = (0, f64::NEG_INFINITY, f64::NEG_INFINITY);
-        for (i, &v) in col.iter().enumerate() {
-            if v > first {
-                second = first;
-                first = v;
-                b = i;
-            } else if v > second {
-                second = v;
-            }
-        }
-        counts[b] += 1;
-        best.push(b);
-        gap.push(first - second);
-    }
-    let p = counts.iter().map(|&c| c as f64 / s.max(1) as f64).collect();
-    (best, gap, p)
-}
-
-/// Pivoted (incomplete) Cholesky factor of a positive semi-definite matrix: L (m × r) with
-/// L Lᵀ = A up to a residual whose largest diagonal entry is below `tol` (Harbrecht, Peters &
-/// Schneider 2012). A posterior covariance over points close together is numerically of low rank:
-/// samples μ + L z then cost m·r per sample instead of m².
-pub fn pivoted_cholesky(a: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
-    let m = a.nrows();
-    let mut d: Vec<f64> = a.diagonal().iter().copied().collect();
-    let mut perm: Vec<usize> = (0..m).collect();
-    // Row-major rows of L, grown one column per step.
-    let mut rows: Vec<Vec<f64>> = vec![Vec::new(); m];
-    let mut r = 0;
-    while r < m {
-        let (k, dmax) = (r..m)
-            .map(|k| (k, d[perm[k]]))
-            .fold(
-                (r, f64::NEG_INFINITY),
-                |acc, x| if x.1 > acc.1 { x } else { acc },
-            );
-        if dmax <= tol {
-            break;
-        }
-        perm.swap(r, k);
-        let p = perm[r];
-        let lpp = dmax.sqrt();
-        let lp = rows[p].clone();
-        rows[p].push(lpp);
-        d[p] = 0.0;
-        for &q in &perm[r + 1..] {
-            let s: f64 = a[(q, p)] - rows[q].iter().zip(&lp).map(|(x, y)| x * y).sum::<f64>();
-            let v = s / lpp;
-            rows[q].push(v);
-            d[q] -= v * v;
-        }
-        for &q in &perm[..r] {
-            rows[q].push(0.0);
-        }
-        r += 1;
-    }
-    DMatrix::from_fn(m, r, |i, j| rows[i][j])
-}
-
-/// Standard normals, `rows` × `cols`.
-fn normals(rows: usize, cols: usize, rng: &mut dyn Rng) -> DMatrix<f64> {
-    DMatrix::from_fn(rows, cols, |_, _| StandardNormal.sample(rng))
-}
-
-/// Joint posterior samples of output column `column` at whitened points: μ + L Z with L the
-/// pivoted Cholesky factor of the covariance (relative tolerance 1e-10 of the prior variance) and
-/// Z the first rows of `z` (at least as many columns as samples wanted).
-fn joint_samples(
-    gp: &Gp,
-    outputs: &Outputs,
-    column: usize,
-    w: &Whitened,
-    z: &DMatrix<f64>,
-) -> Result<DMatrix<f64>, GpError> {
-    let mean = gp.mean_whitened(outputs, w)?;
-    let cov = gp.cross_cov(w, w);
-    let tol = 1e-10 * gp.spec().kernel.signal_sd.powi(2);
-    let l = pivoted_cholesky(&cov, tol);
-    let r = l.ncols().min(z.nrows());
-    let mut f = l.columns(0, r) * z.rows(0, r);
-    for (i, mut row) in f.row_iter_mut().enumerate() {
-        row.add_scalar_mut(mean[(column, i)]);
-    }
-    Ok(f)
 }
 
 impl<'a> EntropySearch<'a> {
@@ -565,73 +459,6 @@ impl ContextBelief {
     }
 }
 
-/// The line on top of the lines f_r + g_r x at each of `xs` (ascending), given `w0`, the line on
-/// top at x = 0: walks the upper envelope outward from 0 in both directions, each step to the
-/// line that overtakes the current one first — O(R) per breakpoint crossed instead of per x.
-fn envelope_winners(f: &[f64], g: &[f64], w0: usize, xs: &[f64], out: &mut [usize]) {
-    // The first line to overtake line w beyond `from` (to the right if `right`), and where.
-    let next = |w: usize, from: f64, right: bool| -> (f64, usize) {
-        let mut best = (
-            if right {
-                f64::INFINITY
-            } else {
-                f64::NEG_INFINITY
-            },
-            w,
-        );
-        for (r, (fr, gr)) in f.iter().zip(g).enumerate() {
-            let e = gr - g[w];
-            if (right && e > 0.0) || (!right && e < 0.0) {
-                let x = (f[w] - fr) / e;
-                let x = if right { x.max(from) } else { x.min(from) };
-                if (right && x < best.0) || (!right && x > best.0) {
-                    best = (x, r);
-                }
-            }
-        }
-        best
-    };
-    let split = xs.partition_point(|&x| x < 0.0);
-    let (right, left) = first_crossings(f, g, w0);
-    let (mut w, mut at) = (w0, right);
-    for j in split..xs.len() {
-        while xs[j] > at.0 {
-            w = at.1;
-            at = next(w, at.0, true);
-        }
-        out[j] = w;
-    }
-    let (mut w, mut at) = (w0, left);
-    for j in (0..split).rev() {
-        while xs[j] < at.0 {
-            w = at.1;
-            at = next(w, at.0, false);
-        }
-        out[j] = w;
-    }
-}
-
-/// The first crossings of line `w` (on top at x = 0) to the right and to the left, and the lines
-/// that cross there: one pass, the crossings d/e compared by cross-multiplication (no division
-/// in the loop; d = f_w − f_r ≥ 0 because w is on top at 0).
-fn first_crossings(f: &[f64], g: &[f64], w: usize) -> ((f64, usize), (f64, usize)) {
-    let (fw, gw) = (f[w], g[w]);
-    // Each best as a fraction d/e; e = 0 stands for ±∞.
-    let (mut rd, mut re, mut ri) = (1.0, 0.0, w);
-    let (mut ld, mut le, mut li) = (1.0, 0.0, w);
-    for (r, (fr, gr)) in f.iter().zip(g).enumerate() {
-        let (d, e) = (fw - fr, gr - gw);
-        if e > 0.0 && d * re < rd * e {
-            (rd, re, ri) = (d, e, r);
-        } else if e < 0.0 && d * le > ld * e {
-            (ld, le, li) = (d, e, r);
-        }
-    }
-    let right = if re > 0.0 { rd / re } else { f64::INFINITY };
-    let left = if le < 0.0 { ld / le } else { f64::NEG_INFINITY };
-    ((right, ri), (left, li))
-}
-
 /// A prefix in the kernel's metric: scaled, over the length scales of its dimensions.
 fn locate(gp: &Gp, prefix: &[f64]) -> Vec<f64> {
     let s = gp.spec();
@@ -699,22 +526,6 @@ fn pool_means(
     Ok(out)
 }
 
-/// `k` distinct indices drawn without replacement with probabilities proportional to `w`
-/// (Efraimidis & Spirakis 2006: the k largest keys ln(U)/w). Zero weights count as e^−50.
-pub fn weighted_without_replacement(w: &[f64], k: usize, rng: &mut dyn Rng) -> Vec<usize> {
-    let floor = LOG_ZERO.exp();
-    let mut keys: Vec<(f64, usize)> = w
-        .iter()
-        .enumerate()
-        .map(|(i, &wi)| {
-            let u: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
-            (u.ln() / wi.max(floor), i)
-        })
-        .collect();
-    keys.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-    keys.into_iter().take(k).map(|(_, i)| i).collect()
-}
-
 /// The search's objective: minus the loss (so the optimiser maximises), over GP inputs. Not
 /// differentiable (p_opt is a frequency): searched by DIRECT or by batched candidates only.
 pub struct NegLoss<'s, 'a> {
@@ -734,74 +545,5 @@ impl Objective for NegLoss<'_, '_> {
 
     fn value_grad(&self, x: &[f64]) -> (f64, Vec<f64>) {
         (self.values(x)[0], vec![0.0; x.len()])
-    }
-}
-
-/// A context drawn uniformly from the target square and the environment's range (a representer
-/// context of one episode).
-pub fn random_context(
-    targets: &crate::world::TargetBox,
-    environment: Option<&crate::world::Environment>,
-    rng: &mut dyn Rng,
-) -> super::Context {
-    let target = crate::task::TargetContext {
-        x_m: rng.random_range(targets.x_m.min..=targets.x_m.max),
-        y_m: rng.random_range(targets.y_m.min..=targets.y_m.max),
-    };
-    let env = environment.map_or_else(crate::task::EnvContext::default, |e| e.draw(rng));
-    super::Context { target, env }
-}
-
-/// The box a query is searched in: the chosen context's intervals, then the launch box.
-pub fn query_box(context: &[crate::task::Interval], theta: &SearchBox) -> SearchBox {
-    SearchBox {
-        lo: context
-            .iter()
-            .map(|i| i.min)
-            .chain(theta.lo.iter().copied())
-            .collect(),
-        hi: context
-            .iter()
-            .map(|i| i.max)
-            .chain(theta.hi.iter().copied())
-            .collect(),
-        periodic: context
-            .iter()
-            .map(|_| false)
-            .chain(theta.periodic.iter().copied())
-            .collect(),
-    }
-}
-
-/// What an active learner keeps of its last entropy search for inspection: per representer
-/// context its context, representers (θ) and p_opt over them, and the query chosen.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct LastSearch {
-    /// Per representer context: the context, its representers' θ (row-major R × 3) and p_opt.
-    pub contexts: Vec<(super::Context, Vec<f64>, Vec<f64>)>,
-    /// The query chosen (GP input).
-    pub query: Vec<f64>,
-}
-
-impl LastSearch {
-    /// From an episode's search over representer `contexts` and the query it chose.
-    pub fn of(es: &EntropySearch<'_>, contexts: &[super::Context], query: Vec<f64>) -> Self {
-        Self {
-            contexts: es
-                .contexts
-                .iter()
-                .zip(contexts)
-                .map(|(b, c)| {
-                    let d = b.points.len() / b.p_opt.len().max(1);
-                    let thetas = b
-                        .points
-                        .chunks_exact(d.max(1))
-                        .flat_map(|p| p[d - 3..].iter().copied())
-                        .collect();
-                    (c.clone(), thetas, b.p_opt.clone())
-                })
-                .collect(),
-            query,
-        }
     }
 }
