@@ -24,20 +24,10 @@ pub const ENTRY: MethodEntry = MethodEntry {
     build,
 };
 
-/// The entropy search of each settings: the authors' counts (20 representer contexts, the 8
-/// nearest in each loss); tuned draws the fantasies from the observation's predictive, noise
-/// included, and estimates the proposal of the representers from 1,000 samples instead of 4,000
-/// (it only weighs the draw).
+/// The entropy search of each settings ([`EsSpec::of`]): 20 representer contexts, the 8 nearest
+/// in each loss.
 pub fn es_spec(settings: Settings) -> EsSpec {
-    let authors = EsSpec::authors(20, Some(8));
-    match settings {
-        Settings::Authors => authors,
-        Settings::Tuned | Settings::Fixed => EsSpec {
-            fantasy_with_noise: true,
-            preselect_samples: 1_000,
-            ..authors
-        },
-    }
+    EsSpec::of(settings, 20, Some(8))
 }
 
 fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {
@@ -46,12 +36,10 @@ fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {
         .apply(&mut c.acquisition, &mut c.gp, &mut c.hyper);
     let inner = Bocps::new(c, s.world.launch)?;
     Ok(Box::new(Active::new(
-        ENTRY.name,
+        &ENTRY,
         inner,
         es_spec(s.settings),
-        ENTRY.chooses,
-        s.world.targets,
-        s.world.environment,
+        s.world,
     )))
 }
 

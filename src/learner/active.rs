@@ -8,7 +8,7 @@ use rand::Rng;
 use rand::RngExt;
 
 use super::entropy::{EntropySearch, EsSpec, NegLoss};
-use super::method::Chooses;
+use super::method::{Chooses, MethodEntry};
 use super::optimise::{SearchBox, maximise, to_launch};
 use super::{
     Choice, Context, Inspection, Learner, LearnerError, REWARD_SURFACES, Scale, SurfaceSpec,
@@ -16,7 +16,7 @@ use super::{
 use crate::gp::{Gp, Outputs};
 use crate::sim::Shot;
 use crate::task::{EnvContext, Interval, Launch, TargetContext};
-use crate::world::{Environment, TargetBox};
+use crate::world::{Environment, TargetBox, World};
 
 /// What entropy search needs of a passive learner's model.
 pub trait EsModel: Learner + Clone + 'static {
@@ -53,22 +53,16 @@ pub struct Active<M> {
 }
 
 impl<M: EsModel> Active<M> {
-    /// `inner` choosing what `chooses` says (the environment, or the whole context) by `spec`.
-    pub fn new(
-        name: &'static str,
-        inner: M,
-        spec: EsSpec,
-        chooses: Chooses,
-        targets: TargetBox,
-        environment: Option<Environment>,
-    ) -> Self {
+    /// `inner` as the registry's `entry` (its name, and what it chooses: the environment or the
+    /// whole context), choosing by `spec` in `world`'s target square and environment.
+    pub fn new(entry: &MethodEntry, inner: M, spec: EsSpec, world: &World) -> Self {
         Self {
-            name,
+            name: entry.name,
             inner,
             spec,
-            chooses,
-            targets,
-            environment,
+            chooses: entry.chooses,
+            targets: world.targets,
+            environment: world.environment,
             last: None,
         }
     }

@@ -26,9 +26,10 @@ use serde::{Deserialize, Serialize};
 
 mod sampling;
 
-pub use sampling::{argmax_counts, entropy, pivoted_cholesky, weighted_without_replacement};
+pub use sampling::{argmax_frequencies, entropy, pivoted_cholesky, weighted_without_replacement};
 use sampling::{by_value, envelope_winners, joint_samples, normals};
 
+use super::Settings;
 use super::optimise::{Objective, Search, SearchBox, uniform_points};
 use crate::gp::factor::Factor;
 use crate::gp::{Gp, GpError, Outputs, Whitened};
@@ -85,6 +86,24 @@ impl EsSpec {
                 first: DirectOptions::budget(100, 10),
                 second: DirectOptions::budget(100, 10),
                 half: 0.1,
+            },
+        }
+    }
+}
+
+impl EsSpec {
+    /// The search of `settings` for `contexts` representer contexts of which `nearest` enter a
+    /// loss: the authors' ([`EsSpec::authors`]); tuned (and fixed) draws the fantasies from the
+    /// observation's predictive, noise included, and estimates the representers' proposal from
+    /// 1,000 samples instead of 4,000 (it only weighs the draw).
+    pub fn of(settings: Settings, contexts: usize, nearest: Option<usize>) -> Self {
+        let authors = Self::authors(contexts, nearest);
+        match settings {
+            Settings::Authors => authors,
+            Settings::Tuned | Settings::Fixed => Self {
+                fantasy_with_noise: true,
+                preselect_samples: 1_000,
+                ..authors
             },
         }
     }
@@ -193,7 +212,7 @@ impl<'a> EntropySearch<'a> {
                 .collect();
             let pre_w = gp.whiten(&pre_points)?;
             let pre_f = joint_samples(gp, &outputs, *column, &pre_w, &pre_z)?;
-            let (_, _, pre_p) = argmax_counts(&pre_f);
+            let pre_p = argmax_frequencies(&pre_f);
             let picked = weighted_without_replacement(&pre_p, spec.representers, rng);
             let d = prefix.len() + td;
             let points: Vec<f64> = picked
@@ -439,7 +458,7 @@ impl ContextBelief {
         for (i, mut row) in f.row_iter_mut().enumerate() {
             row.add_scalar_mut(mean[(column, i)]);
         }
-        let (_, _, p_opt) = argmax_counts(&f);
+        let p_opt = argmax_frequencies(&f);
         let order = f
             .column_iter()
             .flat_map(|c| by_value(c.as_slice()))

@@ -25,30 +25,16 @@ pub fn entropy(p: &[f64], log_u: &[f64]) -> f64 {
         .sum::<f64>()
 }
 
-/// Per column of `f` (one joint sample each) the row of its largest value and its lead over the
-/// second largest; and the argmax frequencies over the rows.
-pub fn argmax_counts(f: &DMatrix<f64>) -> (Vec<usize>, Vec<f64>, Vec<f64>) {
+/// The frequency with which each row of `f` holds its column's largest value (one joint sample
+/// per column; ties go to the lower row).
+pub fn argmax_frequencies(f: &DMatrix<f64>) -> Vec<f64> {
     let (r, s) = f.shape();
     let mut counts = vec![0usize; r];
-    let mut best = Vec::with_capacity(s);
-    let mut gap = Vec::with_capacity(s);
     for col in f.column_iter() {
-        let (mut b, mut first, mut second) = (0, f64::NEG_INFINITY, f64::NEG_INFINITY);
-        for (i, &v) in col.iter().enumerate() {
-            if v > first {
-                second = first;
-                first = v;
-                b = i;
-            } else if v > second {
-                second = v;
-            }
-        }
-        counts[b] += 1;
-        best.push(b);
-        gap.push(first - second);
+        let best = (1..r).fold(0, |b, i| if col[i] > col[b] { i } else { b });
+        counts[best] += 1;
     }
-    let p = counts.iter().map(|&c| c as f64 / s.max(1) as f64).collect();
-    (best, gap, p)
+    counts.iter().map(|&c| c as f64 / s.max(1) as f64).collect()
 }
 
 /// Pivoted (incomplete) Cholesky factor of a positive semi-definite matrix: L (m × r) with
