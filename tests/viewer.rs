@@ -758,6 +758,12 @@ fn recording_summary_refuses_a_truncated_file_and_leaves_out_the_layout() {
         "{listed}"
     );
     assert!(listed.contains("world/terrain"), "{listed}");
+    assert!(
+        listed
+            .lines()
+            .any(|l| l.split_whitespace().collect::<Vec<_>>() == ["3D", "world", "scene"]),
+        "{listed}"
+    );
     for p in &layout_paths {
         let p = p.strip_prefix('/').unwrap_or(p);
         assert!(
@@ -776,4 +782,85 @@ fn recording_summary_refuses_a_truncated_file_and_leaves_out_the_layout() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("is truncated: it has no RRD footer"), "{err}");
+}
+
+/// The layout a recording carries: the scene starts at an eye on the cannon, the curves set their
+/// legends, one 2-D panel per learner surface with its visible bounds and, around each image, its
+/// axes, colour bar, values and title; with `--posterior-every 0` no posterior panel and no
+/// posterior entity at all.
+#[test]
+fn the_layout_frames_the_scene_and_gives_each_posterior_its_scale() {
+    let dir = scratch_dir("viewer-layout");
+    let out = dir.to_str().expect("utf-8 path");
+    let read = |file: &std::path::Path| {
+        let (data, layout) = fcps::viewer::read::chunks_by_store(file).expect("reads");
+        (summarise(&data), fcps::viewer::read::layout_views(&layout))
+    };
+    let with = dir.join("with.rrd");
+    let o = fcps(&flat_run(
+        "20",
+        out,
+        &["--save", with.to_str().expect("utf-8")],
+    ));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (summary, views) = read(&with);
+    let find = |class: &str, title: &str| {
+        views
+            .iter()
+            .find(|v| v.class == class && v.title == title)
+            .unwrap_or_else(|| panic!("no {class} view `{title}` in {views:?}"))
+    };
+    let scene = find("3D", "scene");
+    assert_eq!(scene.origin, paths::WORLD);
+    assert!(scene.properties.contains("EyeControls3D"), "{scene:?}");
+    for title in ["grid reward vs oracle", "mean regret"] {
+        assert!(find("TimeSeries", title).properties.contains("PlotLegend"));
+    }
+    assert_eq!(find("TextDocument", "run").origin, paths::INFO);
+    let panels: Vec<_> = views.iter().filter(|v| v.class == "2D").collect();
+    assert_eq!(panels.len(), REWARD_SURFACES.len(), "{views:?}");
+    for s in REWARD_SURFACES {
+        let base = format!("{}/{}", paths::POSTERIOR, s.name);
+        let panel = find("2D", s.title);
+        assert_eq!(panel.origin, base);
+        assert!(panel.properties.contains("VisualBounds2D"), "{panel:?}");
+        for leaf in ["axes", "ticks", "colour_bar"] {
+            assert!(
+                summary.rows.contains_key(&format!("{base}/{leaf}")),
+                "{base}/{leaf}"
+            );
+        }
+        for leaf in ["scale", "title", "image"] {
+            assert_eq!(
+                summary.episodes.get(&format!("{base}/{leaf}")),
+                Some(&BTreeSet::from([10, 20])),
+                "{base}/{leaf}"
+            );
+        }
+    }
+    assert!(summary.rows.contains_key(paths::CANNON_MARK));
+
+    let without = dir.join("without.rrd");
+    let o = fcps(&flat_run(
+        "20",
+        out,
+        &[
+            "--save",
+            without.to_str().expect("utf-8"),
+            "--posterior-every",
+            "0",
+        ],
+    ));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (summary, views) = read(&without);
+    assert!(views.iter().all(|v| v.class != "2D"), "{views:?}");
+    assert!(views.iter().any(|v| v.class == "3D"), "{views:?}");
+    assert!(
+        summary
+            .rows
+            .keys()
+            .all(|p| !p.starts_with(paths::POSTERIOR)),
+        "{:?}",
+        summary.rows.keys()
+    );
 }

@@ -231,6 +231,13 @@ pub(super) fn summary(file: &Path) -> Result<std::process::ExitCode> {
                 });
         writeln!(out, "{path:<40} {rows:>8}  {eps}")?;
     }
+    let views = viewer::read::layout_views(&layout);
+    if !views.is_empty() {
+        writeln!(out, "\nthe layout's views (class, origin, title):")?;
+        for v in views {
+            writeln!(out, "  {:<13} {:<28} {}", v.class, v.origin, v.title)?;
+        }
+    }
     Ok(std::process::ExitCode::SUCCESS)
 }
 

@@ -7,10 +7,10 @@ use re_sdk_types::archetypes::{
 };
 use re_sdk_types::datatypes::{Angle, RotationAxisAngle, TensorBuffer, TensorData};
 
-use super::scene::{self, colour, f32x3, target_point};
-use super::{RecordOptions, colormap, paths};
+use super::scene::{self, colour, f32x3};
+use super::{RecordOptions, colormap, panel, paths};
 use crate::experiment::{Checkpoint, EpisodeRecord, RunConfig};
-use crate::learner::{Context, Learner, Scale};
+use crate::learner::{Context, Learner, Scale, SurfaceSpec};
 use crate::sim::{Ballistics, Record, TrajectorySample};
 use crate::task::Launch;
 use crate::world::World;
@@ -49,6 +49,8 @@ pub(super) struct Logger {
     /// The evaluation targets on the ground, in checkpoint order.
     pub(super) eval_points: Vec<[f32; 3]>,
     pub(super) oracle_mean: Option<f64>,
+    /// The learner's surfaces (one posterior panel each).
+    pub(super) surfaces: &'static [SurfaceSpec],
     pub(super) log_errors: usize,
     pub(super) first_error: Option<String>,
 }
@@ -68,6 +70,12 @@ impl Logger {
         config: &RunConfig,
     ) -> re_sdk::RecordingStreamResult<()> {
         scene::log_static(rec, &self.world, config, &self.options)?;
+        if self.options.posterior_every > 0 {
+            for spec in self.surfaces {
+                let base = format!("{}/{}", paths::POSTERIOR, spec.name);
+                panel::log_static(rec, &base, &self.options.grid, &self.world.launch)?;
+            }
+        }
         rec.set_time_sequence("episode", 0);
         rec.set_duration_secs("sim_time", 0.0);
         log_cannon(rec, &self.world, 0.0, 0.6)
@@ -133,6 +141,13 @@ impl Logger {
             return Ok(());
         }
         let [cx, cy] = grid.pixel_of(bounds, commanded);
+        let title = format!(
+            "target ({:.1}, {:.1}) m · speed {:.2} m/s · {} shots",
+            ctx.target.x_m,
+            ctx.target.y_m,
+            commanded.speed_mps,
+            learner.n_observed()
+        );
         for (spec, values) in specs.iter().zip(&ins.values) {
             let range = match spec.scale {
                 Scale::Auto => colormap::value_range(values),
@@ -162,6 +177,7 @@ impl Logger {
                     .with_colors([colour::CHOSEN])
                     .with_radii([1.2]),
             )?;
+            panel::log_snapshot(rec, &base, &grid, range, &title)?;
         }
         rec.log(
             paths::LOG,
@@ -194,9 +210,9 @@ impl Logger {
         )?;
         rec.log(
             paths::SHOT_TARGET,
-            &Points3D::new([target_point(world, &r.target)])
+            &LineStrips3D::new([scene::ring(world, r.target.x_m, r.target.y_m, 0.35, 0.04)])
                 .with_colors([colour::TARGET])
-                .with_radii([0.15]),
+                .with_radii([0.04]),
         )?;
         let start = f32x3(world.ball_start_in_world());
         let mut path = vec![start];
@@ -227,9 +243,9 @@ impl Logger {
             line.push(f32x3(f.impact_in_world));
             rec.log(
                 paths::SHOT_INTENDED,
-                &LineStrips3D::new([line])
+                &LineStrips3D::new(scene::dashed(&line, 0.25, 0.15))
                     .with_colors([colour::INTENDED])
-                    .with_radii([0.01]),
+                    .with_radii([0.015]),
             )?;
         }
         rec.log(paths::TRAINING_REWARD, &Scalars::single(r.reward))?;
@@ -262,14 +278,19 @@ impl Logger {
         let [lo, hi] = super::REWARD_COLOUR_RANGE;
         rec.log(
             paths::EVAL_TARGETS,
-            &Points3D::new(targets.iter().copied())
-                .with_colors(
-                    cp.rewards
-                        .iter()
-                        .map(|&r| colormap::viridis(colormap::unit(r, lo, hi))),
-                )
-                .with_radii([0.2])
-                .with_labels(cp.rewards.iter().map(|r| format!("{r:.3}"))),
+            &LineStrips3D::new(
+                targets.iter().map(|t| {
+                    scene::ring(&self.world, f64::from(t[0]), f64::from(t[1]), 0.25, 0.03)
+                }),
+            )
+            .with_colors(
+                cp.rewards
+                    .iter()
+                    .map(|&r| colormap::viridis(colormap::unit(r, lo, hi))),
+            )
+            .with_radii([0.03])
+            .with_labels(cp.rewards.iter().map(|r| format!("{r:.2}")))
+            .with_show_labels(true),
         )?;
         if cp.impacts_in_world.len() == targets.len() {
             let impacts: Vec<[f32; 3]> = cp.impacts_in_world.iter().map(|&p| f32x3(p)).collect();
@@ -282,8 +303,8 @@ impl Logger {
             rec.log(
                 paths::EVAL_MISSES,
                 &LineStrips3D::new(targets.iter().zip(&impacts).map(|(t, i)| vec![*t, *i]))
-                    .with_colors([colour::GRID])
-                    .with_radii([0.01]),
+                    .with_colors([colour::MISS])
+                    .with_radii([0.015]),
             )?;
         }
         if let Some(pred) = predicted.filter(|p| p.len() == cp.impacts_in_world.len()) {

@@ -3,8 +3,9 @@
 //! it; everything it shows comes through the observer hooks and [`crate::learner::Learner::inspect`].
 //!
 //! What is logged (entity paths in [`paths`]; timelines `episode` and, for flights, `sim_time`):
-//! - static: the terrain around the target square as a mesh coloured by height
-//!   ([`TERRAIN_MESH_CELL_M`] spacing, [`TERRAIN_MESH_MARGIN_M`] margin), the cannon
+//! - static: the whole terrain as a mesh coloured by height ([`TERRAIN_MESH_CELL_M`] spacing
+//!   over the target square and [`TERRAIN_MESH_MARGIN_M`] around it, [`TERRAIN_MESH_OUTER_CELL_M`]
+//!   beyond), the cannon and a labelled ring around it
 //!   (`assets/cannon-*.obj`), the target square and the evaluation grid, the world's axes
 //!   (right-handed, Z up, metres);
 //! - each episode: the target, the flown trajectory (and the ball along it on `sim_time`), the
@@ -29,7 +30,11 @@
 
 pub mod colormap;
 #[cfg(feature = "viewer")]
+mod layout;
+#[cfg(feature = "viewer")]
 mod logger;
+#[cfg(feature = "viewer")]
+mod panel;
 #[cfg(feature = "viewer")]
 pub mod read;
 #[cfg(feature = "viewer")]
@@ -47,11 +52,16 @@ pub use recorder::{Finished, OpenError, Recorder};
 /// True when this build can record (the `viewer` cargo feature).
 pub const AVAILABLE: bool = cfg!(feature = "viewer");
 
-/// Spacing of the terrain mesh shown in the viewer, metres (the physics uses its own, finer grid).
+/// Spacing of the terrain mesh shown in the viewer over the target square and its margin,
+/// metres (the physics uses its own, finer grid).
 pub const TERRAIN_MESH_CELL_M: f64 = 0.25;
 
-/// The mesh covers the target square and this much around it, metres (within the terrain).
+/// The fine part of the mesh covers the target square and this much around it, metres.
 pub const TERRAIN_MESH_MARGIN_M: f64 = 3.0;
+
+/// Spacing of the mesh from there to the terrain's edges, metres (the mesh covers the whole
+/// terrain: every impact lies on it).
+pub const TERRAIN_MESH_OUTER_CELL_M: f64 = 1.0;
 
 /// Rewards are coloured over this range (clamped), so colours compare across checkpoints.
 pub const REWARD_COLOUR_RANGE: [f64; 2] = [-2.0, 0.0];
@@ -324,6 +334,8 @@ pub mod paths {
     pub const BARREL: &str = "world/cannon/barrel";
     /// The barrel's model.
     pub const BARREL_MODEL: &str = "world/cannon/barrel/model";
+    /// A labelled ring around the cannon, so the 0.3 m cannon is found at any zoom.
+    pub const CANNON_MARK: &str = "world/cannon_mark";
     /// Outline of the target square.
     pub const TARGET_SQUARE: &str = "world/targets/square";
     /// The evaluation targets.

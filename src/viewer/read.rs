@@ -111,3 +111,75 @@ pub fn summarise(chunks: &[Chunk]) -> Summary {
     }
     s
 }
+
+/// One view of a recording's layout, as the viewer will open it.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct LayoutView {
+    /// The view's class (`3D`, `2D`, `TimeSeries`, `TextDocument`, `TextLog`).
+    pub class: String,
+    /// Its title.
+    pub title: String,
+    /// Its origin entity.
+    pub origin: String,
+    /// The view properties it sets (archetype names: `EyeControls3D`, `PlotLegend`, …).
+    pub properties: BTreeSet<String>,
+}
+
+/// The views of a recording's layout (its blueprint chunks), in the order of their ids (for a
+/// layout fcps wrote: the tree's, depth first).
+pub fn layout_views(layout: &[Chunk]) -> Vec<LayoutView> {
+    use re_sdk_types::blueprint::archetypes::ViewBlueprint;
+    use re_sdk_types::blueprint::components::{ViewClass, ViewOrigin};
+    use re_sdk_types::components::Name;
+    let mut views: Vec<(String, LayoutView)> = Vec::new();
+    let mut properties: Vec<(String, String)> = Vec::new();
+    for c in layout {
+        let path = c.entity_path().to_string();
+        let parts: Vec<&str> = path.trim_start_matches('/').split('/').collect();
+        match parts.as_slice() {
+            ["view", id] => {
+                let first = |batches: Vec<String>| batches.into_iter().next().unwrap_or_default();
+                let class = first(
+                    c.iter_component::<ViewClass>(
+                        ViewBlueprint::descriptor_class_identifier().component,
+                    )
+                    .flat_map(|b| b.iter().map(|v| v.0.to_string()).collect::<Vec<_>>())
+                    .collect(),
+                );
+                let title = first(
+                    c.iter_component::<Name>(ViewBlueprint::descriptor_display_name().component)
+                        .flat_map(|b| b.iter().map(|v| v.0.to_string()).collect::<Vec<_>>())
+                        .collect(),
+                );
+                let origin = first(
+                    c.iter_component::<ViewOrigin>(
+                        ViewBlueprint::descriptor_space_origin().component,
+                    )
+                    .flat_map(|b| b.iter().map(|v| v.0.to_string()).collect::<Vec<_>>())
+                    .collect(),
+                );
+                views.push((
+                    id.to_string(),
+                    LayoutView {
+                        class,
+                        title,
+                        origin: origin.trim_start_matches('/').to_string(),
+                        properties: BTreeSet::new(),
+                    },
+                ));
+            }
+            ["view", id, property] if *property != "ViewContents" => {
+                properties.push((id.to_string(), property.to_string()));
+            }
+            _ => {}
+        }
+    }
+    for (id, p) in properties {
+        if let Some((_, v)) = views.iter_mut().find(|(i, _)| *i == id) {
+            v.properties.insert(p);
+        }
+    }
+    // fcps writes its layout's ids in tree order (depth first), so sorted ids are that order.
+    views.sort_by(|a, b| a.0.cmp(&b.0));
+    views.into_iter().map(|(_, v)| v).collect()
+}

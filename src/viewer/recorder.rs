@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use re_sdk::{RecordingStream, RecordingStreamBuilder};
 
 use super::logger::{Logger, Msg};
-use super::scene;
 use super::{RecordOptions, Sink};
+use super::{layout, scene};
 use crate::experiment::oracle::OracleTarget;
 use crate::experiment::{Checkpoint, EpisodeRecord, Observer, Proposal, RunConfig};
 use crate::learner::{Learner, SurfaceSpec};
@@ -100,8 +100,7 @@ impl Recorder {
         let name = super::recording_name(&world.name, config);
         let builder = RecordingStreamBuilder::new("fcps")
             .recording_id(name.clone())
-            .recording_name(name)
-            .with_default_blueprint(scene::blueprint(surfaces));
+            .recording_name(name.clone());
         let sink_err = |e: re_sdk::RecordingStreamError| OpenError::Sink(e.to_string());
         let (rec, output) = match sink {
             Sink::Save(path)
@@ -159,6 +158,12 @@ impl Recorder {
         // Only the run's own timelines: no wall-clock or tick columns.
         rec.set_log_time_enabled(false);
         rec.set_log_tick_enabled(false);
+        layout::send(
+            &rec,
+            &name,
+            &layout::default_layout(world, surfaces, &options),
+        )
+        .map_err(|e| OpenError::Sink(e.to_string()))?;
         let mut logger = Logger {
             world: world.clone(),
             options: options.clone(),
@@ -170,6 +175,7 @@ impl Recorder {
                 .collect(),
             oracle_mean: oracle
                 .map(|o| o.iter().map(|t| t.reward).sum::<f64>() / o.len().max(1) as f64),
+            surfaces,
             log_errors: 0,
             first_error: None,
         };

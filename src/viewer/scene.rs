@@ -8,9 +8,8 @@ use re_sdk_types::archetypes::{
 };
 use re_sdk_types::components::MediaType;
 
-use super::{TERRAIN_MESH_CELL_M, TERRAIN_MESH_MARGIN_M, colormap, paths};
+use super::{TERRAIN_MESH_CELL_M, colormap, paths};
 use crate::experiment::RunConfig;
-use crate::learner::SurfaceSpec;
 use crate::task::TargetContext;
 use crate::world::World;
 
@@ -34,6 +33,10 @@ pub(super) mod colour {
     pub const INTENDED: [u8; 3] = [120, 170, 255];
     /// Grid points and the target square.
     pub const GRID: [u8; 3] = [200, 200, 200];
+    /// The segments from the evaluation targets to where their greedy shots landed.
+    pub const MISS: [u8; 3] = [235, 235, 235];
+    /// The ring that marks the cannon.
+    pub const CANNON_MARK: [u8; 3] = [255, 255, 255];
     /// Cannon.
     pub const CANNON: [u8; 3] = [60, 60, 70];
     /// Chosen θ on posterior images.
@@ -61,24 +64,47 @@ pub(super) fn f32x3(p: [f64; 3]) -> [f32; 3] {
     [p[0] as f32, p[1] as f32, p[2] as f32]
 }
 
-/// The terrain mesh over the target square and `margin_m` around it (within the terrain):
-/// vertices on a `cell_m` grid, coloured by height, with normals from the exact gradient.
-pub(super) fn terrain_mesh(world: &World, cell_m: f64, margin_m: f64) -> Mesh3D {
-    let half = world.terrain.half_extent_m();
-    let span = |i: crate::task::Interval| {
-        let lo = (i.min - margin_m).max(-half);
-        let hi = (i.max + margin_m).min(half);
-        let n = (((hi - lo) / cell_m).ceil() as usize).max(1) + 1;
-        (lo, (hi - lo) / (n - 1) as f64, n)
+/// The vertex coordinates of the terrain mesh along one axis: every `fine_m` over `inner`
+/// (widened by [`super::TERRAIN_MESH_MARGIN_M`]), about every `coarse_m` from there to the
+/// terrain's edges at ±`half`.
+pub(super) fn mesh_axis(
+    inner: crate::task::Interval,
+    half: f64,
+    fine_m: f64,
+    coarse_m: f64,
+) -> Vec<f64> {
+    let lo = (inner.min - super::TERRAIN_MESH_MARGIN_M).max(-half);
+    let hi = (inner.max + super::TERRAIN_MESH_MARGIN_M).min(half);
+    let mut out = Vec::new();
+    let mut segment = |a: f64, b: f64, cell: f64, last: bool| {
+        if b <= a {
+            return;
+        }
+        let n = (((b - a) / cell).ceil() as usize).max(1);
+        let end = if last { n + 1 } else { n };
+        out.extend((0..end).map(|k| a + (b - a) * k as f64 / n as f64));
     };
-    let (x0, dx, nx) = span(world.targets.x_m);
-    let (y0, dy, ny) = span(world.targets.y_m);
+    segment(-half, lo, coarse_m, false);
+    segment(lo, hi, fine_m, hi >= half);
+    segment(hi, half, coarse_m, true);
+    out
+}
+
+/// The terrain mesh over the whole terrain (every impact lands on it, and a shot that leaves it
+/// ends at its edge): vertices every `cell_m` over the target square and its margin, every
+/// [`super::TERRAIN_MESH_OUTER_CELL_M`] beyond, coloured by height, with normals from the exact
+/// gradient.
+pub(super) fn terrain_mesh(world: &World, cell_m: f64) -> Mesh3D {
+    let half = world.terrain.half_extent_m();
+    let outer = super::TERRAIN_MESH_OUTER_CELL_M;
+    let xs = mesh_axis(world.targets.x_m, half, cell_m, outer);
+    let ys = mesh_axis(world.targets.y_m, half, cell_m, outer);
+    let (nx, ny) = (xs.len(), ys.len());
     let mut heights = Vec::with_capacity(nx * ny);
     let mut positions = Vec::with_capacity(nx * ny);
     let mut normals = Vec::with_capacity(nx * ny);
-    for j in 0..ny {
-        for i in 0..nx {
-            let (x, y) = (x0 + i as f64 * dx, y0 + j as f64 * dy);
+    for &y in &ys {
+        for &x in &xs {
             let jet = world.terrain.jet(x, y);
             let [gx, gy] = jet.gradient;
             let n = (gx * gx + gy * gy + 1.0).sqrt();
@@ -106,6 +132,53 @@ pub(super) fn terrain_mesh(world: &World, cell_m: f64, margin_m: f64) -> Mesh3D 
         .with_vertex_normals(normals)
         .with_vertex_colors(colours)
         .with_triangle_indices(triangles)
+}
+
+/// Radius of the ring that marks the cannon, metres (the cannon itself is 0.3 m long).
+const CANNON_MARK_RADIUS_M: f64 = 0.6;
+
+/// A closed ring of radius `r_m` around (x, y), `lift_m` above the ground.
+pub(super) fn ring(world: &World, x: f64, y: f64, r_m: f64, lift_m: f64) -> Vec<[f32; 3]> {
+    const SEGMENTS: usize = 24;
+    (0..=SEGMENTS)
+        .map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / SEGMENTS as f64;
+            on_ground(world, x + r_m * a.cos(), y + r_m * a.sin(), lift_m)
+        })
+        .collect()
+}
+
+/// A polyline cut into dashes of `dash_m` with gaps of `gap_m` (by arc length, at the points it
+/// has).
+pub(super) fn dashed(line: &[[f32; 3]], dash_m: f32, gap_m: f32) -> Vec<Vec<[f32; 3]>> {
+    let mut out = Vec::new();
+    let mut current = Vec::new();
+    let (mut along, mut drawing) = (0.0f32, true);
+    for (k, p) in line.iter().enumerate() {
+        if k > 0 {
+            let q = line[k - 1];
+            along += ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+        }
+        if drawing {
+            current.push(*p);
+        }
+        let limit = if drawing { dash_m } else { gap_m };
+        if along >= limit {
+            along = 0.0;
+            if drawing && current.len() > 1 {
+                out.push(std::mem::take(&mut current));
+            }
+            current.clear();
+            drawing = !drawing;
+            if drawing {
+                current.push(*p);
+            }
+        }
+    }
+    if drawing && current.len() > 1 {
+        out.push(current);
+    }
+    out
 }
 
 /// A closed polyline around the target square, following the ground.
@@ -136,16 +209,19 @@ fn target_square(world: &World) -> Vec<[f32; 3]> {
     out
 }
 
-/// The run's configuration as markdown.
+/// The run's configuration and the scene's key, as markdown (short lines: it sits in a tab).
 fn info(world: &World, config: &RunConfig, grid: &super::PosteriorGrid, every: usize) -> String {
+    let images = if every == 0 {
+        "none".to_string()
+    } else {
+        format!("every {every} episodes, {}×{} px", grid.width, grid.height)
+    };
     format!(
-        "# fcps run\n\n\
-         | | |\n|---|---|\n\
-         | world | {} (seed {}) |\n| method | {} ({} settings) |\n| physics | {} |\n\
-         | episodes | {} ({} random initial) |\n| checkpoints | every {} episodes, {}×{} grid |\n\
-         | posterior images | every {} episodes, {}×{} px (azimuth × elevation) at the chosen speed |\n\n\
-         Timelines: `episode`; `sim_time` for the ball of each flight.\n\
-         World frame: metres, right-handed, Z up; the cannon at the origin.\n",
+        "**{}** (seed {}) · **{}** ({}) · {}\n\n\
+         {} episodes ({} random first) · checkpoints every {} on {}×{} targets · posterior images: {}\n\n\
+         **Key**: white ring, cannon · red ring, target · orange, flight · dashed blue, \
+         noise-free flight · pink, impact · rings by reward (−2 to 0), grid targets · cyan, \
+         their greedy impacts · white lines, misses · violet, predicted impacts.\n",
         world.name,
         config.world_seed,
         config.method.as_str(),
@@ -156,9 +232,7 @@ fn info(world: &World, config: &RunConfig, grid: &super::PosteriorGrid, every: u
         config.eval_every,
         config.grid,
         config.grid,
-        every,
-        grid.width,
-        grid.height,
+        images,
     )
 }
 
@@ -170,10 +244,7 @@ pub(super) fn log_static(
     options: &super::RecordOptions,
 ) -> re_sdk::RecordingStreamResult<()> {
     rec.log_static(paths::WORLD, &ViewCoordinates::RIGHT_HAND_Z_UP())?;
-    rec.log_static(
-        paths::TERRAIN,
-        &terrain_mesh(world, TERRAIN_MESH_CELL_M, TERRAIN_MESH_MARGIN_M),
-    )?;
+    rec.log_static(paths::TERRAIN, &terrain_mesh(world, TERRAIN_MESH_CELL_M))?;
     rec.log_static(
         paths::CANNON_BASE,
         &Asset3D::from_file_contents(CANNON_BASE_OBJ.to_vec(), Some(MediaType::obj()))
@@ -200,6 +271,22 @@ pub(super) fn log_static(
         &Points3D::new(grid)
             .with_colors([colour::GRID])
             .with_radii([0.08]),
+    )?;
+    let [cx, cy, _] = world.ball_start_in_world();
+    rec.log_static(
+        paths::CANNON_MARK,
+        &LineStrips3D::new([ring(world, cx, cy, CANNON_MARK_RADIUS_M, 0.03)])
+            .with_colors([colour::CANNON_MARK])
+            .with_radii([0.025]),
+    )?;
+    // The label floats above the cannon rather than over it.
+    rec.log_static(
+        paths::CANNON_MARK,
+        &Points3D::new([on_ground(world, cx, cy, 1.2)])
+            .with_colors([colour::CANNON_MARK])
+            .with_radii([0.01])
+            .with_labels(["cannon"])
+            .with_show_labels(true),
     )?;
     rec.log_static(
         paths::INFO,
@@ -229,62 +316,6 @@ pub(super) fn log_static(
     Ok(())
 }
 
-/// The default layout: the 3-D scene and the learning curves on the left; the three posterior
-/// images and the run's notes on the right; the `episode` timeline, following the latest data;
-/// the blueprint and selection panels folded away (the viewer's menu opens them).
-pub(super) fn blueprint(surfaces: &[SurfaceSpec]) -> re_sdk::blueprint::Blueprint {
-    use re_sdk::blueprint::components::{PanelState, PlayState};
-    use re_sdk::blueprint::{
-        Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial2DView,
-        Spatial3DView, Tabs, TextDocumentView, TextLogView, TimePanel, TimeSeriesView, Vertical,
-    };
-    let posterior = |name: &str, title: &str| -> ContainerLike {
-        Spatial2DView::new(title)
-            .with_origin(format!("{}/{name}", paths::POSTERIOR))
-            .into()
-    };
-    let curves = TimeSeriesView::new("learning curves: mean grid reward, regret, oracle")
-        .with_origin("curves")
-        .with_contents([
-            format!("/{}", paths::GRID_REWARD),
-            format!("/{}", paths::REGRET),
-            format!("/{}", paths::ORACLE_REWARD),
-        ]);
-    let notes = Tabs::new([
-        TextDocumentView::new("run").with_origin(paths::INFO).into(),
-        TextLogView::new("log").with_origin(paths::LOG).into(),
-        TimeSeriesView::new("training reward")
-            .with_origin("curves")
-            .with_contents([format!("/{}", paths::TRAINING_REWARD)])
-            .into(),
-    ]);
-    Blueprint::new(
-        Horizontal::new([
-            Vertical::new([
-                Spatial3DView::new("scene").with_origin(paths::WORLD).into(),
-                curves.into(),
-            ])
-            .with_row_shares([3.0, 1.4])
-            .into(),
-            Vertical::new(
-                surfaces
-                    .iter()
-                    .map(|s| posterior(s.name, s.title))
-                    .chain([notes.into()]),
-            )
-            .into(),
-        ])
-        .with_column_shares([2.0, 1.0]),
-    )
-    .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
-    .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
-    .with_time_panel(
-        TimePanel::new()
-            .with_timeline("episode")
-            .with_play_state(PlayState::Following),
-    )
-}
-
 #[cfg(test)]
 mod tests {
     use super::colour;
@@ -296,6 +327,44 @@ mod tests {
             .map(|(x, y)| (f64::from(*x) - f64::from(*y)).powi(2))
             .sum::<f64>()
             .sqrt()
+    }
+
+    /// The mesh axis is strictly increasing, spans the terrain, and is fine over the target
+    /// interval and its margin, coarse beyond.
+    #[test]
+    fn mesh_axis_is_fine_inside_and_coarse_outside() {
+        let inner = crate::task::Interval {
+            min: -11.0,
+            max: 11.0,
+        };
+        let xs = super::mesh_axis(inner, 30.0, 0.25, 1.0);
+        assert_eq!(xs.first(), Some(&-30.0));
+        assert_eq!(xs.last(), Some(&30.0));
+        for w in xs.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            assert!(b > a, "{a} {b}");
+            let inside = a >= -14.0 - 1e-9 && b <= 14.0 + 1e-9;
+            let step = if inside { 0.25 } else { 1.0 };
+            assert!((b - a - step).abs() < 1e-9, "{a} to {b}");
+        }
+        // A target interval reaching the edge: no repeated vertex there.
+        let edge = crate::task::Interval {
+            min: -29.0,
+            max: 29.0,
+        };
+        let xs = super::mesh_axis(edge, 30.0, 0.25, 1.0);
+        assert!(xs.windows(2).all(|w| w[1] > w[0]));
+        assert_eq!((xs[0], xs[xs.len() - 1]), (-30.0, 30.0));
+    }
+
+    /// Dashes alternate with gaps along the line: a straight line of 10 unit steps, dashes of 2
+    /// and gaps of 1, gives dashes from 0 to 2, 3 to 5 and 6 to 8, and 9 to 10.
+    #[test]
+    fn dashes_alternate_with_gaps() {
+        let line: Vec<[f32; 3]> = (0..=10).map(|k| [k as f32, 0.0, 0.0]).collect();
+        let d = super::dashed(&line, 2.0, 1.0);
+        let ends: Vec<(f32, f32)> = d.iter().map(|s| (s[0][0], s[s.len() - 1][0])).collect();
+        assert_eq!(ends, vec![(0.0, 2.0), (3.0, 5.0), (6.0, 8.0), (9.0, 10.0)]);
     }
 
     /// The scene's point and line colours are told apart from each other and from every colour
