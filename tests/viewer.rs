@@ -7,8 +7,8 @@ use fcps::learner::{Inspection, Learner, REWARD_SURFACES, Settings};
 use fcps::sim::Physics;
 use fcps::viewer::read::{Chunk, chunks, summarise};
 use fcps::viewer::{Finished, PosteriorGrid, RecordOptions, Recorder, Sink, colormap, paths};
-use re_sdk_types::archetypes::{Image, Tensor};
-use re_sdk_types::components::{ImageBuffer, TensorData};
+use re_sdk_types::archetypes::{Image, Mesh3D, Points3D, Tensor};
+use re_sdk_types::components::{ImageBuffer, Position3D, TensorData};
 use re_sdk_types::datatypes::TensorBuffer;
 
 use crate::common::{FLAT_RUN, fcps, flat_run, method, run_builtin, world};
@@ -224,6 +224,40 @@ fn recording_holds_the_scene_the_episodes_and_the_learners_posterior() {
     }
     // The recorded run is the run: as many training rewards as episodes.
     assert_eq!(result.episodes.len(), 20);
+
+    // The drawn ground is the whole terrain, so every impact lies on it (a mesh of only the
+    // target square and a margin left misses running into the void).
+    let half = w.terrain.half_extent_m() as f32;
+    let mesh: Vec<Position3D> = at_path(&all, paths::TERRAIN)
+        .iter()
+        .flat_map(|c| {
+            c.iter_component::<Position3D>(Mesh3D::descriptor_vertex_positions().component)
+        })
+        .flat_map(|b| b.to_vec())
+        .collect();
+    let extent = |k: usize| {
+        mesh.iter()
+            .map(|p| p.0[k])
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            })
+    };
+    assert_eq!(extent(0), (-half, half));
+    assert_eq!(extent(1), (-half, half));
+    for ep in [10, 20] {
+        let impacts: Vec<Position3D> = batch_at(
+            &all,
+            paths::EVAL_IMPACTS,
+            Points3D::descriptor_positions().component,
+            ep,
+        );
+        assert_eq!(impacts.len(), 64);
+        assert!(
+            impacts
+                .iter()
+                .all(|p| p.0[0].abs() <= half && p.0[1].abs() <= half)
+        );
+    }
 }
 
 #[test]
