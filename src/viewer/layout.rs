@@ -134,7 +134,7 @@ pub(super) fn posterior_bounds(grid: &super::PosteriorGrid) -> Range2D {
     let (w, h) = (grid.width as f64, grid.height as f64);
     Range2D {
         x_range: Range1D([-0.2 * w, 1.3 * w]),
-        y_range: Range1D([-0.3 * h, 1.4 * h]),
+        y_range: Range1D([-0.3 * h, 1.25 * h]),
     }
 }
 

@@ -142,7 +142,7 @@ impl Logger {
         }
         let [cx, cy] = grid.pixel_of(bounds, commanded);
         let title = format!(
-            "target ({:.1}, {:.1}) m · speed {:.2} m/s · {} shots",
+            "azimuth → × elevation ↑ · target ({:.1}, {:.1}) m · {:.2} m/s · {} shots",
             ctx.target.x_m,
             ctx.target.y_m,
             commanded.speed_mps,

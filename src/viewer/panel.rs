@@ -1,6 +1,8 @@
-//! What surrounds a posterior image in its 2-D panel: a frame with azimuth and elevation ticks in
-//! degrees (static), a colour bar (static), and at each snapshot the bar's values and a title
-//! naming the target, the speed and the shots the posterior is conditioned on.
+//! What surrounds a posterior image in its 2-D panel: a frame with azimuth (bottom) and elevation
+//! (left) ticks in degrees (static), a colour bar (static), and at each snapshot the bar's values
+//! and a title naming the axes, the target, the speed and the shots the posterior is conditioned
+//! on (the axis names sit in the title: labels are drawn at a fixed screen size, and below or
+//! beside the ticks they fall outside a short panel).
 //!
 //! Everything is in the image's pixel coordinates (x right, y down; the image covers
 //! [0, width] × [0, height]), under `posterior/NAME/`.
@@ -73,10 +75,6 @@ pub(super) fn log_static(
         at.push([-3.5 * tick, y]);
         labels.push(format!("{d:.0}°"));
     }
-    at.push([0.5 * w, h + 8.0 * tick]);
-    labels.push("azimuth".into());
-    at.push([-3.5 * tick, -0.06 * h]);
-    labels.push("elevation".into());
     rec.log_static(
         format!("{base}/axes"),
         &LineStrips2D::new(strips)
