@@ -328,6 +328,29 @@ fn quick_preset_end_to_end() {
     );
     let png = std::fs::read(dir.join("curves.png")).unwrap_or_default();
     assert_eq!(&png[..4], b"\x89PNG");
+    // Where the time went: each arm's runs timed their choices, flights, observations and
+    // checkpoints, within their wall time, and the summary's table shows the sums.
+    let timing = summary
+        .split("## Where the time goes")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no timing table: {summary}"));
+    for c in &loaded.curves {
+        let p = &c.phase_secs;
+        let wall: f64 = c.wall_secs.iter().sum();
+        assert!(
+            p.choose > 0.0 && p.fly > 0.0 && p.observe > 0.0 && p.checkpoints > 0.0,
+            "{}: {p:?}",
+            c.label
+        );
+        assert!(p.total() <= wall, "{}: {p:?} against {wall}", c.label);
+        let row = timing
+            .lines()
+            .map(|l| l.split('|').map(str::trim).collect::<Vec<_>>())
+            .find(|cells| cells.get(1) == Some(&c.label.as_str()))
+            .unwrap_or_else(|| panic!("{}: no timing row in {timing}", c.label));
+        assert_eq!(row[5], format!("{:.1}", p.checkpoints), "{row:?}");
+        assert_eq!(row[7], format!("{wall:.1}"), "{row:?}");
+    }
 }
 
 #[test]

@@ -155,6 +155,40 @@ pub struct RunResult {
     pub oracle: Option<Vec<OracleTarget>>,
     /// Wall time of the episodes and checkpoints, seconds.
     pub wall_secs: f64,
+    /// Where that time went (zero in a result written before it was recorded).
+    #[serde(default)]
+    pub phase_secs: PhaseSecs,
+}
+
+/// Wall time of a run by phase, seconds (the rest of `wall_secs` is the loop's own work and the
+/// observer's).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct PhaseSecs {
+    /// The learner choosing (context and) launch.
+    pub choose: f64,
+    /// Training flights.
+    pub fly: f64,
+    /// The learner taking in a shot (refits included).
+    pub observe: f64,
+    /// Checkpoints: the greedy launches for the grid and their flights.
+    pub checkpoints: f64,
+}
+
+impl PhaseSecs {
+    /// The phases summed.
+    pub fn total(&self) -> f64 {
+        self.choose + self.fly + self.observe + self.checkpoints
+    }
+
+    /// `self + other`, phase by phase.
+    pub fn plus(&self, other: &PhaseSecs) -> PhaseSecs {
+        PhaseSecs {
+            choose: self.choose + other.choose,
+            fly: self.fly + other.fly,
+            observe: self.observe + other.observe,
+            checkpoints: self.checkpoints + other.checkpoints,
+        }
+    }
 }
 
 /// The contexts a world draws for a run's episodes, in order: the `targets` and `env` streams of
@@ -246,6 +280,8 @@ pub fn run(
     let contexts = world.evaluation_contexts(config.grid);
     let mut episodes = Vec::with_capacity(config.episodes);
     let mut checkpoints = Vec::new();
+    let mut phase = PhaseSecs::default();
+    let timed = |slot: &mut f64, t: Instant| *slot += t.elapsed().as_secs_f64();
     let b = world.launch;
     let record_as = if observer.wants_trajectories() {
         Record::Trajectory
@@ -264,7 +300,9 @@ pub fn run(
         let (ctx, commanded) = if initial {
             (drawn, random)
         } else {
+            let t = Instant::now();
             let choice = learner.choose(&drawn, &mut learner_rng)?;
+            timed(&mut phase.choose, t);
             check_chosen(world, episode, &choice.ctx)?;
             (choice.ctx, choice.launch)
         };
@@ -279,7 +317,9 @@ pub fn run(
         );
         // Noise, then the environment, act on the commanded launch; the shot records the result.
         let realised = world.flown(&world.noise.realise(&commanded, &mut noise_rng), &ctx.env);
+        let t = Instant::now();
         let mut flight = sim.fly(&realised, record_as)?;
+        timed(&mut phase.fly, t);
         if let Some(samples) = flight.trajectory.take() {
             observer.on_trajectory(episode, &samples);
         }
@@ -291,7 +331,9 @@ pub fn run(
         let reward = world
             .reward
             .reward(&ctx.target, shot.flight.impact_xy(), &commanded);
+        let t = Instant::now();
         learner.observe(&ctx, &shot, reward)?;
+        timed(&mut phase.observe, t);
         let record = EpisodeRecord {
             episode,
             initial,
@@ -307,6 +349,7 @@ pub fn run(
         observer.on_shot(&record, learner.as_ref());
         episodes.push(record);
         if config.eval_every > 0 && episode % config.eval_every == 0 {
+            let t = Instant::now();
             let cp = evaluate(
                 learner.as_ref(),
                 sim.as_ref(),
@@ -316,6 +359,7 @@ pub fn run(
                 episode,
                 &mut eval_rng,
             )?;
+            timed(&mut phase.checkpoints, t);
             observer.on_checkpoint(&cp, learner.as_ref());
             checkpoints.push(cp);
         }
@@ -327,5 +371,6 @@ pub fn run(
         checkpoints,
         oracle,
         wall_secs: started.elapsed().as_secs_f64(),
+        phase_secs: phase,
     })
 }

@@ -14,7 +14,7 @@ pub mod runner;
 pub mod seeds;
 pub mod stored;
 
-pub use episode::{EpisodeRecord, RunConfig, RunError, RunResult, run};
+pub use episode::{EpisodeRecord, PhaseSecs, RunConfig, RunError, RunResult, run};
 pub use observer::{NoObserver, Observer, Proposal, Tee};
 pub use oracle::{oracle_for, oracle_for_contexts};
 pub use protocol::{Checkpoint, evaluate};

@@ -59,6 +59,8 @@ pub struct Curve {
     pub training_regret: Vec<f64>,
     /// Wall time of each world's runs, seconds (summed over its repeats).
     pub wall_secs: Vec<f64>,
+    /// Where the time of all its runs went, seconds.
+    pub phase_secs: crate::experiment::PhaseSecs,
     /// Per grid target (x, y): the mean over runs of its regret at the last checkpoint, and the
     /// same for the flat-ground reference (NaN without an oracle); several environments of one
     /// target are averaged.
@@ -296,6 +298,10 @@ fn curve(label: String, rest: String, runs: &[StoredResult]) -> Curve {
             .iter()
             .map(|w| w.iter().map(|r| r.result.wall_secs).sum())
             .collect(),
+        phase_secs: worlds
+            .iter()
+            .flatten()
+            .fold(Default::default(), |a, r| a.plus(&r.result.phase_secs)),
         target_regret: target_regrets(runs),
         episodes,
     }
@@ -441,6 +447,23 @@ pub fn summary_md(registry: &Registry, loaded: &Loaded) -> String {
             mean(&c.training_cost),
             c.wall_secs.iter().sum::<f64>()
         ));
+    }
+    if loaded.curves.iter().any(|c| c.phase_secs.total() > 0.0) {
+        s.push_str("\n## Where the time goes\n\nSeconds of wall time summed over each method's runs: the learner choosing, the training flights, the learner taking in a shot (refits included), the checkpoints (greedy launches for the grid and their flights), and the rest of the loop.\n\n| method | choose | fly | observe | checkpoints | rest | wall |\n|---|---|---|---|---|---|---|\n");
+        for c in &loaded.curves {
+            let p = &c.phase_secs;
+            let wall = c.wall_secs.iter().sum::<f64>();
+            s.push_str(&format!(
+                "| {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |\n",
+                c.label,
+                p.choose,
+                p.fly,
+                p.observe,
+                p.checkpoints,
+                wall - p.total(),
+                wall
+            ));
+        }
     }
     let oracle: Vec<f64> = loaded
         .curves
