@@ -17,7 +17,7 @@ use re_sdk_types::blueprint::components::{
 };
 use re_sdk_types::components::{Name, Visible};
 use re_sdk_types::datatypes::{Float32, Range1D, Range2D};
-use re_sdk_types::{AsComponents, SerializedComponentBatch};
+use re_sdk_types::{Archetype, AsComponents, SerializedComponentBatch};
 
 use super::paths;
 use crate::learner::SurfaceSpec;
@@ -49,10 +49,9 @@ pub(super) struct View {
     pub origin: String,
     /// Its entity queries (`$origin/**` when empty).
     pub contents: Vec<String>,
-    /// Its properties: (archetype name, the archetype's components).
-    pub properties: Vec<(&'static str, Vec<SerializedComponentBatch>)>,
-    /// Per-entity overrides in this view: (entity path, the archetype's components).
-    pub overrides: Vec<(&'static str, Vec<SerializedComponentBatch>)>,
+    /// Its properties and per-entity overrides: (blueprint path under the view's, the
+    /// archetype's components).
+    pub parts: Vec<(String, Vec<SerializedComponentBatch>)>,
 }
 
 impl View {
@@ -62,14 +61,16 @@ impl View {
             title: title.into(),
             origin: origin.into(),
             contents: Vec::new(),
-            properties: Vec::new(),
-            overrides: Vec::new(),
+            parts: Vec::new(),
         }
     }
 
-    fn entity_override(mut self, entity: &'static str, archetype: &dyn AsComponents) -> View {
-        self.overrides
-            .push((entity, archetype.as_serialized_batches()));
+    /// `archetype` for `entity` in this view only (where the viewer reads entity behaviour).
+    fn entity_override(mut self, entity: &str, archetype: &dyn AsComponents) -> View {
+        self.parts.push((
+            format!("ViewContents/overrides/{entity}/visualizers"),
+            archetype.as_serialized_batches(),
+        ));
         self
     }
 
@@ -78,9 +79,12 @@ impl View {
         self
     }
 
-    fn property(mut self, name: &'static str, archetype: &dyn AsComponents) -> View {
-        self.properties
-            .push((name, archetype.as_serialized_batches()));
+    /// A view property, under the archetype's own name (where the viewer looks for it).
+    fn property<A: Archetype + AsComponents>(mut self, archetype: &A) -> View {
+        self.parts.push((
+            A::name().short_name().to_string(),
+            archetype.as_serialized_batches(),
+        ));
         self
     }
 }
@@ -150,7 +154,6 @@ pub(super) fn default_layout(
     let (position, look) = eye(world);
     let scene = View::new("3D", "scene", paths::WORLD)
         .property(
-            "EyeControls3D",
             &EyeControls3D::new()
                 .with_kind(Eye3DKind::Orbital)
                 .with_position(position)
@@ -164,13 +167,10 @@ pub(super) fn default_layout(
         );
     let reward = View::new("TimeSeries", "grid reward vs oracle", "curves")
         .contents(&[paths::GRID_REWARD, paths::ORACLE_REWARD])
-        .property(
-            "PlotLegend",
-            &PlotLegend::new().with_corner(Corner2D::RightBottom),
-        );
+        .property(&PlotLegend::new().with_corner(Corner2D::RightBottom));
     let regret = View::new("TimeSeries", "mean regret", "curves")
         .contents(&[paths::REGRET])
-        .property("PlotLegend", &PlotLegend::new().with_visible(false));
+        .property(&PlotLegend::new().with_visible(false));
     let notes = container(
         ContainerKind::Tabs,
         vec![
@@ -179,7 +179,7 @@ pub(super) fn default_layout(
             Node::View(
                 View::new("TimeSeries", "training reward", "curves")
                     .contents(&[paths::TRAINING_REWARD])
-                    .property("PlotLegend", &PlotLegend::new().with_visible(false)),
+                    .property(&PlotLegend::new().with_visible(false)),
             ),
         ],
         &[],
@@ -205,7 +205,7 @@ pub(super) fn default_layout(
         .map(|s| {
             Node::View(
                 View::new("2D", s.title, format!("{}/{}", paths::POSTERIOR, s.name))
-                    .property("VisualBounds2D", &VisualBounds2D::new(bounds)),
+                    .property(&VisualBounds2D::new(bounds)),
             )
         })
         .collect();
@@ -243,16 +243,9 @@ fn log_node(
                     .with_space_origin(v.origin.clone())
                     .with_visible(Visible(true.into())),
             )?;
-            for (entity, batches) in &v.overrides {
+            for (part, batches) in &v.parts {
                 bp.log_serialized_batches(
-                    format!("{path}/ViewContents/overrides/{entity}/visualizers"),
-                    false,
-                    batches.iter().cloned(),
-                )?;
-            }
-            for (name, batches) in &v.properties {
-                bp.log_serialized_batches(
-                    format!("{path}/{name}"),
+                    format!("{path}/{part}"),
                     false,
                     batches.iter().cloned(),
                 )?;

@@ -112,6 +112,17 @@ pub fn summarise(chunks: &[Chunk]) -> Summary {
     s
 }
 
+/// The first value of `component` in chunk `c`, as `text` renders it (empty if it has none).
+fn first_text<C: re_sdk::Component>(
+    c: &Chunk,
+    component: re_sdk::ComponentIdentifier,
+    text: impl Fn(&C) -> String,
+) -> String {
+    c.iter_component::<C>(component)
+        .find_map(|b| b.iter().next().map(&text))
+        .unwrap_or_default()
+}
+
 /// One view of a recording's layout, as the viewer will open it.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct LayoutView {
@@ -138,25 +149,20 @@ pub fn layout_views(layout: &[Chunk]) -> Vec<LayoutView> {
         let parts: Vec<&str> = path.trim_start_matches('/').split('/').collect();
         match parts.as_slice() {
             ["view", id] => {
-                let first = |batches: Vec<String>| batches.into_iter().next().unwrap_or_default();
-                let class = first(
-                    c.iter_component::<ViewClass>(
-                        ViewBlueprint::descriptor_class_identifier().component,
-                    )
-                    .flat_map(|b| b.iter().map(|v| v.0.to_string()).collect::<Vec<_>>())
-                    .collect(),
+                let class = first_text(
+                    c,
+                    ViewBlueprint::descriptor_class_identifier().component,
+                    |v: &ViewClass| v.0.to_string(),
                 );
-                let title = first(
-                    c.iter_component::<Name>(ViewBlueprint::descriptor_display_name().component)
-                        .flat_map(|b| b.iter().map(|v| v.0.to_string()).collect::<Vec<_>>())
-                        .collect(),
+                let title = first_text(
+                    c,
+                    ViewBlueprint::descriptor_display_name().component,
+                    |v: &Name| v.0.to_string(),
                 );
-                let origin = first(
-                    c.iter_component::<ViewOrigin>(
-                        ViewBlueprint::descriptor_space_origin().component,
-                    )
-                    .flat_map(|b| b.iter().map(|v| v.0.to_string()).collect::<Vec<_>>())
-                    .collect(),
+                let origin = first_text(
+                    c,
+                    ViewBlueprint::descriptor_space_origin().component,
+                    |v: &ViewOrigin| v.0.to_string(),
                 );
                 views.push((
                     id.to_string(),
