@@ -48,6 +48,8 @@ pub(super) struct Logger {
     pub(super) analytic: Box<dyn Ballistics>,
     /// The evaluation targets on the ground, in checkpoint order.
     pub(super) eval_points: Vec<[f32; 3]>,
+    /// The rings drawn around them (the same at every checkpoint; only their colours change).
+    pub(super) eval_rings: Vec<Vec<[f32; 3]>>,
     pub(super) oracle_mean: Option<f64>,
     /// The learner's surfaces (one posterior panel each).
     pub(super) surfaces: &'static [SurfaceSpec],
@@ -278,19 +280,15 @@ impl Logger {
         let [lo, hi] = super::REWARD_COLOUR_RANGE;
         rec.log(
             paths::EVAL_TARGETS,
-            &LineStrips3D::new(
-                targets.iter().map(|t| {
-                    scene::ring(&self.world, f64::from(t[0]), f64::from(t[1]), 0.25, 0.03)
-                }),
-            )
-            .with_colors(
-                cp.rewards
-                    .iter()
-                    .map(|&r| colormap::viridis(colormap::unit(r, lo, hi))),
-            )
-            .with_radii([0.03])
-            .with_labels(cp.rewards.iter().map(|r| format!("{r:.2}")))
-            .with_show_labels(true),
+            &LineStrips3D::new(self.eval_rings.iter().cloned())
+                .with_colors(
+                    cp.rewards
+                        .iter()
+                        .map(|&r| colormap::viridis(colormap::unit(r, lo, hi))),
+                )
+                .with_radii([0.03])
+                .with_labels(cp.rewards.iter().map(|r| format!("{r:.2}")))
+                .with_show_labels(true),
         )?;
         if cp.impacts_in_world.len() == targets.len() {
             let impacts: Vec<[f32; 3]> = cp.impacts_in_world.iter().map(|&p| f32x3(p)).collect();

@@ -164,14 +164,18 @@ impl Recorder {
             &layout::default_layout(world, surfaces, &options),
         )
         .map_err(|e| OpenError::Sink(e.to_string()))?;
+        let eval = world.evaluation_contexts(config.grid);
         let mut logger = Logger {
             world: world.clone(),
             options: options.clone(),
             analytic: Physics::Analytic.backend(world),
-            eval_points: world
-                .evaluation_contexts(config.grid)
+            eval_points: eval
                 .iter()
                 .map(|c| scene::target_point(world, &c.target))
+                .collect(),
+            eval_rings: eval
+                .iter()
+                .map(|c| scene::ring(world, c.target.x_m, c.target.y_m, scene::EVAL_RING_M, 0.03))
                 .collect(),
             oracle_mean: oracle
                 .map(|o| o.iter().map(|t| t.reward).sum::<f64>() / o.len().max(1) as f64),

@@ -134,6 +134,9 @@ pub(super) fn terrain_mesh(world: &World, cell_m: f64) -> Mesh3D {
         .with_triangle_indices(triangles)
 }
 
+/// Radius of the rings around the evaluation targets, metres.
+pub(super) const EVAL_RING_M: f64 = 0.25;
+
 /// Radius of the ring that marks the cannon, metres (the cannon itself is 0.3 m long).
 const CANNON_MARK_RADIUS_M: f64 = 0.6;
 
