@@ -7,6 +7,16 @@
 set -u
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${1:-$HOME/.cache/fcps-first-contact}"
+# It is removed first: refuse anything that is not a cargo target directory (one cargo wrote:
+# CACHEDIR.TAG, or a profile's .fingerprint), so a mistyped argument cannot delete a directory
+# of yours.
+is_target() {
+  [ -f "$1/CACHEDIR.TAG" ] || [ -d "$1/release/.fingerprint" ] || [ -d "$1/debug/.fingerprint" ]
+}
+if [ -e "$CARGO_TARGET_DIR" ] && ! is_target "$CARGO_TARGET_DIR"; then
+  echo "$CARGO_TARGET_DIR exists and is not a cargo target directory: refusing to remove it" >&2
+  exit 2
+fi
 rm -rf "$CARGO_TARGET_DIR"
 runs="$(mktemp -d)"
 trap 'rm -rf "$runs"' EXIT
