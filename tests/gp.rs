@@ -68,6 +68,31 @@ proptest! {
     }
 
     #[test]
+    fn phased_evaluation_equals_the_plain_one(a in point(), b in point(), turns in -3i32..4) {
+        // Far outside one period too: the phases carry the wrap, no reduction of the inputs.
+        let mut far = a.clone();
+        far[1] += f64::from(turns) * TAU;
+        for (name, k) in kernels() {
+            let phases = |x: &[f64]| {
+                let mut out = Vec::new();
+                k.phases_into(x, &mut out);
+                out
+            };
+            let (pa, pb) = (phases(&far), phases(&b));
+            prop_assert_eq!(pa.len(), 2 * k.n_periodic());
+            let plain = k.eval(&far, &b);
+            prop_assert!((k.eval_phased(&far, &pa, &b, &pb) - plain).abs() < 1e-12, "{name}");
+            let (mut g, mut gp) = (vec![0.0; 3], vec![0.0; 3]);
+            let v = k.eval_grad_a(&far, &b, &mut g);
+            let vp = k.eval_grad_a_phased(&far, &pa, &b, &pb, &mut gp);
+            prop_assert!((v - vp).abs() < 1e-12, "{name}");
+            for i in 0..3 {
+                prop_assert!((g[i] - gp[i]).abs() < 1e-12, "{name} dim {i}: {} vs {}", g[i], gp[i]);
+            }
+        }
+    }
+
+    #[test]
     fn parameter_gradient_matches_finite_differences(a in point(), b in point(), shift in -0.5..0.5_f64) {
         for (name, mut k) in kernels() {
             let mut p = k.log_params();
@@ -349,6 +374,59 @@ fn gradients_of_mean_and_variance_match_finite_differences() {
                 }
             }
         }
+    }
+}
+
+#[test]
+fn gradients_at_many_points_at_once_equal_one_point_at_a_time() {
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let x = random_points(&mut rng, 150, 3, -3.0, 3.0);
+    let y = outputs(&mut rng, 150, 2);
+    for profile in [Profile::SquaredExp, Profile::Matern52] {
+        let model = gp(spec(profile, PriorMean::OutputMean), &x, y.clone());
+        // 70 points: more than one block of the triangular products.
+        let pts = random_points(&mut rng, 70, 3, -3.5, 3.5);
+        let many = model
+            .predict_with_grad_many(&pts)
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(many.len(), 70);
+        for (j, got) in many.iter().enumerate() {
+            let one = model
+                .predict_with_grad(&pts[3 * j..3 * j + 3])
+                .unwrap_or_else(|e| panic!("{e}"));
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (1.0 + b.abs());
+            assert!(close(got.var_latent, one.var_latent), "var {j}");
+            for i in 0..3 {
+                assert!(close(got.var_grad[i], one.var_grad[i]), "var grad {j},{i}");
+                for c in 0..2 {
+                    assert!(
+                        close(got.mean_grad[(c, i)], one.mean_grad[(c, i)]),
+                        "{j},{c},{i}"
+                    );
+                }
+            }
+            for c in 0..2 {
+                assert!(close(got.mean[c], one.mean[c]), "mean {j},{c}");
+            }
+        }
+    }
+    assert!(model_of_dim_zero_is_refused());
+}
+
+/// A GP over no inputs has no gradient to give: a shape error, not a panic.
+fn model_of_dim_zero_is_refused() -> bool {
+    let spec = GpSpec {
+        kernel: Stationary::new(Profile::SquaredExp, vec![], 1.0),
+        noise_sd: 0.1,
+        mean: PriorMean::Zero,
+        scaling: InputScaling {
+            offset: vec![],
+            scale: vec![],
+        },
+    };
+    match Gp::new(spec, &[], DMatrix::zeros(0, 1)) {
+        Ok(model) => model.predict_with_grad_many(&[]).is_err(),
+        Err(_) => true,
     }
 }
 

@@ -146,6 +146,149 @@ impl Stationary {
     fn r2(&self, a: &[f64], b: &[f64]) -> f64 {
         (0..a.len()).map(|i| self.component(i, a[i] - b[i]).0).sum()
     }
+
+    /// Number of periodic dimensions.
+    pub fn n_periodic(&self) -> usize {
+        self.periods.iter().filter(|p| p.is_some()).count()
+    }
+
+    /// The phases of a point: (sin, cos) of π a_i / p_i for each periodic dimension in order,
+    /// appended to `out`. With them [`Stationary::eval_phased`] and
+    /// [`Stationary::eval_grad_a_phased`] need no trigonometry per pair of points:
+    /// sin(π (a − b)/p) and cos(π (a − b)/p) follow from the phases by the difference formulas.
+    pub fn phases_into(&self, a: &[f64], out: &mut Vec<f64>) {
+        for (x, p) in a.iter().zip(&self.periods) {
+            if let Some(p) = p {
+                let (s, c) = (std::f64::consts::PI / p * x).sin_cos();
+                out.push(s);
+                out.push(c);
+            }
+        }
+    }
+
+    /// The kernel's constants laid out for evaluation from phases ([`Prepared`]).
+    pub fn prepared(&self) -> Prepared {
+        let dims = self
+            .length_scales
+            .iter()
+            .zip(&self.periods)
+            .map(|(l, p)| match p {
+                None => Dim::Plain {
+                    inv_l2: 1.0 / (l * l),
+                },
+                Some(p) => {
+                    let w = std::f64::consts::PI / p;
+                    let scale = 1.0 / (w * l);
+                    Dim::Periodic {
+                        w,
+                        coef: scale * scale,
+                    }
+                }
+            })
+            .collect();
+        Prepared {
+            profile: self.profile,
+            s2: self.signal_sd * self.signal_sd,
+            dims,
+        }
+    }
+
+    /// k(a, b) given both points' phases ([`Stationary::phases_into`]); equal to
+    /// [`Kernel::eval`] to rounding.
+    pub fn eval_phased(&self, a: &[f64], pa: &[f64], b: &[f64], pb: &[f64]) -> f64 {
+        self.prepared().eval(a, pa, b, pb)
+    }
+
+    /// [`Kernel::eval_grad_a`] given both points' phases; equal to it to rounding.
+    pub fn eval_grad_a_phased(
+        &self,
+        a: &[f64],
+        pa: &[f64],
+        b: &[f64],
+        pb: &[f64],
+        grad: &mut [f64],
+    ) -> f64 {
+        self.prepared().eval_grad_a(a, pa, b, pb, grad)
+    }
+}
+
+/// One dimension of a [`Prepared`] kernel.
+#[derive(Debug, Clone, Copy)]
+enum Dim {
+    /// r² = d² / ℓ².
+    Plain { inv_l2: f64 },
+    /// r² = coef · sin²(w d), w = π / p, coef = 1 / (w ℓ)².
+    Periodic { w: f64, coef: f64 },
+}
+
+/// A [`Stationary`] kernel's constants computed once (reciprocal squared length scales, the
+/// periodic dimensions' frequencies), for the many evaluations of one cross-covariance: no
+/// division or trigonometry per pair of points — a periodic dimension's sin and cos of π(a − b)/p
+/// come from the points' phases by the difference formulas.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    profile: Profile,
+    s2: f64,
+    dims: Vec<Dim>,
+}
+
+impl Prepared {
+    /// r² and (into `slopes`, when given) ∂r_i²/∂a_i.
+    #[inline]
+    fn r2(
+        &self,
+        a: &[f64],
+        pa: &[f64],
+        b: &[f64],
+        pb: &[f64],
+        mut slopes: Option<&mut [f64]>,
+    ) -> f64 {
+        let mut r2 = 0.0;
+        let mut k = 0;
+        for (i, dim) in self.dims.iter().enumerate() {
+            let (ri2, dri2) = match *dim {
+                Dim::Plain { inv_l2 } => {
+                    let d = a[i] - b[i];
+                    (d * d * inv_l2, 2.0 * d * inv_l2)
+                }
+                Dim::Periodic { w, coef } => {
+                    let (sa, ca, sb, cb) = (pa[k], pa[k + 1], pb[k], pb[k + 1]);
+                    k += 2;
+                    let (s, c) = (sa * cb - ca * sb, ca * cb + sa * sb);
+                    (s * s * coef, 2.0 * s * c * w * coef)
+                }
+            };
+            r2 += ri2;
+            if let Some(sl) = slopes.as_deref_mut() {
+                sl[i] = dri2;
+            }
+        }
+        r2
+    }
+
+    /// k(a, b) from the points and their phases.
+    #[inline]
+    pub fn eval(&self, a: &[f64], pa: &[f64], b: &[f64], pb: &[f64]) -> f64 {
+        self.s2 * self.profile.value_and_slope(self.r2(a, pa, b, pb, None)).0
+    }
+
+    /// k(a, b) and ∂k/∂a (into `grad`, length d) from the points and their phases.
+    #[inline]
+    pub fn eval_grad_a(
+        &self,
+        a: &[f64],
+        pa: &[f64],
+        b: &[f64],
+        pb: &[f64],
+        grad: &mut [f64],
+    ) -> f64 {
+        let r2 = self.r2(a, pa, b, pb, Some(grad));
+        let (f, slope) = self.profile.value_and_slope(r2);
+        for g in grad.iter_mut() {
+            *g *= self.s2 * slope;
+        }
+        self.s2 * f
+    }
 }
 
 impl Kernel for Stationary {

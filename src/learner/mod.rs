@@ -14,6 +14,7 @@ pub mod direct;
 pub mod entropy;
 pub mod fcps;
 pub mod fcps_active;
+pub mod lockstep;
 pub mod method;
 pub mod optimise;
 pub mod outcome;

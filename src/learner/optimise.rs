@@ -335,22 +335,23 @@ fn sigmoid(u: f64) -> f64 {
     1.0 / (1.0 + (-u).exp())
 }
 
-impl Polish<'_> {
-    fn x(&self, u: &[f64]) -> Vec<f64> {
-        let b = self.sbox;
-        (0..b.dim())
+impl SearchBox {
+    /// The point of the box at unbounded coordinates `u` (see [`SearchBox::to_free`]).
+    pub fn from_free(&self, u: &[f64]) -> Vec<f64> {
+        (0..self.dim())
             .map(|k| {
-                if b.periodic[k] {
-                    wrap(u[k], b.lo[k], b.width(k))
+                if self.periodic[k] {
+                    wrap(u[k], self.lo[k], self.width(k))
                 } else {
-                    b.lo[k] + b.width(k) * sigmoid(u[k])
+                    self.lo[k] + self.width(k) * sigmoid(u[k])
                 }
             })
             .collect()
     }
 
-    fn u(&self, x: &[f64]) -> Vec<f64> {
-        let b = self.sbox;
+    /// The polish's unbounded coordinates of `x`: the logit of a bounded coordinate's place in
+    /// its interval (kept 1e-6 inside the ends), a periodic coordinate as it is.
+    pub fn to_free(&self, x: &[f64]) -> Vec<f64> {
         let logit = |x: f64, lo: f64, w: f64| {
             let p = if w > 0.0 {
                 ((x - lo) / w).clamp(1e-6, 1.0 - 1e-6)
@@ -359,12 +360,26 @@ impl Polish<'_> {
             };
             (p / (1.0 - p)).ln()
         };
-        (0..b.dim())
+        (0..self.dim())
             .map(|k| {
-                if b.periodic[k] {
+                if self.periodic[k] {
                     x[k]
                 } else {
-                    logit(x[k], b.lo[k], b.width(k))
+                    logit(x[k], self.lo[k], self.width(k))
+                }
+            })
+            .collect()
+    }
+
+    /// A gradient in the box's coordinates carried to the unbounded ones at `u` (chain rule).
+    pub fn free_gradient(&self, u: &[f64], g: &[f64]) -> Vec<f64> {
+        (0..self.dim())
+            .map(|k| {
+                if self.periodic[k] {
+                    g[k]
+                } else {
+                    let s = sigmoid(u[k]);
+                    g[k] * self.width(k) * s * (1.0 - s)
                 }
             })
             .collect()
@@ -375,7 +390,7 @@ impl CostFunction for Polish<'_> {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, u: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        Ok(-self.obj.values(&self.x(u))[0])
+        Ok(-self.obj.values(&self.sbox.from_free(u))[0])
     }
 }
 
@@ -383,18 +398,9 @@ impl Gradient for Polish<'_> {
     type Param = Vec<f64>;
     type Gradient = Vec<f64>;
     fn gradient(&self, u: &Vec<f64>) -> Result<Vec<f64>, argmin::core::Error> {
-        let b = self.sbox;
-        let (_, g) = self.obj.value_grad(&self.x(u));
-        Ok((0..b.dim())
-            .map(|k| {
-                if b.periodic[k] {
-                    -g[k]
-                } else {
-                    let s = sigmoid(u[k]);
-                    -g[k] * b.width(k) * s * (1.0 - s)
-                }
-            })
-            .collect())
+        let (_, g) = self.obj.value_grad(&self.sbox.from_free(u));
+        let neg: Vec<f64> = g.iter().map(|v| -v).collect();
+        Ok(self.sbox.free_gradient(u, &neg))
     }
 }
 
@@ -405,8 +411,7 @@ pub fn polish_one(
     start: Vec<f64>,
     iters: u64,
 ) -> (Vec<f64>, f64) {
-    let problem = Polish { obj, sbox };
-    let u0 = problem.u(&start);
+    let u0 = sbox.to_free(&start);
     let v0 = obj.values(&start)[0];
     let run = Executor::new(
         Polish { obj, sbox },
@@ -418,7 +423,7 @@ pub fn polish_one(
     match run {
         Ok(res) => match res.state().get_best_param() {
             Some(u) if -res.state().get_best_cost() > v0 => {
-                (problem.x(u), -res.state().get_best_cost())
+                (sbox.from_free(u), -res.state().get_best_cost())
             }
             _ => (start, v0),
         },

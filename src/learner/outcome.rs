@@ -25,16 +25,17 @@ use rand::Rng;
 
 use super::acquisition::{Acquisition, AcquisitionSpec, Sigma};
 use super::fcps::StoredShot;
+use super::lockstep::{ManyObjective, Start, polish_lockstep};
 use super::method::{Chooses, MethodEntry, Setup};
-use super::optimise::{Objective, Search, SearchBox, polish_best, to_array, to_launch};
+use super::optimise::{Objective, Search, SearchBox, to_array, to_launch};
 use super::optimise::{maximise, uniform_points};
 use super::{
     Choice, Context, Inspection, Learner, LearnerError, Scale, Settings, SurfaceSpec, check_env,
     prefixed, search_box,
 };
 use crate::gp::{
-    FitSpec, Gp, GpSpec, Hyperparameters, InputScaling, LogNormalPrior, PriorMean, Profile,
-    RefitSchedule, Stationary,
+    FitSpec, Gp, GpSpec, Hyperparameters, InputScaling, LogNormalPrior, PointPrediction, PriorMean,
+    Profile, RefitSchedule, Stationary,
 };
 use crate::sim::Shot;
 use crate::task::{Launch, LaunchBounds, RewardWeights, TargetContext};
@@ -85,7 +86,9 @@ impl OutcomeConfig {
         };
         let polished = Search::Polished {
             candidates: 512,
-            polish: 2,
+            // One polish a target: the best of its scored starts (a second, spread-out start
+            // changed the 64 grid targets' E[R] by 2e-5 on average, measured on 5 worlds).
+            polish: 1,
             iters: 15,
         };
         let acquisition = AcquisitionSpec {
@@ -221,10 +224,18 @@ impl Objective for RewardObjective<'_> {
     }
 
     fn value_grad(&self, theta: &[f64]) -> (f64, Vec<f64>) {
+        match self.gp.predict_with_grad(&prefixed(self.env, theta, 3)) {
+            Ok(p) => self.scored(&p, theta),
+            Err(_) => (f64::NEG_INFINITY, vec![0.0; 3]),
+        }
+    }
+}
+
+impl RewardObjective<'_> {
+    /// The value and θ-gradient of E[R] + κ·sd[R] from the impact's prediction at θ (means,
+    /// latent variance and their gradients over (s^e, θ)).
+    fn scored(&self, p: &PointPrediction, theta: &[f64]) -> (f64, Vec<f64>) {
         let e = self.env.len();
-        let Ok(p) = self.gp.predict_with_grad(&prefixed(self.env, theta, 3)) else {
-            return (f64::NEG_INFINITY, vec![0.0; 3]);
-        };
         let w = self.weights;
         let (dx, dy) = (p.mean[0] - self.target.x_m, p.mean[1] - self.target.y_m);
         let (d2, s2) = (dx * dx + dy * dy, p.var_latent);
@@ -254,6 +265,32 @@ impl Objective for RewardObjective<'_> {
             })
             .collect();
         (self.combine(mean, var), grad)
+    }
+}
+
+/// The objectives of several targets in one environment, evaluated together: one batched
+/// prediction ([`Gp::predict_with_grad_many`]) for all points, each scored for its own target.
+struct RewardObjectives<'a> {
+    per_target: Vec<RewardObjective<'a>>,
+}
+
+impl ManyObjective for RewardObjectives<'_> {
+    fn value_grads(&self, problems: &[usize], points: &[f64]) -> Vec<(f64, Vec<f64>)> {
+        let Some(first) = self.per_target.first() else {
+            return Vec::new();
+        };
+        match first
+            .gp
+            .predict_with_grad_many(&prefixed(first.env, points, 3))
+        {
+            Ok(ps) => ps
+                .iter()
+                .zip(problems)
+                .zip(points.chunks_exact(3))
+                .map(|((p, &t), th)| self.per_target[t].scored(p, th))
+                .collect(),
+            Err(_) => vec![(f64::NEG_INFINITY, vec![0.0; 3]); problems.len()],
+        }
     }
 }
 
@@ -393,11 +430,16 @@ impl OutcomeLearner {
                         reward_moments(&self.reward, t, mu, 0.0, &pts[3 * j..3 * j + 3]).0
                     })
                     .collect();
+                // The KEEP best in order: a partial selection, then a sort of those alone.
                 let mut idx: Vec<usize> = (0..m).collect();
-                idx.sort_by(|a, b| v[*b].total_cmp(&v[*a]));
+                let by_value = |a: &usize, b: &usize| v[*b].total_cmp(&v[*a]).then(a.cmp(b));
+                if m > KEEP {
+                    idx.select_nth_unstable_by(KEEP, by_value);
+                    idx.truncate(KEEP);
+                }
+                idx.sort_by(by_value);
                 let mut out: Vec<f64> = idx
                     .iter()
-                    .take(KEEP)
                     .flat_map(|&j| pts[3 * j..3 * j + 3].iter().copied())
                     .collect();
                 out.extend(self.ridge_points(env, t, &pts, &v));
@@ -408,28 +450,45 @@ impl OutcomeLearner {
         let Ok(full) = self.gp.predict(&prefixed(env, &all, 3)) else {
             return vec![to_launch(&pts); targets.len()];
         };
+        let objectives = RewardObjectives {
+            per_target: targets
+                .iter()
+                .map(|t| self.objective(env, *t, kappa))
+                .collect(),
+        };
+        // Per target: its best scored candidate, and its spread-out starts for the polish.
         let mut offset = 0;
-        targets
-            .iter()
-            .zip(&per_target)
-            .map(|(t, starts)| {
-                let obj = self.objective(env, *t, kappa);
-                let values: Vec<f64> = starts
-                    .chunks_exact(3)
-                    .enumerate()
-                    .map(|(k, th)| {
-                        let u = offset + k;
-                        let mu = [full.mean[(0, u)], full.mean[(1, u)]];
-                        let (mean, var) =
-                            reward_moments(&self.reward, t, mu, full.var_latent[u], th);
-                        obj.combine(mean, var)
-                    })
-                    .collect();
-                offset += values.len();
-                let (values, starts) = spread_out(&self.sbox, &values, starts, polish);
-                to_launch(&polish_best(&obj, &self.sbox, &values, &starts, polish, iters).0)
-            })
-            .collect()
+        let mut best: Vec<(Vec<f64>, f64)> = Vec::with_capacity(targets.len());
+        let mut starts: Vec<Start> = Vec::new();
+        for (ti, (t, cands)) in targets.iter().zip(&per_target).enumerate() {
+            let obj = &objectives.per_target[ti];
+            let values: Vec<f64> = cands
+                .chunks_exact(3)
+                .enumerate()
+                .map(|(k, th)| {
+                    let u = offset + k;
+                    let mu = [full.mean[(0, u)], full.mean[(1, u)]];
+                    let (mean, var) = reward_moments(&self.reward, t, mu, full.var_latent[u], th);
+                    obj.combine(mean, var)
+                })
+                .collect();
+            offset += values.len();
+            let (values, points) = spread_out(&self.sbox, &values, cands, polish.max(1));
+            best.push((points[..3].to_vec(), values[0]));
+            let pairs = values.iter().zip(points.chunks_exact(3)).take(polish);
+            starts.extend(pairs.map(|(v, x)| Start {
+                problem: ti,
+                x: x.to_vec(),
+                value: *v,
+            }));
+        }
+        let polished = polish_lockstep(&objectives, &self.sbox, &starts, iters);
+        for (s, (x, v)) in starts.iter().zip(polished) {
+            if v > best[s.problem].1 {
+                best[s.problem] = (x, v);
+            }
+        }
+        best.into_iter().map(|(x, _)| to_launch(&x)).collect()
     }
 
     /// Points on the ridge of `target` (row-major, 3 per point): from the best of `pts` (by
@@ -489,10 +548,10 @@ impl OutcomeLearner {
 
 /// Elevation bands of the ridge search, and its Gauss–Newton steps.
 const BANDS: usize = 16;
-const RIDGE_STEPS: usize = 4;
+const RIDGE_STEPS: usize = 2;
 
 /// Candidates per target scored in full (with the variance) after the mean-only screen.
-const KEEP: usize = 24;
+const KEEP: usize = 4;
 
 /// The best `k` of scored points (row-major, 3 per point) that lie apart: each farther than a tenth
 /// of the box (in box-normalised units, periodic coordinates by their shorter way round) from the

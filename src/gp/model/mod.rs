@@ -135,6 +135,9 @@ pub struct Gp {
     dim: usize,
     /// Scaled inputs, row-major n × d.
     x: Vec<f64>,
+    /// Their phases for the kernel's periodic dimensions ([`Stationary::phases_into`]), row-major
+    /// n × 2·(periodic dimensions): the cross-covariances need no trigonometry per pair.
+    phases: Vec<f64>,
     /// Outputs, n × t.
     y: DMatrix<f64>,
     factor: Factor,
@@ -199,9 +202,14 @@ impl Gp {
         let xs = xs.to_vec();
         let factor = Factor::new(&gram(&spec.kernel, &xs, dim, spec.noise_sd * spec.noise_sd))?;
         let n = y.nrows();
+        let mut phases = Vec::with_capacity(n * 2 * spec.kernel.n_periodic());
+        for row in xs.chunks_exact(dim.max(1)) {
+            spec.kernel.phases_into(row, &mut phases);
+        }
         let mut gp = Self {
             dim,
             x: xs,
+            phases,
             alpha_y_t: DMatrix::zeros(y.ncols(), 0),
             k_inv_ones: Vec::new(),
             current: Outputs {
@@ -382,6 +390,7 @@ impl Gp {
         let mut xs = Vec::with_capacity(self.dim);
         self.spec.scaling.apply_into(x, &mut xs);
         let k_col = self.cross_column(&xs);
+        self.spec.kernel.phases_into(&xs, &mut self.phases);
         let noise_var = self.spec.noise_sd * self.spec.noise_sd;
         let k_self = self.spec.kernel.diag() + noise_var;
         let w_row = self.factor.append(k_col.as_slice(), k_self);
@@ -405,13 +414,38 @@ impl Gp {
 
     /// k(X, x) for a scaled point, as a column (n).
     fn cross_column(&self, xs: &[f64]) -> nalgebra::DVector<f64> {
-        let d = self.dim.max(1);
+        let px = self.phases_of(xs);
+        let kp = self.spec.kernel.prepared();
         nalgebra::DVector::from_iterator(
             self.len(),
-            self.x
-                .chunks_exact(d)
-                .map(|xi| self.spec.kernel.eval(xi, xs)),
+            self.training().map(|(xi, pi)| kp.eval(xi, pi, xs, &px)),
         )
+    }
+
+    /// The training points with their phases.
+    fn training(&self) -> impl Iterator<Item = (&[f64], &[f64])> {
+        let (d, np) = (self.dim, 2 * self.spec.kernel.n_periodic());
+        (0..self.len()).map(move |i| {
+            (
+                &self.x[i * d..(i + 1) * d],
+                &self.phases[i * np..(i + 1) * np],
+            )
+        })
+    }
+
+    /// The phases of scaled points (row-major), 2 per periodic dimension a point.
+    fn phases_of(&self, xs: &[f64]) -> Vec<f64> {
+        let mut out = Vec::with_capacity(xs.len());
+        for row in xs.chunks_exact(self.dim.max(1)) {
+            self.spec.kernel.phases_into(row, &mut out);
+        }
+        out
+    }
+
+    /// Point j's slice of phases computed by [`Gp::phases_of`].
+    fn phase(&self, j: usize) -> std::ops::Range<usize> {
+        let np = 2 * self.spec.kernel.n_periodic();
+        j * np..(j + 1) * np
     }
 
     fn scale_points(&self, xs_raw: &[f64]) -> Result<Vec<f64>, GpError> {
@@ -437,10 +471,13 @@ impl Gp {
         let m = xs.len() / d;
         let n = self.len();
         let mut kt = DMatrix::zeros(n, m);
+        let px = self.phases_of(xs);
+        let kp = self.spec.kernel.prepared();
         for (j, xj) in xs.chunks_exact(d).enumerate() {
+            let pj = &px[self.phase(j)];
             let col = kt.column_mut(j);
-            for (v, xi) in col.into_iter().zip(self.x.chunks_exact(d)) {
-                *v = self.spec.kernel.eval(xi, xj);
+            for (v, (xi, pi)) in col.into_iter().zip(self.training()) {
+                *v = kp.eval(xi, pi, xj, pj);
             }
         }
         kt

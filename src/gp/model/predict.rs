@@ -94,8 +94,10 @@ impl Gp {
         let mut k = DMatrix::zeros(n, 1);
         let mut dk = DMatrix::zeros(n, d);
         let mut g = vec![0.0; d];
-        for (i, xi) in self.x.chunks_exact(d.max(1)).enumerate() {
-            k[(i, 0)] = self.spec.kernel.eval_grad_a(&xs, xi, &mut g);
+        let px = self.phases_of(&xs);
+        let kp = self.spec.kernel.prepared();
+        for (i, (xi, pi)) in self.training().enumerate() {
+            k[(i, 0)] = kp.eval_grad_a(&xs, &px, xi, pi, &mut g);
             for (c, gc) in g.iter().enumerate() {
                 dk[(i, c)] = *gc;
             }
@@ -121,6 +123,83 @@ impl Gp {
             var_latent,
             var_grad,
         })
+    }
+
+    /// [`Gp::predict_with_grad`] at m points at once (raw, row-major m × d): one kernel matrix
+    /// with its input gradients, then matrix products for all points together — two blocked
+    /// triangular products give v = W k and u = K⁻¹ k = Wᵀ v for every point, where the one-point
+    /// path does two matrix–vector products per point. The values agree with the one-point path to
+    /// rounding (the products sum in another order).
+    pub fn predict_with_grad_many(&self, xs_raw: &[f64]) -> Result<Vec<PointPrediction>, GpError> {
+        let (k, dk, means) = self.cross_with_grad(&self.current, xs_raw)?;
+        let v = self.factor.w_mul(&k);
+        let u = self.factor.mul_w(&v.transpose());
+        let (d, kss) = (self.dim, self.spec.kernel.diag());
+        Ok(means
+            .into_iter()
+            .enumerate()
+            .map(|(j, (mean, mean_grad))| {
+                let var_grad = (0..d)
+                    .map(|c| {
+                        let col = dk.column(j * d + c);
+                        -2.0 * u.row(j).transpose().dot(&col) * self.spec.scaling.scale[c]
+                    })
+                    .collect();
+                PointPrediction {
+                    mean,
+                    mean_grad,
+                    var_latent: (kss - v.column(j).norm_squared()).max(0.0),
+                    var_grad,
+                }
+            })
+            .collect())
+    }
+
+    /// k(X, x_j) (n × m), its input gradients (n × m·d, column j·d + c: ∂/∂x_c at point j, scaled
+    /// units), and per point the means of `outputs` with their gradients in raw units.
+    #[allow(clippy::type_complexity)]
+    fn cross_with_grad(
+        &self,
+        outputs: &Outputs,
+        xs_raw: &[f64],
+    ) -> Result<(DMatrix<f64>, DMatrix<f64>, Vec<(Vec<f64>, DMatrix<f64>)>), GpError> {
+        let alpha_t = &outputs.alpha_t;
+        self.check_alpha(alpha_t)?;
+        let xs = self.scale_points(xs_raw)?;
+        let (n, d, t) = (self.len(), self.dim, alpha_t.nrows());
+        if d == 0 {
+            return Err(GpError::Shape {
+                what: "input dimension",
+                expected: 1,
+                got: 0,
+            });
+        }
+        let m = xs.len() / d;
+        let mut k = DMatrix::zeros(n, m);
+        let mut dk = DMatrix::zeros(n, m * d);
+        let mut g = vec![0.0; d];
+        let px = self.phases_of(&xs);
+        let kp = self.spec.kernel.prepared();
+        for (j, xj) in xs.chunks_exact(d).enumerate() {
+            let pj = &px[self.phase(j)];
+            for (i, (xi, pi)) in self.training().enumerate() {
+                k[(i, j)] = kp.eval_grad_a(xj, pj, xi, pi, &mut g);
+                for (c, gc) in g.iter().enumerate() {
+                    dk[(i, j * d + c)] = *gc;
+                }
+            }
+        }
+        let mean = alpha_t * &k;
+        let mean_grad = alpha_t * &dk;
+        let scale = &self.spec.scaling.scale;
+        let per_point = (0..m)
+            .map(|j| {
+                let grad = DMatrix::from_fn(t, d, |r, c| mean_grad[(r, j * d + c)] * scale[c]);
+                let means = (0..t).map(|r| mean[(r, j)] + outputs.means[r]).collect();
+                (means, grad)
+            })
+            .collect();
+        Ok((k, dk, per_point))
     }
 
     /// Posterior means only (t × m) for `outputs`: O(m n (d + t)), no variance work.
@@ -153,9 +232,11 @@ impl Gp {
         let mut g = vec![0.0; d];
         let mut grad = vec![0.0; d];
         let mut mean = outputs.means[column];
-        for (i, xi) in self.x.chunks_exact(d.max(1)).enumerate() {
+        let px = self.phases_of(&xs);
+        let kp = self.spec.kernel.prepared();
+        for (i, (xi, pi)) in self.training().enumerate() {
             let a = outputs.alpha_t[(column, i)];
-            mean += a * self.spec.kernel.eval_grad_a(&xs, xi, &mut g);
+            mean += a * kp.eval_grad_a(&xs, &px, xi, pi, &mut g);
             for (gr, gk) in grad.iter_mut().zip(&g) {
                 *gr += a * gk;
             }
@@ -186,8 +267,10 @@ impl Gp {
         let mut g = vec![0.0; d];
         let mut grad = DMatrix::zeros(t, d);
         let mut mean = outputs.means.clone();
-        for (i, xi) in self.x.chunks_exact(d.max(1)).enumerate() {
-            let k = self.spec.kernel.eval_grad_a(&xs, xi, &mut g);
+        let px = self.phases_of(&xs);
+        let kp = self.spec.kernel.prepared();
+        for (i, (xi, pi)) in self.training().enumerate() {
+            let k = kp.eval_grad_a(&xs, &px, xi, pi, &mut g);
             for c in 0..t {
                 let a = outputs.alpha_t[(c, i)];
                 mean[c] += a * k;
