@@ -656,3 +656,30 @@ fn fitting_recovers_known_length_scales() {
     .unwrap_or_else(|e| panic!("{e}"));
     assert!(again.objective >= out.objective - 1e-6);
 }
+
+#[test]
+fn triangular_products_equal_dense_ones_for_few_and_many_columns() {
+    // Few right-hand sides take a column-by-column path, many the blocked one: both must equal
+    // the dense products with W.
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let n = 150;
+    let x = random_points(&mut rng, n, 3, -3.0, 3.0);
+    let s = spec(Profile::SquaredExp, PriorMean::Zero);
+    let k = fcps::gp::model::gram(&s.kernel, &scale(&s, &x), 3, s.noise_sd.powi(2));
+    let f = fcps::gp::factor::Factor::new(&k).unwrap_or_else(|e| panic!("{e}"));
+    let w = f.w();
+    for m in [1, 2, 4, 5, 9, 70] {
+        let b = DMatrix::from_fn(n, m, |_, _| rng.random_range(-1.0..1.0));
+        let c = DMatrix::from_fn(m, n, |_, _| rng.random_range(-1.0..1.0));
+        let (wb, cw) = (f.w_mul(&b), f.mul_w(&c));
+        let (wb_ref, cw_ref) = (&w * &b, &c * &w);
+        assert!(
+            (wb - &wb_ref).amax() <= 1e-12 * wb_ref.amax(),
+            "W·B, m = {m}"
+        );
+        assert!(
+            (cw - &cw_ref).amax() <= 1e-12 * cw_ref.amax(),
+            "C·W, m = {m}"
+        );
+    }
+}

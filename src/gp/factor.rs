@@ -12,6 +12,9 @@ use super::GpError;
 
 /// Rows per block in the triangular products.
 const BLOCK: usize = 64;
+/// Up to this many right-hand sides the triangular products run column by column, with no
+/// packing of W's blocks (which costs more than the product itself for one or two vectors).
+const FEW: usize = 4;
 
 /// Jitter ladder, relative to the mean diagonal: 0, then 1e-10 … 1e-4.
 const JITTER_STEPS: [f64; 8] = [0.0, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4];
@@ -135,6 +138,18 @@ impl Factor {
     pub fn w_mul(&self, b: &DMatrix<f64>) -> DMatrix<f64> {
         let (n, m) = (self.n, b.ncols());
         let mut out = DMatrix::zeros(n, m);
+        if m <= FEW {
+            // Column by column of W (contiguous below the diagonal): out += W[j.., j] · b[j, c].
+            for c in 0..m {
+                let mut col = out.column_mut(c);
+                for j in 0..n {
+                    let bj = b[(j, c)];
+                    let w = self.w.column(j);
+                    col.rows_mut(j, n - j).axpy(bj, &w.rows(j, n - j), 1.0);
+                }
+            }
+            return out;
+        }
         let mut r0 = 0;
         while r0 < n {
             let r1 = (r0 + BLOCK).min(n);
@@ -154,6 +169,17 @@ impl Factor {
     pub fn mul_w(&self, c: &DMatrix<f64>) -> DMatrix<f64> {
         let (n, m) = (self.n, c.nrows());
         let mut out = DMatrix::zeros(m, n);
+        if m <= FEW {
+            // (C W)[r, j] = C[r, j..] · W[j.., j]: contiguous columns of W.
+            for r in 0..m {
+                let row = c.row(r);
+                for j in 0..n {
+                    let w = self.w.column(j);
+                    out[(r, j)] = row.columns(j, n - j).transpose().dot(&w.rows(j, n - j));
+                }
+            }
+            return out;
+        }
         let mut c0 = 0;
         while c0 < n {
             let c1 = (c0 + BLOCK).min(n);

@@ -84,11 +84,12 @@ impl OutcomeConfig {
             mean: PriorMean::OutputMean,
             scaling: InputScaling::identity(env_dim + 3),
         };
-        let polished = Search::Polished {
+        // Greedy: one polish a target, from the best of its scored starts (a second, spread-out
+        // start moved the 50 paper worlds' mean regret at episodes 40–100 by 0.0007 on average).
+        // Training: two (with one, the mean regret at episodes 40–100 was 0.0046 higher).
+        let search = |polish| Search::Polished {
             candidates: 512,
-            // One polish a target: the best of its scored starts (a second, spread-out start
-            // changed the 64 grid targets' E[R] by 2e-5 on average, measured on 5 worlds).
-            polish: 1,
+            polish,
             iters: 15,
         };
         let acquisition = AcquisitionSpec {
@@ -96,8 +97,8 @@ impl OutcomeConfig {
                 kappa: 0.5,
                 sigma: Sigma::Latent,
             },
-            training_search: polished,
-            greedy_search: polished,
+            training_search: search(2),
+            greedy_search: search(1),
             wrap_azimuth: true,
         };
         let hyper = match settings {
@@ -525,6 +526,9 @@ impl OutcomeLearner {
                     break;
                 };
                 let r = [mu[0] - target.x_m, mu[1] - target.y_m];
+                if r[0].hypot(r[1]) < RIDGE_TOL_M {
+                    break;
+                }
                 let (j00, j01, j10, j11) =
                     (g[(0, e + 1)], g[(0, e + 2)], g[(1, e + 1)], g[(1, e + 2)]);
                 let det = j00 * j11 - j01 * j10;
@@ -548,10 +552,12 @@ impl OutcomeLearner {
 
 /// Elevation bands of the ridge search, and its Gauss–Newton steps.
 const BANDS: usize = 16;
-const RIDGE_STEPS: usize = 2;
+const RIDGE_STEPS: usize = 4;
+/// A ridge point closer than this to its target (predicted impact, m) takes no further step.
+const RIDGE_TOL_M: f64 = 1e-3;
 
 /// Candidates per target scored in full (with the variance) after the mean-only screen.
-const KEEP: usize = 4;
+const KEEP: usize = 24;
 
 /// The best `k` of scored points (row-major, 3 per point) that lie apart: each farther than a tenth
 /// of the box (in box-normalised units, periodic coordinates by their shorter way round) from the

@@ -265,23 +265,26 @@ impl Gp {
             });
         }
         let mut g = vec![0.0; d];
-        let mut grad = DMatrix::zeros(t, d);
-        let mut mean = outputs.means.clone();
+        // Per output column: the mean, then its d gradient entries (slices, not matrix indexing,
+        // in the loop over the training points).
+        let mut acc = vec![0.0; t * (d + 1)];
         let px = self.phases_of(&xs);
         let kp = self.spec.kernel.prepared();
-        for (i, (xi, pi)) in self.training().enumerate() {
+        let alphas = outputs.alpha_t.as_slice().chunks_exact(t.max(1));
+        for ((xi, pi), a) in self.training().zip(alphas) {
             let k = kp.eval_grad_a(&xs, &px, xi, pi, &mut g);
-            for c in 0..t {
-                let a = outputs.alpha_t[(c, i)];
-                mean[c] += a * k;
-                for (col, gk) in g.iter().enumerate() {
-                    grad[(c, col)] += a * gk;
+            for (row, ac) in acc.chunks_exact_mut(d + 1).zip(a) {
+                row[0] += ac * k;
+                for (r, gk) in row[1..].iter_mut().zip(&g) {
+                    *r += ac * gk;
                 }
             }
         }
-        for (col, s) in self.spec.scaling.scale.iter().enumerate() {
-            grad.column_mut(col).scale_mut(*s);
-        }
+        let scale = &self.spec.scaling.scale;
+        let mean = (0..t)
+            .map(|c| outputs.means[c] + acc[c * (d + 1)])
+            .collect();
+        let grad = DMatrix::from_fn(t, d, |c, col| acc[c * (d + 1) + 1 + col] * scale[col]);
         Ok((mean, grad))
     }
 
