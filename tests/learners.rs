@@ -418,3 +418,80 @@ fn authors_settings_are_the_authors_constants() {
     assert_eq!((spec.seeds.len(), spec.episodes), (50, 400));
     assert_eq!(spec.seeds, (1..=50).collect::<Vec<u64>>());
 }
+
+/// Tuned BO-CPS's grid greedy shares one candidate pool across the 64 targets (the separable
+/// kernel's θ part computed once, [`Gp::pool_means`]). Fails if the pool's means are not the GP's
+/// (a wrong prefix scaling or column), or if sharing loses what a search of each target's own
+/// finds.
+#[test]
+fn bocps_grid_greedy_with_one_shared_pool_matches_per_target_searches() {
+    use fcps::learner::bocps::{Bocps, BocpsConfig};
+    let w = world("paper", 2);
+    let sim = Physics::Analytic.backend(&w);
+    let mut learner = Bocps::new(BocpsConfig::new(Settings::Tuned, &[]), w.launch)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let grid = w.evaluation_contexts(8);
+    for (i, l) in fcps::sim::parity::random_launches(&w.launch, 150, 6)
+        .iter()
+        .enumerate()
+    {
+        let ctx = &grid[(i * 7) % grid.len()];
+        let shot = sim
+            .shoot(l, &w.noise, &mut rng, Record::ImpactOnly)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let reward = w.reward.reward(&ctx.target, shot.flight.impact_xy(), l);
+        learner
+            .observe(ctx, &shot, reward)
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+    // The pool's means against the GP's own prediction at the same inputs.
+    let pool: Vec<f64> = fcps::sim::parity::random_launches(&w.launch, 40, 7)
+        .iter()
+        .flat_map(|l| [l.elevation_rad, l.azimuth_rad, l.speed_mps])
+        .collect();
+    let contexts: Vec<(Vec<f64>, usize)> = grid[..5]
+        .iter()
+        .map(|c| (vec![c.target.x_m, c.target.y_m], 0))
+        .collect();
+    let gp = learner.gp();
+    let means = gp
+        .pool_means(gp.outputs_ref(), &contexts, &pool, 3)
+        .unwrap_or_else(|e| panic!("{e}"));
+    for (c, (prefix, _)) in contexts.iter().enumerate() {
+        let xs: Vec<f64> = pool
+            .chunks_exact(3)
+            .flat_map(|t| prefix.iter().chain(t).copied())
+            .collect();
+        let direct = gp.predict(&xs).unwrap_or_else(|e| panic!("{e}"));
+        for j in 0..40 {
+            let (a, b) = (means[(c, j)], direct.mean[(0, j)]);
+            assert!(
+                (a - b).abs() < 1e-9 * (1.0 + b.abs()),
+                "context {c}, point {j}: {a} vs {b}"
+            );
+        }
+    }
+    // Shared pool against one search per target, by the posterior mean at the launch. The search
+    // is random (candidates) and the mean surface multimodal, so a per-target search run twice
+    // differs too: sharing must lose no more than that rerun does (measured: −0.014 against
+    // −0.021 on average over the 64 targets).
+    let shared = learner.greedy_many(&grid, &mut rng);
+    let mean_at = |ctx: &Context, l: &Launch| {
+        learner
+            .inspect(ctx, &[l.elevation_rad, l.azimuth_rad, l.speed_mps])
+            .unwrap_or_else(|e| panic!("{e}"))
+            .values[0][0]
+    };
+    let (mut shared_gap, mut rerun_gap) = (0.0, 0.0);
+    for (ctx, l) in grid.iter().zip(&shared) {
+        let own = mean_at(ctx, &learner.greedy(ctx, &mut rng));
+        let again = mean_at(ctx, &learner.greedy(ctx, &mut rng));
+        shared_gap += (mean_at(ctx, l) - own) / grid.len() as f64;
+        rerun_gap += (again - own) / grid.len() as f64;
+    }
+    assert!(
+        shared_gap > rerun_gap - 0.02,
+        "shared pool {shared_gap} below per-target searches, a rerun {rerun_gap}"
+    );
+}

@@ -7,7 +7,9 @@ use rand::Rng;
 
 use super::acquisition::{Acquisition, AcquisitionSpec};
 use super::method::{Chooses, MethodEntry, Setup};
-use super::optimise::{Objective, SearchBox, maximise, to_array, to_launch};
+use super::optimise::{
+    Objective, Search, SearchBox, maximise, polish_best, to_array, to_launch, uniform_points,
+};
 use super::{
     Choice, Context, Inspection, Learner, LearnerError, REWARD_SURFACES, Settings, SurfaceSpec,
     check_env, search_box, tuned_fit,
@@ -267,6 +269,46 @@ impl Learner for Bocps {
         let acq = self.acq(ctx.target, &ctx.env.0, Acquisition::Mean);
         let search = self.config.acquisition.greedy_search;
         to_launch(&maximise(&acq, &self.sbox, &search, &[], rng).0)
+    }
+
+    /// With a polished search, all targets share one candidate pool: the SE kernel factorises
+    /// over (s, θ), so K(X, pool) over θ is computed once and each target only weighs its rows
+    /// ([`Gp::pool_means`]: one matrix product for the whole grid, where one search per target
+    /// evaluated 512 candidates × n kernel values each); then each target's best candidates are
+    /// polished as in [`maximise`]. Other searches (the authors' DIRECT) run per target.
+    fn greedy_many(&self, ctxs: &[Context], rng: &mut dyn Rng) -> Vec<Launch> {
+        let search = self.config.acquisition.greedy_search;
+        let Search::Polished {
+            candidates,
+            polish,
+            iters,
+        } = search
+        else {
+            return ctxs.iter().map(|c| self.greedy(c, rng)).collect();
+        };
+        let pool = uniform_points(&self.sbox, None, 1.0, candidates.max(1), rng);
+        let contexts: Vec<(Vec<f64>, usize)> = ctxs
+            .iter()
+            .map(|c| {
+                let mut prefix = vec![c.target.x_m, c.target.y_m];
+                prefix.extend_from_slice(&c.env.0);
+                (prefix, 0)
+            })
+            .collect();
+        let means = self
+            .gp
+            .pool_means(self.gp.outputs_ref(), &contexts, &pool, 3);
+        ctxs.iter()
+            .enumerate()
+            .map(|(i, ctx)| {
+                let acq = self.acq(ctx.target, &ctx.env.0, Acquisition::Mean);
+                let values: Vec<f64> = match &means {
+                    Ok(m) => m.row(i).iter().copied().collect(),
+                    Err(_) => acq.values(&pool),
+                };
+                to_launch(&polish_best(&acq, &self.sbox, &values, &pool, polish, iters).0)
+            })
+            .collect()
     }
 
     fn surfaces(&self) -> &'static [SurfaceSpec] {

@@ -288,6 +288,83 @@ impl Gp {
         Ok((mean, grad))
     }
 
+    /// Posterior means of each context's column of `outputs` over a pool of trailing inputs
+    /// (contexts × pool): a context is a prefix of the inputs (raw) and an output column, the pool
+    /// `td` raw values a point for the remaining inputs. With a separable
+    /// kernel k = σ² k_prefix·k_θ, K(X, pool) over θ is computed once and each context only weighs
+    /// its rows: one matrix product for all contexts.
+    pub fn pool_means(
+        &self,
+        outputs: &Outputs,
+        contexts: &[(Vec<f64>, usize)],
+        pool: &[f64],
+        td: usize,
+    ) -> Result<DMatrix<f64>, GpError> {
+        let gp = self;
+        let spec = gp.spec();
+        let kernel = &spec.kernel;
+        let d = kernel.length_scales.len();
+        if td == 0 || td > d || !pool.len().is_multiple_of(td) {
+            return Err(GpError::Shape {
+                what: "pool (points of the trailing inputs)",
+                expected: td.clamp(1, d.max(1)),
+                got: pool.len(),
+            });
+        }
+        let k = d - td;
+        if let Some((prefix, _)) = contexts.iter().find(|(p, _)| p.len() != k) {
+            return Err(GpError::Shape {
+                what: "context prefix",
+                expected: k,
+                got: prefix.len(),
+            });
+        }
+        let p = pool.len() / td;
+        let n = gp.len();
+        if !kernel.separable() || n == 0 {
+            let mut out = DMatrix::zeros(contexts.len(), p);
+            for (c, (prefix, column)) in contexts.iter().enumerate() {
+                let xs: Vec<f64> = pool
+                    .chunks_exact(td)
+                    .flat_map(|t| prefix.iter().chain(t).copied())
+                    .collect();
+                let m = gp.mean_for(outputs, &xs)?;
+                out.row_mut(c).copy_from(&m.row(*column));
+            }
+            return Ok(out);
+        }
+        let x = gp.inputs_scaled();
+        let scale = |v: &[f64], from: usize| -> Vec<f64> {
+            v.iter()
+                .enumerate()
+                .map(|(i, x)| (x - spec.scaling.offset[from + i]) * spec.scaling.scale[from + i])
+                .collect()
+        };
+        let pool_s: Vec<f64> = pool.chunks_exact(td).flat_map(|t| scale(t, k)).collect();
+        let k_theta = DMatrix::from_fn(n, p, |i, j| {
+            kernel
+                .partial(
+                    k..d,
+                    &x[d * i + k..d * (i + 1)],
+                    &pool_s[td * j..td * (j + 1)],
+                )
+                .unwrap_or(0.0)
+        });
+        let s2 = kernel.signal_sd.powi(2);
+        let weights = DMatrix::from_fn(contexts.len(), n, |c, i| {
+            let (prefix, column) = &contexts[c];
+            let kp = kernel
+                .partial(0..k, &x[d * i..d * i + k], &scale(prefix, 0))
+                .unwrap_or(0.0);
+            s2 * kp * outputs.alpha_t[(*column, i)]
+        });
+        let mut out = weights * k_theta;
+        for (c, (_, column)) in contexts.iter().enumerate() {
+            out.row_mut(c).add_scalar_mut(outputs.means[*column]);
+        }
+        Ok(out)
+    }
+
     /// Raw points whitened against the training data: their scaled coordinates, K(X, X*) (n × m)
     /// and V = W K(X, X*) (n × m). Posterior means, variances and cross-covariances between any two
     /// whitened sets follow without touching the factor again ([`Gp::cross_cov`]).

@@ -187,7 +187,7 @@ impl<'a> EntropySearch<'a> {
     ) -> Result<Self, GpError> {
         let td = theta_box.dim();
         let pool = uniform_points(theta_box, None, 1.0, spec.pool.max(1), rng);
-        let means = pool_means(gp, &outputs, contexts, &pool, td)?;
+        let means = gp.pool_means(&outputs, contexts, &pool, td)?;
         let keep = ((spec.keep * spec.pool as f64).ceil() as usize)
             .clamp(spec.preselect.min(spec.pool).max(1), spec.pool.max(1));
         let pre_z = normals(spec.preselect, spec.preselect_samples, rng);
@@ -486,63 +486,6 @@ fn locate(gp: &Gp, prefix: &[f64]) -> Vec<f64> {
         .enumerate()
         .map(|(i, x)| (x - s.scaling.offset[i]) * s.scaling.scale[i] / s.kernel.length_scales[i])
         .collect()
-}
-
-/// Posterior means of each context's column over the pool (contexts × pool). With a separable
-/// kernel k = σ² k_prefix·k_θ, K(X, pool) over θ is computed once and each context only weighs
-/// its rows: one matrix product for all contexts.
-fn pool_means(
-    gp: &Gp,
-    outputs: &Outputs,
-    contexts: &[(Vec<f64>, usize)],
-    pool: &[f64],
-    td: usize,
-) -> Result<DMatrix<f64>, GpError> {
-    let spec = gp.spec();
-    let kernel = &spec.kernel;
-    let d = kernel.length_scales.len();
-    let k = d - td;
-    let p = pool.len() / td;
-    let n = gp.len();
-    if !kernel.separable() || n == 0 {
-        let mut out = DMatrix::zeros(contexts.len(), p);
-        for (c, (prefix, column)) in contexts.iter().enumerate() {
-            let xs = super::prefixed(prefix, pool, td);
-            let m = gp.mean_for(outputs, &xs)?;
-            out.row_mut(c).copy_from(&m.row(*column));
-        }
-        return Ok(out);
-    }
-    let x = gp.inputs_scaled();
-    let scale = |v: &[f64], from: usize| -> Vec<f64> {
-        v.iter()
-            .enumerate()
-            .map(|(i, x)| (x - spec.scaling.offset[from + i]) * spec.scaling.scale[from + i])
-            .collect()
-    };
-    let pool_s: Vec<f64> = pool.chunks_exact(td).flat_map(|t| scale(t, k)).collect();
-    let k_theta = DMatrix::from_fn(n, p, |i, j| {
-        kernel
-            .partial(
-                k..d,
-                &x[d * i + k..d * (i + 1)],
-                &pool_s[td * j..td * (j + 1)],
-            )
-            .unwrap_or(0.0)
-    });
-    let s2 = kernel.signal_sd.powi(2);
-    let weights = DMatrix::from_fn(contexts.len(), n, |c, i| {
-        let (prefix, column) = &contexts[c];
-        let kp = kernel
-            .partial(0..k, &x[d * i..d * i + k], &scale(prefix, 0))
-            .unwrap_or(0.0);
-        s2 * kp * outputs.alpha_t[(*column, i)]
-    });
-    let mut out = weights * k_theta;
-    for (c, (_, column)) in contexts.iter().enumerate() {
-        out.row_mut(c).add_scalar_mut(outputs.means[*column]);
-    }
-    Ok(out)
 }
 
 /// The search's objective: minus the loss (so the optimiser maximises), over GP inputs. Not
