@@ -668,7 +668,7 @@ fn triangular_products_equal_dense_ones_for_few_and_many_columns() {
     let k = fcps::gp::model::gram(&s.kernel, &scale(&s, &x), 3, s.noise_sd.powi(2));
     let f = fcps::gp::factor::Factor::new(&k).unwrap_or_else(|e| panic!("{e}"));
     let w = f.w();
-    for m in [1, 2, 4, 5, 9, 70] {
+    for m in [1, 2, 4, 5, 6, 9, 70] {
         let b = DMatrix::from_fn(n, m, |_, _| rng.random_range(-1.0..1.0));
         let c = DMatrix::from_fn(m, n, |_, _| rng.random_range(-1.0..1.0));
         let (wb, cw) = (f.w_mul(&b), f.mul_w(&c));

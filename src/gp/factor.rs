@@ -12,9 +12,29 @@ use super::GpError;
 
 /// Rows per block in the triangular products.
 const BLOCK: usize = 64;
-/// Up to this many right-hand sides the triangular products run column by column, with no
-/// packing of W's blocks (which costs more than the product itself for one or two vectors).
-const FEW: usize = 4;
+/// Up to this many right-hand sides (W·B) or left-hand rows (C·W) the triangular products run
+/// vector by vector with no packing of W's blocks: for so few vectors the packing costs more than
+/// the product (measured at n = 400: W·b 21 µs, c·W 29 µs; blocked, 2 to 5 rows of C took
+/// 200–260 µs, 6 to 8 about 55 µs).
+const FEW: usize = 5;
+
+/// a · b with four partial sums (vectorises; one sum is a chain of dependent additions).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
 
 /// Jitter ladder, relative to the mean diagonal: 0, then 1e-10 … 1e-4.
 const JITTER_STEPS: [f64; 8] = [0.0, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4];
@@ -170,12 +190,14 @@ impl Factor {
         let (n, m) = (self.n, c.nrows());
         let mut out = DMatrix::zeros(m, n);
         if m <= FEW {
-            // (C W)[r, j] = C[r, j..] · W[j.., j]: contiguous columns of W.
+            // (C W)[r, j] = C[r, j..] · W[j.., j]: a dot of contiguous slices (C transposed first).
+            let ct = c.transpose();
+            let cap = self.w.nrows();
+            let w = self.w.as_slice();
             for r in 0..m {
-                let row = c.row(r);
+                let cr = &ct.as_slice()[r * n..(r + 1) * n];
                 for j in 0..n {
-                    let w = self.w.column(j);
-                    out[(r, j)] = row.columns(j, n - j).transpose().dot(&w.rows(j, n - j));
+                    out[(r, j)] = dot(&cr[j..], &w[j * cap + j..j * cap + n]);
                 }
             }
             return out;
