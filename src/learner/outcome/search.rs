@@ -1,0 +1,265 @@
+//! The outcome learner's search over θ for many targets at once: a shared screen of candidates
+//! by the mean part of E[R], per target its best candidates and points on its ridge, all scored
+//! in full in one batch, and the polishes of all targets in lockstep.
+
+use rand::Rng;
+
+use super::{OutcomeLearner, RewardObjective, reward_moments};
+use crate::learner::lockstep::{ManyObjective, Start, polish_lockstep};
+use crate::learner::optimise::{
+    Search, SearchBox, maximise, to_array, to_launch, uniform_points, wrap,
+};
+use crate::learner::prefixed;
+use crate::task::{Launch, TargetContext};
+
+/// The objectives of several targets in one environment, evaluated together: one batched
+/// prediction ([`Gp::predict_with_grad_many`]) for all points, each scored for its own target.
+struct RewardObjectives<'a> {
+    per_target: Vec<RewardObjective<'a>>,
+}
+
+impl ManyObjective for RewardObjectives<'_> {
+    fn value_grads(&self, problems: &[usize], points: &[f64]) -> Vec<(f64, Vec<f64>)> {
+        let Some(first) = self.per_target.first() else {
+            return Vec::new();
+        };
+        match first
+            .gp
+            .predict_with_grad_many(&prefixed(first.env, points, 3))
+        {
+            Ok(ps) => ps
+                .iter()
+                .zip(problems)
+                .zip(points.chunks_exact(3))
+                .map(|((p, &t), th)| self.per_target[t].scored(p, th))
+                .collect(),
+            Err(_) => vec![(f64::NEG_INFINITY, vec![0.0; 3]); problems.len()],
+        }
+    }
+}
+
+impl OutcomeLearner {
+    /// The best launches for `targets` sharing one environment context, maximising E[R] + κ·sd[R]
+    /// (κ = 0: greedy). The prediction does not depend on the target, so one candidate set serves
+    /// them all: uniform candidates and the stored shots' launches in this environment (a real shot
+    /// that landed near a target is a good start), scored first by the mean part of E[R] alone
+    /// (one mean-only prediction, no variance); each target's [`KEEP`] best are then scored in
+    /// full (one batched prediction for all targets), and the best `polish` of those polished with
+    /// gradients. A search other than `Polished` runs per target.
+    pub(super) fn best_in_env(
+        &self,
+        env: &[f64],
+        targets: &[TargetContext],
+        kappa: f64,
+        search: Search,
+        rng: &mut dyn Rng,
+    ) -> Vec<Launch> {
+        let Search::Polished {
+            candidates,
+            polish,
+            iters,
+        } = search
+        else {
+            return targets
+                .iter()
+                .map(|t| {
+                    let obj = self.objective(env, *t, kappa);
+                    to_launch(&maximise(&obj, &self.sbox, &search, &[], rng).0)
+                })
+                .collect();
+        };
+        let mut pts = uniform_points(&self.sbox, None, 1.0, candidates.max(1), rng);
+        for s in self.shots.iter().filter(|s| s.env == env) {
+            pts.extend(to_array(&s.commanded));
+        }
+        let m = pts.len() / 3;
+        let Ok(mean) = self
+            .gp
+            .mean_for(self.gp.outputs_ref(), &prefixed(env, &pts, 3))
+        else {
+            return vec![to_launch(&pts); targets.len()];
+        };
+        // Per target: the best screened candidates, and points on its ridge (launches whose
+        // predicted impact is the target) started from the best candidate of each elevation band.
+        let per_target: Vec<Vec<f64>> = targets
+            .iter()
+            .map(|t| {
+                let v: Vec<f64> = (0..m)
+                    .map(|j| {
+                        let mu = [mean[(0, j)], mean[(1, j)]];
+                        reward_moments(&self.reward, t, mu, 0.0, &pts[3 * j..3 * j + 3]).0
+                    })
+                    .collect();
+                // The KEEP best in order: a partial selection, then a sort of those alone.
+                let mut idx: Vec<usize> = (0..m).collect();
+                let by_value = |a: &usize, b: &usize| v[*b].total_cmp(&v[*a]).then(a.cmp(b));
+                if m > KEEP {
+                    idx.select_nth_unstable_by(KEEP, by_value);
+                    idx.truncate(KEEP);
+                }
+                idx.sort_by(by_value);
+                let mut out: Vec<f64> = idx
+                    .iter()
+                    .flat_map(|&j| pts[3 * j..3 * j + 3].iter().copied())
+                    .collect();
+                out.extend(self.ridge_points(env, t, &pts, &v));
+                out
+            })
+            .collect();
+        let all: Vec<f64> = per_target.iter().flatten().copied().collect();
+        let Ok(full) = self.gp.predict(&prefixed(env, &all, 3)) else {
+            return vec![to_launch(&pts); targets.len()];
+        };
+        let objectives = RewardObjectives {
+            per_target: targets
+                .iter()
+                .map(|t| self.objective(env, *t, kappa))
+                .collect(),
+        };
+        // Per target: its best scored candidate, and its spread-out starts for the polish.
+        let mut offset = 0;
+        let mut best: Vec<(Vec<f64>, f64)> = Vec::with_capacity(targets.len());
+        let mut starts: Vec<Start> = Vec::new();
+        for (ti, (t, cands)) in targets.iter().zip(&per_target).enumerate() {
+            let obj = &objectives.per_target[ti];
+            let values: Vec<f64> = cands
+                .chunks_exact(3)
+                .enumerate()
+                .map(|(k, th)| {
+                    let u = offset + k;
+                    let mu = [full.mean[(0, u)], full.mean[(1, u)]];
+                    let (mean, var) = reward_moments(&self.reward, t, mu, full.var_latent[u], th);
+                    obj.combine(mean, var)
+                })
+                .collect();
+            offset += values.len();
+            let (values, points) = spread_out(&self.sbox, &values, cands, polish.max(1));
+            best.push((points[..3].to_vec(), values[0]));
+            let pairs = values.iter().zip(points.chunks_exact(3)).take(polish);
+            starts.extend(pairs.map(|(v, x)| Start {
+                problem: ti,
+                x: x.to_vec(),
+                value: *v,
+            }));
+        }
+        let polished = polish_lockstep(&objectives, &self.sbox, &starts, iters);
+        for (s, (x, v)) in starts.iter().zip(polished) {
+            if v > best[s.problem].1 {
+                best[s.problem] = (x, v);
+            }
+        }
+        best.into_iter().map(|(x, _)| to_launch(&x)).collect()
+    }
+
+    /// Points on the ridge of `target` (row-major, 3 per point): from the best of `pts` (by
+    /// `values`) in each of [`BANDS`] elevation bands, Gauss–Newton steps in (azimuth, speed) at
+    /// that elevation towards a predicted impact on the target (the posterior mean's Jacobian,
+    /// steps capped, speed kept in the box). The ridge is thin in θ (two equations in three
+    /// unknowns), so random candidates seldom lie on it; along it the penalties and the variance
+    /// decide, and the polish takes over.
+    fn ridge_points(
+        &self,
+        env: &[f64],
+        target: &TargetContext,
+        pts: &[f64],
+        values: &[f64],
+    ) -> Vec<f64> {
+        let (lo, width) = (self.sbox.lo[0], self.sbox.width(0));
+        let e = env.len();
+        let mut best: Vec<Option<usize>> = vec![None; BANDS];
+        for (j, th) in pts.chunks_exact(3).enumerate() {
+            let band = (((th[0] - lo) / width.max(1e-300)) * BANDS as f64) as usize;
+            let slot = &mut best[band.min(BANDS - 1)];
+            if slot.is_none_or(|b| values[j] > values[b]) {
+                *slot = Some(j);
+            }
+        }
+        let mut out = Vec::with_capacity(3 * BANDS);
+        for j in best.into_iter().flatten() {
+            let mut x = [pts[3 * j], pts[3 * j + 1], pts[3 * j + 2]];
+            for _ in 0..RIDGE_STEPS {
+                let Ok((mu, g)) = self
+                    .gp
+                    .means_with_grad_for(self.gp.outputs_ref(), &prefixed(env, &x, 3))
+                else {
+                    break;
+                };
+                let r = [mu[0] - target.x_m, mu[1] - target.y_m];
+                if r[0].hypot(r[1]) < RIDGE_TOL_M {
+                    break;
+                }
+                let (j00, j01, j10, j11) =
+                    (g[(0, e + 1)], g[(0, e + 2)], g[(1, e + 1)], g[(1, e + 2)]);
+                let det = j00 * j11 - j01 * j10;
+                if !det.is_finite() || det.abs() < 1e-12 {
+                    break;
+                }
+                let da = (-(j11 * r[0] - j01 * r[1]) / det).clamp(-0.5, 0.5);
+                let dv = (-(-j10 * r[0] + j00 * r[1]) / det).clamp(-1.0, 1.0);
+                x[1] = if self.sbox.periodic[1] {
+                    wrap(x[1] + da, self.sbox.lo[1], self.sbox.width(1))
+                } else {
+                    (x[1] + da).clamp(self.sbox.lo[1], self.sbox.hi[1])
+                };
+                x[2] = (x[2] + dv).clamp(self.sbox.lo[2], self.sbox.hi[2]);
+            }
+            out.extend(x);
+        }
+        out
+    }
+}
+
+/// Elevation bands of the ridge search, and its Gauss–Newton steps.
+const BANDS: usize = 16;
+const RIDGE_STEPS: usize = 4;
+/// A ridge point closer than this to its target (predicted impact, m) takes no further step.
+const RIDGE_TOL_M: f64 = 1e-3;
+
+/// Candidates per target scored in full (with the variance) after the mean-only screen.
+const KEEP: usize = 24;
+
+/// The best `k` of scored points (row-major, 3 per point) that lie apart: each farther than a tenth
+/// of the box (in box-normalised units, periodic coordinates by their shorter way round) from the
+/// better ones kept, so the polishes start in different basins; topped up with the best of the
+/// rest when too few are apart.
+fn spread_out(sbox: &SearchBox, values: &[f64], points: &[f64], k: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut idx: Vec<usize> = (0..values.len()).collect();
+    idx.sort_by(|a, b| values[*b].total_cmp(&values[*a]));
+    let gap = |a: usize, b: usize| -> f64 {
+        (0..3)
+            .map(|c| {
+                let w = sbox.width(c).max(1e-300);
+                let mut d = (points[3 * a + c] - points[3 * b + c]).abs() / w;
+                if sbox.periodic[c] {
+                    d = d.min(1.0 - d);
+                }
+                d * d
+            })
+            .sum::<f64>()
+            .sqrt()
+    };
+    let mut chosen: Vec<usize> = Vec::with_capacity(k);
+    for &i in &idx {
+        if chosen.len() == k {
+            break;
+        }
+        if chosen.iter().all(|&j| gap(i, j) > 0.1) {
+            chosen.push(i);
+        }
+    }
+    for &i in &idx {
+        if chosen.len() >= k {
+            break;
+        }
+        if !chosen.contains(&i) {
+            chosen.push(i);
+        }
+    }
+    (
+        chosen.iter().map(|&i| values[i]).collect(),
+        chosen
+            .iter()
+            .flat_map(|&i| points[3 * i..3 * i + 3].iter().copied())
+            .collect(),
+    )
+}
