@@ -81,10 +81,10 @@ proptest! {
             let (pa, pb) = (phases(&far), phases(&b));
             prop_assert_eq!(pa.len(), 2 * k.n_periodic());
             let plain = k.eval(&far, &b);
-            prop_assert!((k.eval_phased(&far, &pa, &b, &pb) - plain).abs() < 1e-12, "{name}");
+            prop_assert!((k.prepared().eval(&far, &pa, &b, &pb) - plain).abs() < 1e-12, "{name}");
             let (mut g, mut gp) = (vec![0.0; 3], vec![0.0; 3]);
             let v = k.eval_grad_a(&far, &b, &mut g);
-            let vp = k.eval_grad_a_phased(&far, &pa, &b, &pb, &mut gp);
+            let vp = k.prepared().eval_grad_a(&far, &pa, &b, &pb, &mut gp);
             prop_assert!((v - vp).abs() < 1e-12, "{name}");
             for i in 0..3 {
                 prop_assert!((g[i] - gp[i]).abs() < 1e-12, "{name} dim {i}: {} vs {}", g[i], gp[i]);

@@ -472,6 +472,25 @@ fn bocps_grid_greedy_with_one_shared_pool_matches_per_target_searches() {
             );
         }
     }
+    // Malformed requests are refused, not answered with a panic or a wrong row.
+    let bad_column = [(vec![0.0, 0.0], 1)];
+    let short_prefix = [(vec![0.0], 0)];
+    assert!(
+        gp.pool_means(gp.outputs_ref(), &bad_column, &pool, 3)
+            .is_err()
+    );
+    assert!(
+        gp.pool_means(gp.outputs_ref(), &short_prefix, &pool, 3)
+            .is_err()
+    );
+    assert!(
+        gp.pool_means(gp.outputs_ref(), &contexts, &pool[..7], 3)
+            .is_err()
+    );
+    assert!(
+        gp.pool_means(gp.outputs_ref(), &contexts, &pool, 6)
+            .is_err()
+    );
     // Shared pool against one search per target, by the posterior mean at the launch. The search
     // is random (candidates) and the mean surface multimodal, so a per-target search run twice
     // differs too: sharing must lose no more than that rerun does (measured: −0.014 against

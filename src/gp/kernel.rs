@@ -153,8 +153,8 @@ impl Stationary {
     }
 
     /// The phases of a point: (sin, cos) of π a_i / p_i for each periodic dimension in order,
-    /// appended to `out`. With them [`Stationary::eval_phased`] and
-    /// [`Stationary::eval_grad_a_phased`] need no trigonometry per pair of points:
+    /// appended to `out`. With them [`Prepared::eval`] and [`Prepared::eval_grad_a`] need no
+    /// trigonometry per pair of points:
     /// sin(π (a − b)/p) and cos(π (a − b)/p) follow from the phases by the difference formulas.
     pub fn phases_into(&self, a: &[f64], out: &mut Vec<f64>) {
         for (x, p) in a.iter().zip(&self.periods) {
@@ -191,24 +191,6 @@ impl Stationary {
             s2: self.signal_sd * self.signal_sd,
             dims,
         }
-    }
-
-    /// k(a, b) given both points' phases ([`Stationary::phases_into`]); equal to
-    /// [`Kernel::eval`] to rounding.
-    pub fn eval_phased(&self, a: &[f64], pa: &[f64], b: &[f64], pb: &[f64]) -> f64 {
-        self.prepared().eval(a, pa, b, pb)
-    }
-
-    /// [`Kernel::eval_grad_a`] given both points' phases; equal to it to rounding.
-    pub fn eval_grad_a_phased(
-        &self,
-        a: &[f64],
-        pa: &[f64],
-        b: &[f64],
-        pb: &[f64],
-        grad: &mut [f64],
-    ) -> f64 {
-        self.prepared().eval_grad_a(a, pa, b, pb, grad)
     }
 }
 
@@ -266,13 +248,14 @@ impl Prepared {
         r2
     }
 
-    /// k(a, b) from the points and their phases.
+    /// k(a, b) from the points and their phases; equal to [`Kernel::eval`] to rounding.
     #[inline]
     pub fn eval(&self, a: &[f64], pa: &[f64], b: &[f64], pb: &[f64]) -> f64 {
         self.s2 * self.profile.value_and_slope(self.r2(a, pa, b, pb, None)).0
     }
 
-    /// k(a, b) and ∂k/∂a (into `grad`, length d) from the points and their phases.
+    /// k(a, b) and ∂k/∂a (into `grad`, length d) from the points and their phases; equal to
+    /// [`Kernel::eval_grad_a`] to rounding.
     #[inline]
     pub fn eval_grad_a(
         &self,

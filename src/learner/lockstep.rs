@@ -171,6 +171,11 @@ pub fn polish_lockstep(
         let points: Vec<f64> = trials.iter().flat_map(|u| sbox.from_free(u)).collect();
         let problems: Vec<usize> = active.iter().map(|&i| runs[i].problem).collect();
         let evals = obj.value_grads(&problems, &points);
+        if evals.len() != active.len() {
+            // An objective that answers for fewer (or more) points than asked breaks the
+            // lockstep: every run keeps the best it has evaluated, rather than waiting forever.
+            break;
+        }
         for ((&i, u), (k, (value, grad))) in
             active.iter().zip(trials).zip(evals.into_iter().enumerate())
         {
@@ -334,6 +339,26 @@ mod tests {
             polish_lockstep(&obj, &b, std::slice::from_ref(&at), 15)[0],
             (at.x, at.value)
         );
+    }
+
+    /// Answers for one point fewer than asked.
+    struct Short;
+
+    impl ManyObjective for Short {
+        fn value_grads(&self, problems: &[usize], _points: &[f64]) -> Vec<(f64, Vec<f64>)> {
+            vec![(0.0, vec![1.0, 1.0]); problems.len().saturating_sub(1)]
+        }
+    }
+
+    #[test]
+    fn an_objective_that_answers_for_too_few_points_ends_the_polish_with_the_starts() {
+        let s = Start {
+            problem: 0,
+            x: vec![1.0, 0.5],
+            value: -3.0,
+        };
+        let out = polish_lockstep(&Short, &sbox(false), &[s.clone(), s.clone()], 15);
+        assert_eq!(out, vec![(s.x.clone(), s.value), (s.x, s.value)]);
     }
 
     #[test]

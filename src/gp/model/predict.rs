@@ -131,42 +131,9 @@ impl Gp {
     /// path does two matrix–vector products per point. The values agree with the one-point path to
     /// rounding (the products sum in another order).
     pub fn predict_with_grad_many(&self, xs_raw: &[f64]) -> Result<Vec<PointPrediction>, GpError> {
-        let (k, dk, means) = self.cross_with_grad(&self.current, xs_raw)?;
-        let v = self.factor.w_mul(&k);
-        let u = self.factor.mul_w(&v.transpose());
-        let (d, kss) = (self.dim, self.spec.kernel.diag());
-        Ok(means
-            .into_iter()
-            .enumerate()
-            .map(|(j, (mean, mean_grad))| {
-                let var_grad = (0..d)
-                    .map(|c| {
-                        let col = dk.column(j * d + c);
-                        -2.0 * u.row(j).transpose().dot(&col) * self.spec.scaling.scale[c]
-                    })
-                    .collect();
-                PointPrediction {
-                    mean,
-                    mean_grad,
-                    var_latent: (kss - v.column(j).norm_squared()).max(0.0),
-                    var_grad,
-                }
-            })
-            .collect())
-    }
-
-    /// k(X, x_j) (n × m), its input gradients (n × m·d, column j·d + c: ∂/∂x_c at point j, scaled
-    /// units), and per point the means of `outputs` with their gradients in raw units.
-    #[allow(clippy::type_complexity)]
-    fn cross_with_grad(
-        &self,
-        outputs: &Outputs,
-        xs_raw: &[f64],
-    ) -> Result<(DMatrix<f64>, DMatrix<f64>, Vec<(Vec<f64>, DMatrix<f64>)>), GpError> {
-        let alpha_t = &outputs.alpha_t;
-        self.check_alpha(alpha_t)?;
+        let outputs = &self.current;
         let xs = self.scale_points(xs_raw)?;
-        let (n, d, t) = (self.len(), self.dim, alpha_t.nrows());
+        let (n, d, t) = (self.len(), self.dim, outputs.alpha_t.nrows());
         if d == 0 {
             return Err(GpError::Shape {
                 what: "input dimension",
@@ -175,6 +142,8 @@ impl Gp {
             });
         }
         let m = xs.len() / d;
+        // K(X, x_j) (n × m) and its input gradients (n × m·d: column j·d + c is ∂/∂x_c at point
+        // j, scaled units).
         let mut k = DMatrix::zeros(n, m);
         let mut dk = DMatrix::zeros(n, m * d);
         let mut g = vec![0.0; d];
@@ -189,17 +158,21 @@ impl Gp {
                 }
             }
         }
-        let mean = alpha_t * &k;
-        let mean_grad = alpha_t * &dk;
-        let scale = &self.spec.scaling.scale;
-        let per_point = (0..m)
-            .map(|j| {
-                let grad = DMatrix::from_fn(t, d, |r, c| mean_grad[(r, j * d + c)] * scale[c]);
-                let means = (0..t).map(|r| mean[(r, j)] + outputs.means[r]).collect();
-                (means, grad)
+        let mean = &outputs.alpha_t * &k;
+        let mean_grad = &outputs.alpha_t * &dk;
+        let v = self.factor.w_mul(&k);
+        let u = self.factor.mul_w(&v.transpose());
+        let (scale, kss) = (&self.spec.scaling.scale, self.spec.kernel.diag());
+        Ok((0..m)
+            .map(|j| PointPrediction {
+                mean: (0..t).map(|r| mean[(r, j)] + outputs.means[r]).collect(),
+                mean_grad: DMatrix::from_fn(t, d, |r, c| mean_grad[(r, j * d + c)] * scale[c]),
+                var_latent: (kss - v.column(j).norm_squared()).max(0.0),
+                var_grad: (0..d)
+                    .map(|c| -2.0 * u.row(j).transpose().dot(&dk.column(j * d + c)) * scale[c])
+                    .collect(),
             })
-            .collect();
-        Ok((k, dk, per_point))
+            .collect())
     }
 
     /// Posterior means only (t × m) for `outputs`: O(m n (d + t)), no variance work.
@@ -300,8 +273,8 @@ impl Gp {
         pool: &[f64],
         td: usize,
     ) -> Result<DMatrix<f64>, GpError> {
-        let gp = self;
-        let spec = gp.spec();
+        let spec = self.spec();
+        let t = outputs.alpha_t.nrows();
         let kernel = &spec.kernel;
         let d = kernel.length_scales.len();
         if td == 0 || td > d || !pool.len().is_multiple_of(td) {
@@ -319,8 +292,16 @@ impl Gp {
                 got: prefix.len(),
             });
         }
+        if let Some((_, column)) = contexts.iter().find(|(_, c)| *c >= t) {
+            return Err(GpError::Shape {
+                what: "context output column",
+                expected: t,
+                got: *column,
+            });
+        }
+        self.check_alpha(&outputs.alpha_t)?;
         let p = pool.len() / td;
-        let n = gp.len();
+        let n = self.len();
         if !kernel.separable() || n == 0 {
             let mut out = DMatrix::zeros(contexts.len(), p);
             for (c, (prefix, column)) in contexts.iter().enumerate() {
@@ -328,12 +309,12 @@ impl Gp {
                     .chunks_exact(td)
                     .flat_map(|t| prefix.iter().chain(t).copied())
                     .collect();
-                let m = gp.mean_for(outputs, &xs)?;
+                let m = self.mean_for(outputs, &xs)?;
                 out.row_mut(c).copy_from(&m.row(*column));
             }
             return Ok(out);
         }
-        let x = gp.inputs_scaled();
+        let x = self.inputs_scaled();
         let scale = |v: &[f64], from: usize| -> Vec<f64> {
             v.iter()
                 .enumerate()
@@ -351,12 +332,12 @@ impl Gp {
                 .unwrap_or(0.0)
         });
         let s2 = kernel.signal_sd.powi(2);
+        let prefixes: Vec<Vec<f64>> = contexts.iter().map(|(p, _)| scale(p, 0)).collect();
         let weights = DMatrix::from_fn(contexts.len(), n, |c, i| {
-            let (prefix, column) = &contexts[c];
             let kp = kernel
-                .partial(0..k, &x[d * i..d * i + k], &scale(prefix, 0))
+                .partial(0..k, &x[d * i..d * i + k], &prefixes[c])
                 .unwrap_or(0.0);
-            s2 * kp * outputs.alpha_t[(*column, i)]
+            s2 * kp * outputs.alpha_t[(contexts[c].1, i)]
         });
         let mut out = weights * k_theta;
         for (c, (_, column)) in contexts.iter().enumerate() {
