@@ -225,6 +225,10 @@ fn quick_preset_end_to_end() {
         "regret_map.md",
         "curves.png",
         "curves.svg",
+        "compute.png",
+        "compute.svg",
+        "regret_map.png",
+        "regret_map.svg",
     ] {
         let len = std::fs::metadata(dir.join(f)).map(|m| m.len()).unwrap_or(0);
         assert!(len > 100, "{f} missing or empty");
@@ -287,7 +291,9 @@ fn quick_preset_end_to_end() {
     }
     assert_eq!(sums.len(), 6);
     let summary = std::fs::read_to_string(dir.join("summary.md")).unwrap_or_default();
-    let rows: Vec<Vec<&str>> = summary
+    // The summary's first table (the later sections have tables of their own).
+    let first_table = summary.split("\n## ").next().unwrap_or_default();
+    let rows: Vec<Vec<&str>> = first_table
         .lines()
         .map(|l| l.split('|').map(str::trim).collect::<Vec<_>>())
         .filter(|c| {
@@ -350,7 +356,37 @@ fn quick_preset_end_to_end() {
             .unwrap_or_else(|| panic!("{}: no timing row in {timing}", c.label));
         assert_eq!(row[5], format!("{:.1}", p.checkpoints), "{row:?}");
         assert_eq!(row[7], format!("{wall:.1}"), "{row:?}");
+        // The learner's CPU time: one per checkpoint in every world, growing, and no more than
+        // the phases it is part of (choices, observations, checkpoints) took in wall time.
+        let cpu: Vec<f64> = c.cpu_secs.iter().map(|w| mean_of(w)).collect();
+        assert_eq!(cpu.len(), c.episodes.len(), "{}", c.label);
+        assert!(cpu[0] > 0.0, "{}: {cpu:?}", c.label);
+        assert!(cpu.windows(2).all(|w| w[1] >= w[0]), "{}: {cpu:?}", c.label);
+        let worlds = c.cpu_secs[0].len() as f64;
+        let last = cpu[cpu.len() - 1] * worlds;
+        assert!(
+            last <= p.choose + p.observe + p.checkpoints + 0.05 * worlds,
+            "{}: {last} CPU-s against {p:?}",
+            c.label
+        );
     }
+    let compute = summary
+        .split("## Regret against compute")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no compute table: {summary}"));
+    for c in &loaded.curves {
+        assert!(
+            compute
+                .lines()
+                .any(|l| l.starts_with(&format!("| {} |", c.label))),
+            "{}: no compute row in {compute}",
+            c.label
+        );
+    }
+}
+
+fn mean_of(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
 }
 
 #[test]

@@ -43,6 +43,10 @@ mod experiment;
 /// experiment and the report.
 mod registry;
 
+/// A run's learner saved and loaded back: the same greedy launches, bit for bit, for every
+/// method; `fcps policy` and its errors.
+mod policy;
+
 /// Rerun recordings: the file holds the scene, the episodes and the learner's posterior; the
 /// sinks never fail a run.
 #[cfg(feature = "viewer")]

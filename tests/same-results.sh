@@ -95,7 +95,7 @@ def norm(path, root):
             obj = {k: obj.get(k) for k in ("schema_version", "identity", "result")}
         def strip(o):
             if isinstance(o, dict):
-                return {k: strip(v) for k, v in o.items() if k not in ("wall_secs", "phase_secs", "provenance")}
+                return {k: strip(v) for k, v in o.items() if k not in ("wall_secs", "phase_secs", "learner_cpu_secs", "provenance")}
             if isinstance(o, list):
                 return [strip(v) for v in o]
             return o

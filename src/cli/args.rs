@@ -157,10 +157,42 @@ pub enum Command {
     Parity(ParityArgs),
     /// Run arms (a preset's passive ones, or those of --methods) on many worlds (resumable, shardable), then write the report.
     Experiment(ExperimentArgs),
-    /// Write curves.csv, summary.md, regret_map.md, curves.png/svg from result directories (shards are merged).
+    /// Write curves.csv, summary.md, regret_map.md and the figures (curves, compute, regret_map: PNG and SVG) from result directories (shards are merged).
     Report(ReportArgs),
     /// Summarise a Rerun recording (.rrd): entity paths, rows, episodes.
     Recording(RecordingArgs),
+    /// Load a run's learned policy and print its greedy launch for a target (or the whole
+    /// evaluation grid): the launch, the expected reward and its sd, and the predicted impact
+    /// point where the learner models it.
+    Policy(PolicyArgs),
+}
+
+/// `fcps policy`.
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("what").required(true).args(["target", "grid"])))]
+pub struct PolicyArgs {
+    /// The run: its directory (holding result.json, as the main run writes it) or an
+    /// experiment's result file (OUT/runs/*.json).
+    pub run: std::path::PathBuf,
+    /// The target: `X,Y` in metres, inside the world's target square.
+    #[arg(long, allow_negative_numbers = true, value_parser = parse_xy)]
+    pub target: Option<[f64; 2]>,
+    /// The environment context of --target, comma-separated (only for a world that has one;
+    /// default: the middle of its range).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_delimiter = ',',
+        requires = "target"
+    )]
+    pub env: Vec<f64>,
+    /// Every target of the run's evaluation grid, in every evaluation environment: the run's last
+    /// checkpoint's launches, recomputed by the loaded learner and compared with the saved ones.
+    #[arg(long)]
+    pub grid: bool,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `fcps recording`.

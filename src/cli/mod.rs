@@ -2,6 +2,7 @@
 
 pub mod args;
 mod interrupt;
+mod policy;
 mod record;
 
 pub use interrupt::{INTERRUPTED_EXIT, remove_unfinished_files_on_interrupt};
@@ -86,6 +87,7 @@ where
             report(registry, &a.dirs, a.out.as_deref().unwrap_or(&a.dirs[0]))
         }
         Some(Command::Recording(a)) => record::summary(&a.file),
+        Some(Command::Policy(a)) => policy::run(registry, &a),
         None => main_run(registry, &cli.world, &cli.run),
     }
 }
@@ -627,7 +629,7 @@ fn report(
         .with_context(|| format!("writing the report into {}", out.display()))?;
     println!("{summary}");
     println!(
-        "report: {}/{{curves.csv, summary.md, regret_map.md, curves.png, curves.svg}}",
+        "report: {}/{{curves.csv, summary.md, regret_map.md, curves.png/svg, compute.png/svg, regret_map.png/svg}}",
         out.display()
     );
     Ok(ExitCode::SUCCESS)

@@ -11,7 +11,7 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use super::oracle::OracleTarget;
-use super::protocol::{Checkpoint, evaluate};
+use super::protocol::{Checkpoint, score};
 use super::seeds::{self, repeat_stream};
 use super::{Observer, Proposal};
 use crate::learner::method::{LearnerOverrides, MethodId, OverrideError};
@@ -158,6 +158,17 @@ pub struct RunResult {
     /// Where that time went (zero in a result written before it was recorded).
     #[serde(default)]
     pub phase_secs: PhaseSecs,
+    /// The learner's CPU-seconds on the run's thread from the start to each checkpoint (one per
+    /// checkpoint, after its greedy searches): its choices, its observations (refits included)
+    /// and the greedy searches of every checkpoint so far — not the flights. Unmoved by other
+    /// processes on the machine, unlike the wall times. Empty where the platform has no
+    /// per-thread clock, and in files written before it was recorded.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub learner_cpu_secs: Vec<f64>,
+    /// What loading the learned policy back needs beyond the episodes (`fcps policy`); `None`
+    /// in files written before it was kept.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub policy: Option<super::policy::PolicyState>,
 }
 
 /// Wall time of a run by phase, seconds (the rest of `wall_secs` is the loop's own work and the
@@ -281,6 +292,12 @@ pub fn run(
     let mut episodes = Vec::with_capacity(config.episodes);
     let mut checkpoints = Vec::new();
     let mut phase = PhaseSecs::default();
+    // The learner's CPU time on this thread: its choices, observations and greedy searches.
+    let mut cpu = super::cpu::CpuMeter::default();
+    let mut learner_cpu_secs = Vec::new();
+    // Where the evaluation stream stood when the last checkpoint's searches began: a loaded
+    // policy draws from there and gives that checkpoint's launches again.
+    let mut last_eval_pos = None;
     let timed = |slot: &mut f64, t: Instant| *slot += t.elapsed().as_secs_f64();
     let b = world.launch;
     let record_as = if observer.wants_trajectories() {
@@ -301,7 +318,7 @@ pub fn run(
             (drawn, random)
         } else {
             let t = Instant::now();
-            let choice = learner.choose(&drawn, &mut learner_rng)?;
+            let choice = cpu.time(|| learner.choose(&drawn, &mut learner_rng))?;
             timed(&mut phase.choose, t);
             check_chosen(world, episode, &choice.ctx)?;
             (choice.ctx, choice.launch)
@@ -332,7 +349,7 @@ pub fn run(
             .reward
             .reward(&ctx.target, shot.flight.impact_xy(), &commanded);
         let t = Instant::now();
-        learner.observe(&ctx, &shot, reward)?;
+        cpu.time(|| learner.observe(&ctx, &shot, reward))?;
         timed(&mut phase.observe, t);
         let record = EpisodeRecord {
             episode,
@@ -350,16 +367,18 @@ pub fn run(
         episodes.push(record);
         if config.eval_every > 0 && episode % config.eval_every == 0 {
             let t = Instant::now();
-            let cp = evaluate(
-                learner.as_ref(),
+            last_eval_pos = Some(eval_rng.get_word_pos());
+            let greedy = cpu.time(|| learner.greedy_many(&contexts, &mut eval_rng));
+            let cp = score(
                 sim.as_ref(),
                 world,
                 &contexts,
                 oracle.as_deref(),
                 episode,
-                &mut eval_rng,
+                greedy,
             )?;
             timed(&mut phase.checkpoints, t);
+            learner_cpu_secs.extend(cpu.secs());
             observer.on_checkpoint(&cp, learner.as_ref());
             checkpoints.push(cp);
         }
@@ -372,5 +391,11 @@ pub fn run(
         oracle,
         wall_secs: started.elapsed().as_secs_f64(),
         phase_secs: phase,
+        learner_cpu_secs,
+        policy: Some(super::policy::PolicyState::of(
+            world,
+            learner.as_ref(),
+            last_eval_pos,
+        )),
     })
 }

@@ -3,11 +3,13 @@
 //! experiment ([`runner`], [`file`]). The methods themselves come from the learner registry
 //! ([`crate::learner::registry`]).
 
+pub mod cpu;
 pub mod episode;
 pub mod file;
 pub mod limits;
 pub mod observer;
 pub mod oracle;
+pub mod policy;
 pub mod protocol;
 pub mod results;
 pub mod runner;
@@ -17,4 +19,4 @@ pub mod stored;
 pub use episode::{EpisodeRecord, PhaseSecs, RunConfig, RunError, RunResult, run};
 pub use observer::{NoObserver, Observer, Proposal, Tee};
 pub use oracle::{oracle_for, oracle_for_contexts};
-pub use protocol::{Checkpoint, evaluate};
+pub use protocol::{Checkpoint, evaluate, score};

@@ -40,6 +40,19 @@ pub fn evaluate(
     rng: &mut dyn rand::Rng,
 ) -> Result<Checkpoint, RunError> {
     let greedy = learner.greedy_many(contexts, rng);
+    score(sim, world, contexts, oracle, episode, greedy)
+}
+
+/// A checkpoint of the greedy launches `greedy` (one per context, the learner's): one noise-free
+/// shot each, its reward and regret.
+pub fn score(
+    sim: &dyn Ballistics,
+    world: &World,
+    contexts: &[Context],
+    oracle: Option<&[OracleTarget]>,
+    episode: usize,
+    greedy: Vec<Launch>,
+) -> Result<Checkpoint, RunError> {
     let mut rewards = Vec::with_capacity(contexts.len());
     let mut impacts_in_world = Vec::with_capacity(contexts.len());
     for (c, l) in contexts.iter().zip(&greedy) {

@@ -14,8 +14,9 @@ use crate::sim::Physics;
 use crate::world::World;
 
 /// Version of the result-file layout.
-/// (2: the identity carries the world's source and content hashes.)
-pub const SCHEMA_VERSION: u32 = 2;
+/// (2: the identity carries the world's source and content hashes; 3: the result carries the
+/// learner's CPU-seconds at each checkpoint and the state its policy is loaded back from.)
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// What built this binary.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]

@@ -208,6 +208,14 @@ impl<M: EsModel> Learner for Active<M> {
         Ok(Inspection { values })
     }
 
+    fn impact_prediction(&self, ctx: &Context, launch: &Launch) -> Option<([f64; 2], f64)> {
+        self.inner.impact_prediction(ctx, launch)
+    }
+
+    fn models(&self) -> Vec<super::ModelState> {
+        self.inner.models()
+    }
+
     fn n_observed(&self) -> usize {
         self.inner.n_observed()
     }

@@ -335,6 +335,10 @@ impl Learner for Bocps {
         self.gp.len()
     }
 
+    fn models(&self) -> Vec<super::ModelState> {
+        vec![super::ModelState::of("reward", &self.gp)]
+    }
+
     fn snapshot(&self) -> Box<dyn Learner> {
         Box::new(self.clone())
     }

@@ -397,6 +397,10 @@ impl Learner for Fcps {
         self.shots.len()
     }
 
+    fn models(&self) -> Vec<super::ModelState> {
+        vec![super::ModelState::of("reward", &self.gp)]
+    }
+
     fn snapshot(&self) -> Box<dyn Learner> {
         Box::new(self.clone())
     }

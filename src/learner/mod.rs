@@ -99,6 +99,29 @@ impl Inspection {
     }
 }
 
+/// One of a learner's models as it stands: its name (`reward`, `impact`), how many shots it
+/// holds and its hyperparameters (kernel, noise, prior mean, input scaling).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelState {
+    /// What it models.
+    pub name: String,
+    /// Training points.
+    pub n: usize,
+    /// Its hyperparameters.
+    pub spec: crate::gp::GpSpec,
+}
+
+impl ModelState {
+    /// `gp` under `name`.
+    pub fn of(name: &str, gp: &Gp) -> Self {
+        Self {
+            name: name.to_string(),
+            n: gp.len(),
+            spec: gp.spec().clone(),
+        }
+    }
+}
+
 /// A learner failed (its model could not absorb a shot).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum LearnerError {
@@ -288,6 +311,19 @@ pub trait Learner: Send {
     /// impacts (the outcome learner); `None` for a learner of rewards.
     fn predicted_impacts(&self, _ctxs: &[Context], _launches: &[Launch]) -> Option<Vec<[f64; 2]>> {
         None
+    }
+
+    /// The impact point it predicts for `launch` in `ctx` (latent: without the launch noise)
+    /// and its sd per coordinate, if it models impacts (the outcome learner); `None` for a
+    /// learner of rewards.
+    fn impact_prediction(&self, _ctx: &Context, _launch: &Launch) -> Option<([f64; 2], f64)> {
+        None
+    }
+
+    /// The models it holds now, each with its hyperparameters (what a run's saved policy
+    /// records of it, and checks when it is loaded back); empty for a learner without one.
+    fn models(&self) -> Vec<ModelState> {
+        Vec::new()
     }
 
     /// Shots observed so far.

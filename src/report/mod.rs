@@ -2,6 +2,7 @@
 //! `curves.svg` ([`plot`]). Fed by the `runs/` directories of one or more experiments (shards are
 //! merged); every file is validated, and one that cannot be used is reported, not mixed in.
 
+pub mod compute;
 pub mod plot;
 mod regret_map;
 mod spread;
@@ -61,6 +62,9 @@ pub struct Curve {
     pub wall_secs: Vec<f64>,
     /// Where the time of all its runs went, seconds.
     pub phase_secs: crate::experiment::PhaseSecs,
+    /// cpu_secs[k][w]: world w's learner CPU-seconds from the start to checkpoint k (the mean
+    /// over its repeats; NaN for a result written without them).
+    pub cpu_secs: Vec<Vec<f64>>,
     /// Per grid target (x, y): the mean over runs of its regret at the last checkpoint, and the
     /// same for the flat-ground reference (NaN without an oracle); several environments of one
     /// target are averaged.
@@ -253,6 +257,24 @@ fn curve(label: String, rest: String, runs: &[StoredResult]) -> Curve {
     let run_regrets: Vec<Vec<Vec<f64>>> = (0..episodes.len())
         .map(|k| at(k, &|c| c.mean_regret.unwrap_or(f64::NAN)))
         .collect();
+    let run_cpu: Vec<Vec<Vec<f64>>> = (0..episodes.len())
+        .map(|k| {
+            worlds
+                .iter()
+                .map(|w| {
+                    w.iter()
+                        .map(|r| {
+                            r.result
+                                .learner_cpu_secs
+                                .get(k)
+                                .copied()
+                                .unwrap_or(f64::NAN)
+                        })
+                        .collect()
+                })
+                .collect()
+        })
+        .collect();
     let world_means = |v: &Vec<Vec<Vec<f64>>>| -> Vec<Vec<f64>> {
         v.iter()
             .map(|k| k.iter().map(|w| mean(w)).collect())
@@ -303,6 +325,7 @@ fn curve(label: String, rest: String, runs: &[StoredResult]) -> Curve {
             .flatten()
             .fold(Default::default(), |a, r| a.plus(&r.result.phase_secs)),
         target_regret: target_regrets(runs),
+        cpu_secs: world_means(&run_cpu),
         episodes,
     }
 }
@@ -384,7 +407,9 @@ pub fn csv_field(s: &str) -> String {
 
 /// `curves.csv`: one row per (arm, checkpoint).
 pub fn curves_csv(curves: &[Curve]) -> String {
-    let mut s = String::from("method,episode,mean,sd,n_worlds,mean_regret,n_runs,within_sd\n");
+    let mut s = String::from(
+        "method,episode,mean,sd,n_worlds,mean_regret,n_runs,within_sd,learner_cpu_secs\n",
+    );
     let finite = |x: f64| {
         if x.is_finite() {
             x.to_string()
@@ -396,14 +421,15 @@ pub fn curves_csv(curves: &[Curve]) -> String {
         for (k, ep) in c.episodes.iter().enumerate() {
             let spread = Spread::of(&c.run_rewards[k]);
             s.push_str(&format!(
-                "{},{ep},{},{},{},{},{},{}\n",
+                "{},{ep},{},{},{},{},{},{},{}\n",
                 csv_field(&c.label),
                 mean(&c.rewards[k]),
                 sd(&c.rewards[k]),
                 c.rewards[k].len(),
                 finite(mean(&c.regrets[k])),
                 spread.runs,
-                finite(spread.within_sd)
+                finite(spread.within_sd),
+                finite(mean(&c.cpu_secs[k]))
             ));
         }
     }
@@ -465,6 +491,7 @@ pub fn summary_md(registry: &Registry, loaded: &Loaded) -> String {
             ));
         }
     }
+    s.push_str(&compute::compute_md(&loaded.curves));
     let oracle: Vec<f64> = loaded
         .curves
         .first()

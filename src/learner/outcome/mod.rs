@@ -458,6 +458,14 @@ impl Learner for OutcomeLearner {
             .collect()
     }
 
+    fn impact_prediction(&self, ctx: &Context, launch: &Launch) -> Option<([f64; 2], f64)> {
+        self.predict_impact(&ctx.env.0, launch).ok()
+    }
+
+    fn models(&self) -> Vec<super::ModelState> {
+        vec![super::ModelState::of("impact", &self.gp)]
+    }
+
     fn n_observed(&self) -> usize {
         self.shots.len()
     }
