@@ -74,8 +74,9 @@ for d in active-100 repeats; do
   mkdir -p "$out/$d"
   cp -r "$out/passive-400/oracle" "$out/$d/"
 done
-step active-100 "${scale[@]}" "${short[@]}" --methods "$active"
+# The cheap steps first: the active arms are two thirds of the time.
 step repeats "${repeats[@]}" "${long[@]}" --methods fcps:authors,bocps:authors,outcome:tuned
+step active-100 "${scale[@]}" "${short[@]}" --methods "$active"
 echo >>"$log"
 echo "finished $(date -u +%Y-%m-%dT%H:%MZ)" >>"$log"
 
