@@ -17,7 +17,7 @@ use super::{Observer, Proposal};
 use crate::learner::method::{LearnerOverrides, MethodId, OverrideError};
 use crate::learner::optimise::to_launch;
 use crate::learner::registry::{Registry, RegistryError};
-use crate::learner::{Context, Learner, LearnerError, Settings};
+use crate::learner::{Context, Learner, LearnerError, ModelState, Settings};
 use crate::sim::{Outcome, Physics, Record, SimError};
 use crate::task::{EnvContext, Launch, TargetContext};
 use crate::world::World;
@@ -168,7 +168,33 @@ pub struct RunResult {
     /// What loading the learned policy back needs beyond the episodes (`fcps policy`); `None`
     /// in files written before it was kept.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub policy: Option<super::policy::PolicyState>,
+    pub policy: Option<PolicyState>,
+}
+
+/// What a result file keeps for loading its learner back, beyond the episodes (see
+/// [`super::policy`], which loads it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PolicyState {
+    /// The world's concrete spec (world-file TOML, hills listed).
+    pub world: String,
+    /// The learner's models and their hyperparameters at the end of the run.
+    pub models: Vec<ModelState>,
+    /// The evaluation stream's position (in 32-bit words, decimal) when the last checkpoint's
+    /// greedy searches began; none for a run without a checkpoint.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eval_word_pos: Option<String>,
+}
+
+impl PolicyState {
+    /// Of `learner` at the end of a run in `world`, the last checkpoint's searches having begun
+    /// at word `eval_word_pos` of the evaluation stream.
+    pub fn of(world: &World, learner: &dyn Learner, eval_word_pos: Option<u128>) -> Self {
+        Self {
+            world: world.to_spec().to_toml(),
+            models: learner.models(),
+            eval_word_pos: eval_word_pos.map(|p| p.to_string()),
+        }
+    }
 }
 
 /// Wall time of a run by phase, seconds (the rest of `wall_secs` is the loop's own work and the
@@ -392,10 +418,6 @@ pub fn run(
         wall_secs: started.elapsed().as_secs_f64(),
         phase_secs: phase,
         learner_cpu_secs,
-        policy: Some(super::policy::PolicyState::of(
-            world,
-            learner.as_ref(),
-            last_eval_pos,
-        )),
+        policy: Some(PolicyState::of(world, learner.as_ref(), last_eval_pos)),
     })
 }

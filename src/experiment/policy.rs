@@ -11,8 +11,9 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
+pub use super::episode::PolicyState;
 use super::episode::{EpisodeRecord, RunError, RunResult};
 use super::seeds::repeat_stream;
 use crate::learner::registry::Registry;
@@ -20,31 +21,6 @@ use crate::learner::{Context, Learner, ModelState};
 use crate::sim::{Flight, Shot};
 use crate::task::{EnvContext, Launch, TargetContext};
 use crate::world::{World, WorldSpec};
-
-/// What a result file keeps for loading its learner back, beyond the episodes.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PolicyState {
-    /// The world's concrete spec (world-file TOML, hills listed).
-    pub world: String,
-    /// The learner's models and their hyperparameters at the end of the run.
-    pub models: Vec<ModelState>,
-    /// The evaluation stream's position (in 32-bit words, decimal) when the last checkpoint's
-    /// greedy searches began; none for a run without a checkpoint.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub eval_word_pos: Option<String>,
-}
-
-impl PolicyState {
-    /// Of `learner` at the end of a run in `world`, the last checkpoint's searches having begun
-    /// at word `eval_word_pos` of the evaluation stream.
-    pub fn of(world: &World, learner: &dyn Learner, eval_word_pos: Option<u128>) -> Self {
-        Self {
-            world: world.to_spec().to_toml(),
-            models: learner.models(),
-            eval_word_pos: eval_word_pos.map(|p| p.to_string()),
-        }
-    }
-}
 
 /// Why a policy could not be loaded or asked.
 #[derive(Debug, thiserror::Error)]
