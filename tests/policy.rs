@@ -119,6 +119,16 @@ fn the_saved_stream_position_and_hyperparameters_are_what_the_reload_checks() {
     let differ = launches.iter().zip(&last).filter(|(a, b)| a != b).count();
     assert!(differ > 0, "the stream position changed nothing");
 
+    let mut damaged = v.clone();
+    damaged["policy"]["eval_word_pos"] = serde_json::json!("12x");
+    assert!(std::fs::write(&file, damaged.to_string()).is_ok());
+    let err = Policy::load(&registry, &dir).err().map(|e| e.to_string());
+    assert!(
+        err.as_deref()
+            .is_some_and(|e| e.contains("eval_word_pos `12x` is not a whole number")),
+        "{err:?}"
+    );
+
     v["policy"]["models"][0]["spec"]["noise_sd"] = serde_json::json!(0.123);
     assert!(std::fs::write(&file, v.to_string()).is_ok());
     let err = Policy::load(&registry, &dir).err().map(|e| e.to_string());

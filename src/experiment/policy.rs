@@ -152,6 +152,7 @@ pub struct Policy {
     /// The learner as the run ended.
     pub learner: Box<dyn Learner>,
     state: PolicyState,
+    eval_word_pos: Option<u128>,
 }
 
 /// The shot of an episode as the learner was given it (the flight's trajectory and incidence are
@@ -199,6 +200,15 @@ impl Policy {
         let Some(state) = result.policy.clone() else {
             return Err(PolicyError::NoState(file));
         };
+        // Checked before any work: a position that is not a whole number is a damaged file, not
+        // a run without checkpoints.
+        let eval_word_pos = match state.eval_word_pos.as_deref() {
+            None => None,
+            Some(p) => Some(p.parse::<u128>().map_err(|_| PolicyError::Parse {
+                path: file.clone(),
+                message: format!("policy.eval_word_pos `{p}` is not a whole number"),
+            })?),
+        };
         let source = file.display().to_string();
         let world = WorldSpec::from_toml(&state.world, &source)
             .and_then(|spec| spec.check(&source, result.config.world_seed))
@@ -236,6 +246,7 @@ impl Policy {
             world,
             learner,
             state,
+            eval_word_pos,
         })
     }
 
@@ -298,10 +309,7 @@ impl Policy {
     pub fn grid(&self) -> Result<(Vec<Context>, Vec<Launch>), PolicyError> {
         let c = &self.result.config;
         let pos = self
-            .state
             .eval_word_pos
-            .as_deref()
-            .and_then(|p| p.parse::<u128>().ok())
             .ok_or_else(|| PolicyError::NoCheckpoint(self.path.clone()))?;
         let mut rng = repeat_stream(c.world_seed, c.repeat, "eval");
         rng.set_word_pos(pos);
