@@ -255,6 +255,57 @@ fn batched_prediction_equals_dense_formulas_and_single_points() {
     }
 }
 
+/// The outcome learner's screen scores means at many points from one kernel matrix and variances
+/// at a subset of its columns; both must be `predict`'s values exactly (the search's choices were
+/// made from `predict` before), for any subset of more than five columns, in any order.
+#[test]
+fn means_and_variances_from_one_kernel_matrix_equal_predict_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (n, t, m) = (120, 2, 90);
+    let x = random_points(&mut rng, n, 3, -3.0, 3.0);
+    let model = gp(
+        spec(Profile::SquaredExp, PriorMean::OutputMean),
+        &x,
+        outputs(&mut rng, n, t),
+    );
+    let cands = random_points(&mut rng, m, 3, -3.5, 3.5);
+    let kt = model.cross_raw(&cands).unwrap_or_else(|e| panic!("{e}"));
+    let means = model.means_of(&kt).unwrap_or_else(|e| panic!("{e}"));
+    let cols: Vec<usize> = (0..m).filter(|j| j % 3 != 1).rev().collect();
+    let vars = model
+        .latent_vars_of(&kt, &cols)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let sub: Vec<f64> = cols
+        .iter()
+        .flat_map(|&j| cands[3 * j..3 * j + 3].iter().copied())
+        .collect();
+    let full = model.predict(&cands).unwrap_or_else(|e| panic!("{e}"));
+    let of_sub = model.predict(&sub).unwrap_or_else(|e| panic!("{e}"));
+    for (k, &j) in cols.iter().enumerate() {
+        assert_eq!(
+            vars[k].to_bits(),
+            of_sub.var_latent[k].to_bits(),
+            "variance {j}"
+        );
+        assert_eq!(
+            vars[k].to_bits(),
+            full.var_latent[j].to_bits(),
+            "variance {j} in all"
+        );
+    }
+    for j in 0..m {
+        for c in 0..t {
+            assert_eq!(
+                means[(c, j)].to_bits(),
+                full.mean[(c, j)].to_bits(),
+                "mean {c},{j}"
+            );
+        }
+    }
+    assert!(model.latent_vars_of(&kt, &[m]).is_err());
+    assert!(model.means_of(&DMatrix::zeros(n + 1, 2)).is_err());
+}
+
 #[test]
 fn many_right_hand_sides_equal_one_at_a_time() {
     let mut rng = ChaCha8Rng::seed_from_u64(2);

@@ -175,6 +175,57 @@ impl Gp {
             .collect())
     }
 
+    /// K(X, X*) (n × m) at m raw points (row-major m × d), for [`Gp::means_of`] and
+    /// [`Gp::latent_vars_of`]: a search that screens many points by their means and scores a few
+    /// of them in full computes the kernel once.
+    pub fn cross_raw(&self, xs_raw: &[f64]) -> Result<DMatrix<f64>, GpError> {
+        let xs = self.scale_points(xs_raw)?;
+        Ok(self.cross(&xs))
+    }
+
+    /// Posterior means (t × m) from K(X, X*) of [`Gp::cross_raw`]; column for column the values
+    /// of [`Gp::predict`] at those points (each column is computed alone, the same way).
+    pub fn means_of(&self, kt: &DMatrix<f64>) -> Result<DMatrix<f64>, GpError> {
+        if kt.nrows() != self.len() {
+            return Err(GpError::Shape {
+                what: "K(X, X*) rows",
+                expected: self.len(),
+                got: kt.nrows(),
+            });
+        }
+        let mut mean = &self.current.alpha_t * kt;
+        for (c, mu) in self.current.means.iter().enumerate() {
+            mean.row_mut(c).add_scalar_mut(*mu);
+        }
+        Ok(mean)
+    }
+
+    /// Latent variances at columns `cols` of K(X, X*) of [`Gp::cross_raw`]; for more than
+    /// five columns the values of [`Gp::predict`] at those points (both take W·K* by the blocked
+    /// product, column by column alike).
+    pub fn latent_vars_of(&self, kt: &DMatrix<f64>, cols: &[usize]) -> Result<Vec<f64>, GpError> {
+        if kt.nrows() != self.len() {
+            return Err(GpError::Shape {
+                what: "K(X, X*) rows",
+                expected: self.len(),
+                got: kt.nrows(),
+            });
+        }
+        if let Some(&c) = cols.iter().find(|&&c| c >= kt.ncols()) {
+            return Err(GpError::Shape {
+                what: "K(X, X*) column",
+                expected: kt.ncols(),
+                got: c,
+            });
+        }
+        let sub = kt.select_columns(cols);
+        let v = self.factor.w_mul(&sub);
+        let kss = self.spec.kernel.diag();
+        Ok(v.column_iter()
+            .map(|c| (kss - c.norm_squared()).max(0.0))
+            .collect())
+    }
+
     /// Posterior means only (t × m) for `outputs`: O(m n (d + t)), no variance work.
     pub fn mean_for(&self, outputs: &Outputs, xs_raw: &[f64]) -> Result<DMatrix<f64>, GpError> {
         self.check_alpha(&outputs.alpha_t)?;

@@ -2,6 +2,7 @@
 //! by the mean part of E[R], per target its best candidates and points on its ridge, all scored
 //! in full in one batch, and the polishes of all targets in lockstep.
 
+use nalgebra::DMatrix;
 use rand::Rng;
 
 use super::{OutcomeLearner, RewardObjective, reward_moments};
@@ -43,9 +44,10 @@ impl OutcomeLearner {
     /// (κ = 0: greedy). The prediction does not depend on the target, so one candidate set serves
     /// them all: uniform candidates and the stored shots' launches in this environment (a real shot
     /// that landed near a target is a good start), scored first by the mean part of E[R] alone
-    /// (one mean-only prediction, no variance); each target's [`KEEP`] best are then scored in
-    /// full (one batched prediction for all targets), and the best `polish` of those polished with
-    /// gradients. A search other than `Polished` runs per target.
+    /// (one kernel matrix, means only); each target's [`KEEP`] best are then scored in full —
+    /// their variances from the same kernel matrix, once per candidate however many targets keep
+    /// it — with its ridge points (one batched prediction for all targets), and the best `polish`
+    /// of those polished with gradients. A search other than `Polished` runs per target.
     pub(super) fn best_in_env(
         &self,
         env: &[f64],
@@ -73,43 +75,71 @@ impl OutcomeLearner {
             pts.extend(to_array(&s.commanded));
         }
         let m = pts.len() / 3;
-        let Ok(mean) = self
+        // One kernel matrix for the screen and for the full scores of the kept candidates.
+        let Ok((kt, mean)) = self
             .gp
-            .mean_for(self.gp.outputs_ref(), &prefixed(env, &pts, 3))
+            .cross_raw(&prefixed(env, &pts, 3))
+            .and_then(|kt| self.gp.means_of(&kt).map(|mean| (kt, mean)))
         else {
             return vec![to_launch(&pts); targets.len()];
         };
-        // Per target: the best screened candidates, and points on its ridge (launches whose
-        // predicted impact is the target) started from the best candidate of each elevation band.
-        let per_target: Vec<Vec<f64>> = targets
-            .iter()
-            .map(|t| {
-                let v: Vec<f64> = (0..m)
-                    .map(|j| {
-                        let mu = [mean[(0, j)], mean[(1, j)]];
-                        reward_moments(&self.reward, t, mu, 0.0, &pts[3 * j..3 * j + 3]).0
-                    })
-                    .collect();
-                // The KEEP best in order: a partial selection, then a sort of those alone.
-                let mut idx: Vec<usize> = (0..m).collect();
-                let by_value = |a: &usize, b: &usize| v[*b].total_cmp(&v[*a]).then(a.cmp(b));
-                if m > KEEP {
-                    idx.select_nth_unstable_by(KEEP, by_value);
-                    idx.truncate(KEEP);
-                }
-                idx.sort_by(by_value);
-                let mut out: Vec<f64> = idx
-                    .iter()
-                    .flat_map(|&j| pts[3 * j..3 * j + 3].iter().copied())
-                    .collect();
-                out.extend(self.ridge_points(env, t, &pts, &v));
-                out
-            })
-            .collect();
-        let all: Vec<f64> = per_target.iter().flatten().copied().collect();
-        let Ok(full) = self.gp.predict(&prefixed(env, &all, 3)) else {
+        // Per target: the best screened candidates (indices into `pts`), and points on its ridge
+        // (launches whose predicted impact is the target) started from the best candidate of
+        // each elevation band.
+        // The posterior means and their Jacobians at the candidates the ridges start from,
+        // computed once however many targets start there.
+        let mut starts_at: Vec<Option<MeanGrad>> = vec![None; m];
+        let mut kept: Vec<Vec<usize>> = Vec::with_capacity(targets.len());
+        let mut ridges: Vec<Vec<f64>> = Vec::with_capacity(targets.len());
+        for t in targets {
+            let v: Vec<f64> = (0..m)
+                .map(|j| {
+                    let mu = [mean[(0, j)], mean[(1, j)]];
+                    reward_moments(&self.reward, t, mu, 0.0, &pts[3 * j..3 * j + 3]).0
+                })
+                .collect();
+            // The KEEP best in order: a partial selection, then a sort of those alone.
+            let mut idx: Vec<usize> = (0..m).collect();
+            let by_value = |a: &usize, b: &usize| v[*b].total_cmp(&v[*a]).then(a.cmp(b));
+            if m > KEEP {
+                idx.select_nth_unstable_by(KEEP, by_value);
+                idx.truncate(KEEP);
+            }
+            idx.sort_by(by_value);
+            ridges.push(self.ridge_points(env, t, &pts, &v, &mut starts_at));
+            kept.push(idx);
+        }
+        // The kept candidates' variances, each once however many targets keep it (its mean is
+        // the screen's); the ridge points in one batched prediction.
+        let mut union: Vec<usize> = kept.iter().flatten().copied().collect();
+        union.sort_unstable();
+        union.dedup();
+        let mut slot = vec![usize::MAX; m];
+        for (k, &j) in union.iter().enumerate() {
+            slot[j] = k;
+        }
+        // Both sets of variances come from one product with the factor, as `predict` took them
+        // from one before (its few-column path is never taken: the union alone has KEEP).
+        let all_ridges: Vec<f64> = ridges.iter().flatten().copied().collect();
+        let Ok((ridge_mean, vars)) =
+            self.gp
+                .cross_raw(&prefixed(env, &all_ridges, 3))
+                .and_then(|rk| {
+                    let mut both = DMatrix::zeros(kt.nrows(), union.len() + rk.ncols());
+                    for (k, &j) in union.iter().enumerate() {
+                        both.set_column(k, &kt.column(j));
+                    }
+                    both.columns_mut(union.len(), rk.ncols()).copy_from(&rk);
+                    let cols: Vec<usize> = (0..both.ncols()).collect();
+                    Ok((
+                        self.gp.means_of(&rk)?,
+                        self.gp.latent_vars_of(&both, &cols)?,
+                    ))
+                })
+        else {
             return vec![to_launch(&pts); targets.len()];
         };
+        let (kept_var, ridge_var) = vars.split_at(union.len());
         let objectives = RewardObjectives {
             per_target: targets
                 .iter()
@@ -120,20 +150,27 @@ impl OutcomeLearner {
         let mut offset = 0;
         let mut best: Vec<(Vec<f64>, f64)> = Vec::with_capacity(targets.len());
         let mut starts: Vec<Start> = Vec::new();
-        for (ti, (t, cands)) in targets.iter().zip(&per_target).enumerate() {
+        for (ti, ((t, idx), ridge)) in targets.iter().zip(&kept).zip(&ridges).enumerate() {
             let obj = &objectives.per_target[ti];
-            let values: Vec<f64> = cands
-                .chunks_exact(3)
-                .enumerate()
-                .map(|(k, th)| {
-                    let u = offset + k;
-                    let mu = [full.mean[(0, u)], full.mean[(1, u)]];
-                    let (mean, var) = reward_moments(&self.reward, t, mu, full.var_latent[u], th);
-                    obj.combine(mean, var)
-                })
-                .collect();
-            offset += values.len();
-            let (values, points) = spread_out(&self.sbox, &values, cands, polish.max(1));
+            let score = |mu: [f64; 2], var: f64, th: &[f64]| {
+                let (mean, var) = reward_moments(&self.reward, t, mu, var, th);
+                obj.combine(mean, var)
+            };
+            let mut cands: Vec<f64> = Vec::with_capacity(3 * idx.len() + ridge.len());
+            let mut values: Vec<f64> = Vec::with_capacity(idx.len() + ridge.len() / 3);
+            for &j in idx {
+                let th = &pts[3 * j..3 * j + 3];
+                cands.extend_from_slice(th);
+                values.push(score([mean[(0, j)], mean[(1, j)]], kept_var[slot[j]], th));
+            }
+            for (k, th) in ridge.chunks_exact(3).enumerate() {
+                let u = offset + k;
+                cands.extend_from_slice(th);
+                let mu = [ridge_mean[(0, u)], ridge_mean[(1, u)]];
+                values.push(score(mu, ridge_var[u], th));
+            }
+            offset += ridge.len() / 3;
+            let (values, points) = spread_out(&self.sbox, &values, &cands, polish.max(1));
             best.push((points[..3].to_vec(), values[0]));
             let pairs = values.iter().zip(points.chunks_exact(3)).take(polish);
             starts.extend(pairs.map(|(v, x)| Start {
@@ -163,6 +200,7 @@ impl OutcomeLearner {
         target: &TargetContext,
         pts: &[f64],
         values: &[f64],
+        starts_at: &mut [Option<MeanGrad>],
     ) -> Vec<f64> {
         let (lo, width) = (self.sbox.lo[0], self.sbox.width(0));
         let e = env.len();
@@ -177,11 +215,21 @@ impl OutcomeLearner {
         let mut out = Vec::with_capacity(3 * BANDS);
         for j in best.into_iter().flatten() {
             let mut x = [pts[3 * j], pts[3 * j + 1], pts[3 * j + 2]];
-            for _ in 0..RIDGE_STEPS {
-                let Ok((mu, g)) = self
-                    .gp
-                    .means_with_grad_for(self.gp.outputs_ref(), &prefixed(env, &x, 3))
-                else {
+            for step in 0..RIDGE_STEPS {
+                let at = |x: &[f64; 3]| {
+                    self.gp
+                        .means_with_grad_for(self.gp.outputs_ref(), &prefixed(env, x, 3))
+                        .ok()
+                };
+                let found = if step == 0 {
+                    if starts_at[j].is_none() {
+                        starts_at[j] = at(&x);
+                    }
+                    starts_at[j].clone()
+                } else {
+                    at(&x)
+                };
+                let Some((mu, g)) = found else {
                     break;
                 };
                 let r = [mu[0] - target.x_m, mu[1] - target.y_m];
@@ -208,6 +256,9 @@ impl OutcomeLearner {
         out
     }
 }
+
+/// The posterior means of the impact and their Jacobian at one point.
+type MeanGrad = (Vec<f64>, DMatrix<f64>);
 
 /// Elevation bands of the ridge search, and its Gauss–Newton steps.
 const BANDS: usize = 16;
