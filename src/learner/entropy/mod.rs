@@ -26,8 +26,8 @@ use serde::{Deserialize, Serialize};
 
 mod sampling;
 
+use sampling::{add_to_rows, by_value, envelope_winners, joint_samples, normals};
 pub use sampling::{argmax_frequencies, entropy, pivoted_cholesky, weighted_without_replacement};
-use sampling::{by_value, envelope_winners, joint_samples, normals};
 
 use super::Settings;
 use super::optimise::{Objective, Search, SearchBox, uniform_points};
@@ -172,6 +172,8 @@ pub struct EntropySearch<'a> {
     xi: Vec<f64>,
     eta: Vec<f64>,
     fantasy_z: Vec<f64>,
+    /// Per count k of S samples: k / S and its logarithm (floored at [`LOG_ZERO`]).
+    log_freq: Vec<(f64, f64)>,
 }
 
 impl<'a> EntropySearch<'a> {
@@ -198,9 +200,16 @@ impl<'a> EntropySearch<'a> {
         fantasy_z.sort_by(f64::total_cmp);
         let mut beliefs = Vec::with_capacity(contexts.len());
         for (c, (prefix, column)) in contexts.iter().enumerate() {
+            // The `keep` best by mean, best first, ties in pool order: a partial selection, then
+            // a sort of those alone (the same order as a stable sort of the whole pool).
             let mut order: Vec<usize> = (0..pool.len() / td).collect();
-            order.sort_by(|&a, &b| means[(c, b)].total_cmp(&means[(c, a)]));
-            order.truncate(keep);
+            let by_mean =
+                |a: &usize, b: &usize| means[(c, *b)].total_cmp(&means[(c, *a)]).then(a.cmp(b));
+            if order.len() > keep {
+                order.select_nth_unstable_by(keep, by_mean);
+                order.truncate(keep);
+            }
+            order.sort_by(by_mean);
             let chosen: Vec<usize> =
                 rand::seq::index::sample(rng, order.len(), spec.preselect.min(order.len()))
                     .into_iter()
@@ -238,6 +247,12 @@ impl<'a> EntropySearch<'a> {
             xi,
             eta,
             fantasy_z,
+            log_freq: (0..=spec.samples)
+                .map(|k| {
+                    let p = k as f64 / spec.samples.max(1) as f64;
+                    (p, p.ln().max(LOG_ZERO))
+                })
+                .collect(),
         })
     }
 
@@ -369,24 +384,25 @@ impl<'a> EntropySearch<'a> {
             g.iter().copied().fold(f64::INFINITY, f64::min),
         );
         let mut counts = vec![0usize; r * jn];
+        // Samples whose leader stays on top for every fantasy, counted once per leader.
+        let mut stay = vec![0usize; r];
         let mut deltas = vec![0.0; jn];
         let mut winners = vec![0usize; jn];
         let (mut sub_f, mut sub_g, mut sub_i) = (Vec::new(), Vec::new(), Vec::new());
+        let (z_lo, z_hi) = (self.fantasy_z[0], self.fantasy_z[jn - 1]);
+        let f_all = b.f.as_slice();
         for (s, az_s) in az.enumerate() {
             // ỹ_s − m_q: the query's observation in this sample, jointly with F's column; the
             // shift of each fantasy is y_j − ỹ_s, ascending with the sorted fantasy normals.
             let base = u.observed(az_s, self.xi[s], self.eta[s]);
-            for (d, zj) in deltas.iter_mut().zip(&self.fantasy_z) {
-                *d = zj * u.sd_f - base;
-            }
+            let (lo, hi) = (z_lo * u.sd_f - base, z_hi * u.sd_f - base);
             let order = &b.order[s * r..(s + 1) * r];
             let w0 = order[0] as usize;
-            let (lo, hi) = (deltas[0], deltas[jn - 1]);
             // A representer whose value is more than `cutoff` below the leader's cannot pass it
             // for any shift in [lo, hi] (the lines are linear in the shift).
             let reach = lo.abs().max(hi.abs());
             let cutoff = reach * (gmax - g[w0]).max(g[w0] - gmin);
-            let col = b.f.column(s);
+            let col = &f_all[s * r..(s + 1) * r];
             let rest_ok = order
                 .get(LEADERS)
                 .is_none_or(|&k| col[w0] - col[k as usize] > cutoff);
@@ -399,10 +415,11 @@ impl<'a> EntropySearch<'a> {
                     gap + e * lo >= 0.0 && gap + e * hi >= 0.0
                 });
             if stays {
-                for j in 0..jn {
-                    counts[j * r + w0] += 1;
-                }
+                stay[w0] += 1;
                 continue;
+            }
+            for (d, zj) in deltas.iter_mut().zip(&self.fantasy_z) {
+                *d = zj * u.sd_f - base;
             }
             // The envelope among those within reach of the leader only, best first.
             sub_f.clear();
@@ -422,16 +439,30 @@ impl<'a> EntropySearch<'a> {
                 counts[j * r + sub_i[*w]] += 1;
             }
         }
-        let n = b.f.ncols().max(1) as f64;
+        for row in counts.chunks_exact_mut(r) {
+            for (c, k) in row.iter_mut().zip(&stay) {
+                *c += k;
+            }
+        }
         let mut total = 0.0;
         for j in 0..jn {
-            let p: Vec<f64> = counts[j * r..(j + 1) * r]
-                .iter()
-                .map(|&k| k as f64 / n)
-                .collect();
-            total += entropy(&p, &b.log_u) - b.entropy;
+            total += self.count_entropy(&counts[j * r..(j + 1) * r], &b.log_u) - b.entropy;
         }
         total / jn.max(1) as f64
+    }
+
+    /// [`entropy`] of the frequencies `counts / S` (S samples), to the bit: p log p of a count
+    /// taken from a table made once per search, not a logarithm per representer and fantasy.
+    fn count_entropy(&self, counts: &[usize], log_u: &[f64]) -> f64 {
+        -counts
+            .iter()
+            .zip(log_u)
+            .filter(|(k, _)| **k > 0)
+            .map(|(&k, lu)| {
+                let (p, log_p) = self.log_freq[k];
+                p * (log_p + lu)
+            })
+            .sum::<f64>()
     }
 }
 
@@ -455,9 +486,8 @@ impl ContextBelief {
         }
         let factor = Factor::new(&cov)?;
         let mut f = factor.l() * z.rows(0, r);
-        for (i, mut row) in f.row_iter_mut().enumerate() {
-            row.add_scalar_mut(mean[(column, i)]);
-        }
+        let offsets: Vec<f64> = mean.row(column).iter().copied().collect();
+        add_to_rows(&mut f, &offsets);
         let p_opt = argmax_frequencies(&f);
         let order = f
             .column_iter()

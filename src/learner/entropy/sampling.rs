@@ -99,10 +99,19 @@ pub(super) fn joint_samples(
     let l = pivoted_cholesky(&cov, tol);
     let r = l.ncols().min(z.nrows());
     let mut f = l.columns(0, r) * z.rows(0, r);
-    for (i, mut row) in f.row_iter_mut().enumerate() {
-        row.add_scalar_mut(mean[(column, i)]);
-    }
+    let offsets: Vec<f64> = mean.row(column).iter().copied().collect();
+    add_to_rows(&mut f, &offsets);
     Ok(f)
+}
+
+/// Adds `offsets[i]` to every entry of row i, column by column (the matrix is column-major: a
+/// row at a time strides through memory).
+pub(super) fn add_to_rows(f: &mut DMatrix<f64>, offsets: &[f64]) {
+    for mut col in f.column_iter_mut() {
+        for (v, o) in col.iter_mut().zip(offsets) {
+            *v += o;
+        }
+    }
 }
 
 /// The line on top of the lines f_r + g_r x at each of `xs` (ascending), given `w0`, the line on
