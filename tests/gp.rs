@@ -273,7 +273,7 @@ fn means_and_variances_from_one_kernel_matrix_equal_predict_bit_for_bit() {
     let means = model.means_of(&kt).unwrap_or_else(|e| panic!("{e}"));
     let cols: Vec<usize> = (0..m).filter(|j| j % 3 != 1).rev().collect();
     let vars = model
-        .latent_vars_of(&kt, &cols)
+        .latent_vars_of(&kt.select_columns(&cols))
         .unwrap_or_else(|e| panic!("{e}"));
     let sub: Vec<f64> = cols
         .iter()
@@ -302,7 +302,7 @@ fn means_and_variances_from_one_kernel_matrix_equal_predict_bit_for_bit() {
             );
         }
     }
-    assert!(model.latent_vars_of(&kt, &[m]).is_err());
+    assert!(model.latent_vars_of(&DMatrix::zeros(n - 1, 7)).is_err());
     assert!(model.means_of(&DMatrix::zeros(n + 1, 2)).is_err());
 }
 

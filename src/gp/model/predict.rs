@@ -44,21 +44,33 @@ impl Gp {
         self.check_alpha(alpha_t)?;
         let xs = self.scale_points(xs_raw)?;
         let kt = self.cross(&xs);
-        let m = kt.ncols();
-        let mut mean = alpha_t * &kt;
-        for (c, mu) in means.iter().enumerate() {
-            mean.row_mut(c).add_scalar_mut(*mu);
-        }
-        let v = self.factor.w_mul(&kt);
-        let kss = self.spec.kernel.diag();
-        let var_latent = (0..m)
-            .map(|j| (kss - v.column(j).norm_squared()).max(0.0))
-            .collect();
         Ok(Prediction {
-            mean,
-            var_latent,
+            mean: means_from_cross(&kt, means, alpha_t),
+            var_latent: self.vars_from_cross(&kt),
             noise_var: self.spec.noise_sd * self.spec.noise_sd,
         })
+    }
+
+    /// Latent variances from K(X, X*): k** − |W k*|² per column, floored at 0.
+    fn vars_from_cross(&self, kt: &DMatrix<f64>) -> Vec<f64> {
+        let v = self.factor.w_mul(kt);
+        let kss = self.spec.kernel.diag();
+        v.column_iter()
+            .map(|c| (kss - c.norm_squared()).max(0.0))
+            .collect()
+    }
+
+    /// K(X, X*) given by a caller has one row per training point.
+    fn check_cross(&self, kt: &DMatrix<f64>) -> Result<(), GpError> {
+        if kt.nrows() == self.len() {
+            Ok(())
+        } else {
+            Err(GpError::Shape {
+                what: "K(X, X*) rows",
+                expected: self.len(),
+                got: kt.nrows(),
+            })
+        }
     }
 
     /// Means, latent variance and their gradients in the raw inputs at one point.
@@ -183,58 +195,34 @@ impl Gp {
         Ok(self.cross(&xs))
     }
 
-    /// Posterior means (t × m) from K(X, X*) of [`Gp::cross_raw`]; column for column the values
-    /// of [`Gp::predict`] at those points (each column is computed alone, the same way).
+    /// Posterior means (t × m) from K(X, X*) of [`Gp::cross_raw`]: the values of [`Gp::predict`]
+    /// at those points, bit for bit (the same function computes both; each column alone).
     pub fn means_of(&self, kt: &DMatrix<f64>) -> Result<DMatrix<f64>, GpError> {
-        if kt.nrows() != self.len() {
-            return Err(GpError::Shape {
-                what: "K(X, X*) rows",
-                expected: self.len(),
-                got: kt.nrows(),
-            });
-        }
-        let mut mean = &self.current.alpha_t * kt;
-        for (c, mu) in self.current.means.iter().enumerate() {
-            mean.row_mut(c).add_scalar_mut(*mu);
-        }
-        Ok(mean)
+        self.check_cross(kt)?;
+        Ok(means_from_cross(
+            kt,
+            &self.current.means,
+            &self.current.alpha_t,
+        ))
     }
 
-    /// Latent variances at columns `cols` of K(X, X*) of [`Gp::cross_raw`]; for more than
-    /// five columns the values of [`Gp::predict`] at those points (both take W·K* by the blocked
-    /// product, column by column alike).
-    pub fn latent_vars_of(&self, kt: &DMatrix<f64>, cols: &[usize]) -> Result<Vec<f64>, GpError> {
-        if kt.nrows() != self.len() {
-            return Err(GpError::Shape {
-                what: "K(X, X*) rows",
-                expected: self.len(),
-                got: kt.nrows(),
-            });
-        }
-        if let Some(&c) = cols.iter().find(|&&c| c >= kt.ncols()) {
-            return Err(GpError::Shape {
-                what: "K(X, X*) column",
-                expected: kt.ncols(),
-                got: c,
-            });
-        }
-        let sub = kt.select_columns(cols);
-        let v = self.factor.w_mul(&sub);
-        let kss = self.spec.kernel.diag();
-        Ok(v.column_iter()
-            .map(|c| (kss - c.norm_squared()).max(0.0))
-            .collect())
+    /// Latent variances from K(X, X*) of [`Gp::cross_raw`] (or columns of it the caller chose):
+    /// for more than five columns the values of [`Gp::predict`] at those points, bit for bit
+    /// (the same function computes both; the blocked product with W treats each column alike).
+    pub fn latent_vars_of(&self, kt: &DMatrix<f64>) -> Result<Vec<f64>, GpError> {
+        self.check_cross(kt)?;
+        Ok(self.vars_from_cross(kt))
     }
 
     /// Posterior means only (t × m) for `outputs`: O(m n (d + t)), no variance work.
     pub fn mean_for(&self, outputs: &Outputs, xs_raw: &[f64]) -> Result<DMatrix<f64>, GpError> {
         self.check_alpha(&outputs.alpha_t)?;
         let xs = self.scale_points(xs_raw)?;
-        let mut mean = &outputs.alpha_t * self.cross(&xs);
-        for (c, mu) in outputs.means.iter().enumerate() {
-            mean.row_mut(c).add_scalar_mut(*mu);
-        }
-        Ok(mean)
+        Ok(means_from_cross(
+            &self.cross(&xs),
+            &outputs.means,
+            &outputs.alpha_t,
+        ))
     }
 
     /// Mean of output column `column` and its gradient in the raw inputs at one point: O(n d).
@@ -489,4 +477,13 @@ impl Gp {
         }
         Ok(s)
     }
+}
+
+/// Posterior means (t × m) from K(X, X*): αᵀ K* plus each output's prior mean.
+fn means_from_cross(kt: &DMatrix<f64>, means: &[f64], alpha_t: &DMatrix<f64>) -> DMatrix<f64> {
+    let mut mean = alpha_t * kt;
+    for (c, mu) in means.iter().enumerate() {
+        mean.row_mut(c).add_scalar_mut(*mu);
+    }
+    mean
 }

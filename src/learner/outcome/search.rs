@@ -85,9 +85,8 @@ impl OutcomeLearner {
         };
         // Per target: the best screened candidates (indices into `pts`), and points on its ridge
         // (launches whose predicted impact is the target) started from the best candidate of
-        // each elevation band.
-        // The posterior means and their Jacobians at the candidates the ridges start from,
-        // computed once however many targets start there.
+        // each elevation band; the posterior means and Jacobians where ridges start are computed
+        // once however many targets start there.
         let mut starts_at: Vec<Option<MeanGrad>> = vec![None; m];
         let mut kept: Vec<Vec<usize>> = Vec::with_capacity(targets.len());
         let mut ridges: Vec<Vec<f64>> = Vec::with_capacity(targets.len());
@@ -110,7 +109,8 @@ impl OutcomeLearner {
             kept.push(idx);
         }
         // The kept candidates' variances, each once however many targets keep it (its mean is
-        // the screen's); the ridge points in one batched prediction.
+        // the screen's), and the ridge points' in the same product with the factor, as one
+        // `predict` took them before (never the few-column path: the union alone has KEEP).
         let mut union: Vec<usize> = kept.iter().flatten().copied().collect();
         union.sort_unstable();
         union.dedup();
@@ -118,24 +118,16 @@ impl OutcomeLearner {
         for (k, &j) in union.iter().enumerate() {
             slot[j] = k;
         }
-        // Both sets of variances come from one product with the factor, as `predict` took them
-        // from one before (its few-column path is never taken: the union alone has KEEP).
         let all_ridges: Vec<f64> = ridges.iter().flatten().copied().collect();
-        let Ok((ridge_mean, vars)) =
-            self.gp
-                .cross_raw(&prefixed(env, &all_ridges, 3))
-                .and_then(|rk| {
-                    let mut both = DMatrix::zeros(kt.nrows(), union.len() + rk.ncols());
-                    for (k, &j) in union.iter().enumerate() {
-                        both.set_column(k, &kt.column(j));
-                    }
-                    both.columns_mut(union.len(), rk.ncols()).copy_from(&rk);
-                    let cols: Vec<usize> = (0..both.ncols()).collect();
-                    Ok((
-                        self.gp.means_of(&rk)?,
-                        self.gp.latent_vars_of(&both, &cols)?,
-                    ))
-                })
+        let Ok(rk) = self.gp.cross_raw(&prefixed(env, &all_ridges, 3)) else {
+            return vec![to_launch(&pts); targets.len()];
+        };
+        let mut both = DMatrix::zeros(kt.nrows(), union.len() + rk.ncols());
+        for (k, &j) in union.iter().enumerate() {
+            both.set_column(k, &kt.column(j));
+        }
+        both.columns_mut(union.len(), rk.ncols()).copy_from(&rk);
+        let (Ok(ridge_mean), Ok(vars)) = (self.gp.means_of(&rk), self.gp.latent_vars_of(&both))
         else {
             return vec![to_launch(&pts); targets.len()];
         };
@@ -213,14 +205,14 @@ impl OutcomeLearner {
             }
         }
         let mut out = Vec::with_capacity(3 * BANDS);
+        let at = |x: &[f64; 3]| {
+            self.gp
+                .means_with_grad_for(self.gp.outputs_ref(), &prefixed(env, x, 3))
+                .ok()
+        };
         for j in best.into_iter().flatten() {
             let mut x = [pts[3 * j], pts[3 * j + 1], pts[3 * j + 2]];
             for step in 0..RIDGE_STEPS {
-                let at = |x: &[f64; 3]| {
-                    self.gp
-                        .means_with_grad_for(self.gp.outputs_ref(), &prefixed(env, x, 3))
-                        .ok()
-                };
                 let found = if step == 0 {
                     if starts_at[j].is_none() {
                         starts_at[j] = at(&x);
