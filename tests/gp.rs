@@ -307,6 +307,51 @@ fn means_and_variances_from_one_kernel_matrix_equal_predict_bit_for_bit() {
 }
 
 #[test]
+fn a_kept_mean_and_its_gradient_equal_the_fresh_ones_bit_for_bit() {
+    // The polish takes the value from mean_kept_for and the gradient from mean_grad_with; the
+    // searches' results stay those of mean_for and mean_with_grad_for only if both agree with
+    // them in every bit (a periodic coordinate included, both profiles, every output column).
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let (n, t) = (90, 3);
+    let x = random_points(&mut rng, n, 3, -3.0, 3.0);
+    let y = outputs(&mut rng, n, t);
+    for profile in [Profile::SquaredExp, Profile::Matern52] {
+        let model = gp(spec(profile, PriorMean::OutputMean), &x, y.clone());
+        let out = model.outputs_ref();
+        for _ in 0..25 {
+            let p = random_points(&mut rng, 1, 3, -9.0, 9.0);
+            let fresh = model.mean_for(out, &p).unwrap_or_else(|e| panic!("{e}"));
+            for c in 0..t {
+                let (m, kept) = model
+                    .mean_kept_for(out, c, &p)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                assert_eq!(m.to_bits(), fresh[(c, 0)].to_bits(), "{profile:?} mean {c}");
+                let (_, g_fresh) = model
+                    .mean_with_grad_for(out, c, &p)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                let g = model
+                    .mean_grad_with(out, c, &p, &kept)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&g), bits(&g_fresh), "{profile:?} gradient {c}");
+                // Factors from another point give another gradient: they are used.
+                let q = random_points(&mut rng, 1, 3, -3.0, 3.0);
+                let (_, other) = model
+                    .mean_kept_for(out, c, &q)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                let g_other = model
+                    .mean_grad_with(out, c, &p, &other)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                assert_ne!(bits(&g_other), bits(&g_fresh));
+            }
+        }
+        assert!(model.mean_kept_for(out, t, &x[..3]).is_err());
+        assert!(model.mean_kept_for(out, 0, &x[..6]).is_err());
+        assert!(model.mean_grad_with(out, 0, &x[..3], &[1.0; 4]).is_err());
+    }
+}
+
+#[test]
 fn many_right_hand_sides_equal_one_at_a_time() {
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let (n, t) = (50, 8);

@@ -222,6 +222,29 @@ impl Objective for Acq<'_> {
             Err(_) => (f64::NEG_INFINITY, vec![0.0; 3]),
         }
     }
+
+    fn value_kept(&self, theta: &[f64]) -> (f64, Option<Vec<f64>>) {
+        if self.acq.needs_variance() {
+            return (self.values(theta)[0], None);
+        }
+        let x = input(&self.target, self.env, theta);
+        match self.gp.mean_kept_for(self.gp.outputs_ref(), 0, &x) {
+            Ok((m, kept)) => (m, Some(kept)),
+            Err(_) => (f64::NEG_INFINITY, None),
+        }
+    }
+
+    fn grad_after(&self, theta: &[f64], kept: &[f64]) -> Vec<f64> {
+        if self.acq.needs_variance() {
+            return self.value_grad(theta).1;
+        }
+        let o = 2 + self.env.len();
+        let x = input(&self.target, self.env, theta);
+        match self.gp.mean_grad_with(self.gp.outputs_ref(), 0, &x, kept) {
+            Ok(g) => g[o..o + 3].to_vec(),
+            Err(_) => vec![0.0; 3],
+        }
+    }
 }
 
 impl Bocps {

@@ -328,6 +328,29 @@ impl Objective for Acq<'_> {
             Err(_) => (f64::NEG_INFINITY, vec![0.0; 3]),
         }
     }
+
+    fn value_kept(&self, theta: &[f64]) -> (f64, Option<Vec<f64>>) {
+        if self.acq.needs_variance() {
+            return (self.values(theta)[0], None);
+        }
+        let x = prefixed(self.env, theta, 3);
+        match self.gp.mean_kept_for(self.outputs, self.column, &x) {
+            Ok((m, kept)) => (m, Some(kept)),
+            Err(_) => (f64::NEG_INFINITY, None),
+        }
+    }
+
+    fn grad_after(&self, theta: &[f64], kept: &[f64]) -> Vec<f64> {
+        if self.acq.needs_variance() {
+            return self.value_grad(theta).1;
+        }
+        let x = prefixed(self.env, theta, 3);
+        let e = self.env.len();
+        match self.gp.mean_grad_with(self.outputs, self.column, &x, kept) {
+            Ok(g) => g[e..e + 3].to_vec(),
+            Err(_) => vec![0.0; 3],
+        }
+    }
 }
 
 impl Learner for Fcps {

@@ -9,6 +9,8 @@
 //! launch, [`Search::DirectPolished`] for a greedy one; [`Search::RandomBudget`] spends DIRECT's
 //! evaluation counts on random points instead (not the authors' search; kept to compare).
 
+use std::cell::RefCell;
+
 use argmin::core::{CostFunction, Executor, Gradient, State};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
 use argmin::solver::quasinewton::LBFGS;
@@ -24,6 +26,17 @@ pub trait Objective {
     fn values(&self, points: &[f64]) -> Vec<f64>;
     /// Value and gradient (d values) at one point.
     fn value_grad(&self, x: &[f64]) -> (f64, Vec<f64>);
+    /// The value at one point (`values(x)[0]`, bit for bit), with what
+    /// [`Objective::grad_after`] can reuse for the gradient at the same point (`None`: nothing
+    /// kept). A line search asks for the value and then the gradient at each point it tries.
+    fn value_kept(&self, x: &[f64]) -> (f64, Option<Vec<f64>>) {
+        (self.values(x)[0], None)
+    }
+    /// The gradient at `x` from what [`Objective::value_kept`] kept there: `value_grad(x).1`,
+    /// bit for bit.
+    fn grad_after(&self, x: &[f64], _kept: &[f64]) -> Vec<f64> {
+        self.value_grad(x).1
+    }
 }
 
 /// A box of any dimension: per coordinate a closed interval, or one period of a periodic
@@ -258,7 +271,11 @@ pub fn polish_plain(
     iters: u64,
 ) -> (Vec<f64>, f64) {
     let v0 = obj.values(&start)[0];
-    let run = Executor::new(Plain { obj }, LBFGS::new(MoreThuenteLineSearch::new(), 5))
+    let plain = Plain {
+        obj,
+        memo: Memo::default(),
+    };
+    let run = Executor::new(plain, LBFGS::new(MoreThuenteLineSearch::new(), 5))
         .configure(|s| s.param(start.clone()).max_iters(iters))
         .timer(false)
         .run();
@@ -283,16 +300,57 @@ pub fn polish_plain(
     }
 }
 
+/// What a polish remembers of its last points: the line search asks for the value and then the
+/// gradient at each point it tries, and L-BFGS asks for the gradient at the accepted point again.
+/// The gradient comes from the work the value kept ([`Objective::value_kept`]) and is computed
+/// once per point; the same numbers, bit for bit, as asking the objective each time.
+#[derive(Default)]
+struct Memo {
+    /// The parameter of the last value and what the objective kept there.
+    kept: RefCell<Option<(Vec<f64>, Vec<f64>)>>,
+    /// The parameter of the last gradient and the gradient.
+    grad: RefCell<Option<(Vec<f64>, Vec<f64>)>>,
+}
+
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+impl Memo {
+    /// The objective's value at `x` (the polish's parameter `param` maps to it).
+    fn value(&self, obj: &dyn Objective, param: &[f64], x: &[f64]) -> f64 {
+        let (v, kept) = obj.value_kept(x);
+        *self.kept.borrow_mut() = kept.map(|k| (param.to_vec(), k));
+        v
+    }
+
+    /// The gradient at `x` (the polish's parameter `param` maps to it).
+    fn grad(&self, obj: &dyn Objective, param: &[f64], x: &[f64]) -> Vec<f64> {
+        if let Some((p, g)) = &*self.grad.borrow()
+            && same_bits(p, param)
+        {
+            return g.clone();
+        }
+        let g = match &*self.kept.borrow() {
+            Some((p, kept)) if same_bits(p, param) => obj.grad_after(x, kept),
+            _ => obj.value_grad(x).1,
+        };
+        *self.grad.borrow_mut() = Some((param.to_vec(), g.clone()));
+        g
+    }
+}
+
 /// The objective in its own coordinates, negated for argmin's minimisers.
 struct Plain<'a> {
     obj: &'a dyn Objective,
+    memo: Memo,
 }
 
 impl CostFunction for Plain<'_> {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, x: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        Ok(-self.obj.values(x)[0])
+        Ok(-self.memo.value(self.obj, x, x))
     }
 }
 
@@ -300,7 +358,12 @@ impl Gradient for Plain<'_> {
     type Param = Vec<f64>;
     type Gradient = Vec<f64>;
     fn gradient(&self, x: &Vec<f64>) -> Result<Vec<f64>, argmin::core::Error> {
-        Ok(self.obj.value_grad(x).1.into_iter().map(|g| -g).collect())
+        Ok(self
+            .memo
+            .grad(self.obj, x, x)
+            .into_iter()
+            .map(|g| -g)
+            .collect())
     }
 }
 
@@ -329,6 +392,7 @@ pub fn polish_best(
 struct Polish<'a> {
     obj: &'a dyn Objective,
     sbox: &'a SearchBox,
+    memo: Memo,
 }
 
 fn sigmoid(u: f64) -> f64 {
@@ -390,7 +454,7 @@ impl CostFunction for Polish<'_> {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, u: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        Ok(-self.obj.values(&self.sbox.from_free(u))[0])
+        Ok(-self.memo.value(self.obj, u, &self.sbox.from_free(u)))
     }
 }
 
@@ -398,7 +462,7 @@ impl Gradient for Polish<'_> {
     type Param = Vec<f64>;
     type Gradient = Vec<f64>;
     fn gradient(&self, u: &Vec<f64>) -> Result<Vec<f64>, argmin::core::Error> {
-        let (_, g) = self.obj.value_grad(&self.sbox.from_free(u));
+        let g = self.memo.grad(self.obj, u, &self.sbox.from_free(u));
         let neg: Vec<f64> = g.iter().map(|v| -v).collect();
         Ok(self.sbox.free_gradient(u, &neg))
     }
@@ -414,7 +478,11 @@ pub fn polish_one(
     let u0 = sbox.to_free(&start);
     let v0 = obj.values(&start)[0];
     let run = Executor::new(
-        Polish { obj, sbox },
+        Polish {
+            obj,
+            sbox,
+            memo: Memo::default(),
+        },
         LBFGS::new(MoreThuenteLineSearch::new(), 5),
     )
     .configure(|s| s.param(u0).max_iters(iters))

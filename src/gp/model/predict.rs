@@ -259,6 +259,97 @@ impl Gp {
         Ok((mean, grad))
     }
 
+    /// Mean of output column `column` at one point — [`Gp::mean_for`]'s value there, bit for bit
+    /// — and, per training point, the kernel's factor that [`Gp::mean_grad_with`] needs to give
+    /// the gradient at the same point without evaluating the kernel again (a line search asks
+    /// for the value and then the gradient at each of its points).
+    pub fn mean_kept_for(
+        &self,
+        outputs: &Outputs,
+        column: usize,
+        x_raw: &[f64],
+    ) -> Result<(f64, Vec<f64>), GpError> {
+        self.check_alpha(&outputs.alpha_t)?;
+        let xs = self.one_point(x_raw, outputs, column)?;
+        let px = self.phases_of(&xs);
+        let kp = self.spec.kernel.prepared();
+        let mut factors = Vec::with_capacity(self.len());
+        let kt = DMatrix::from_iterator(
+            self.len(),
+            1,
+            self.training().map(|(xi, pi)| {
+                // The order of `cross`, so the column is its column.
+                let (k, f) = kp.eval_keep(xi, pi, &xs, &px);
+                factors.push(f);
+                k
+            }),
+        );
+        let mean = means_from_cross(&kt, &outputs.means, &outputs.alpha_t);
+        Ok((mean[(column, 0)], factors))
+    }
+
+    /// The gradient of output column `column`'s mean in the raw inputs at `x_raw`, from the
+    /// factors [`Gp::mean_kept_for`] returned at the same point: [`Gp::mean_with_grad_for`]'s
+    /// gradient bit for bit, O(n d) with no kernel evaluation.
+    pub fn mean_grad_with(
+        &self,
+        outputs: &Outputs,
+        column: usize,
+        x_raw: &[f64],
+        factors: &[f64],
+    ) -> Result<Vec<f64>, GpError> {
+        self.check_alpha(&outputs.alpha_t)?;
+        if factors.len() != self.len() {
+            return Err(GpError::Shape {
+                what: "kept kernel factors",
+                expected: self.len(),
+                got: factors.len(),
+            });
+        }
+        let xs = self.one_point(x_raw, outputs, column)?;
+        let d = self.dim;
+        let mut g = vec![0.0; d];
+        let mut grad = vec![0.0; d];
+        let px = self.phases_of(&xs);
+        let kp = self.spec.kernel.prepared();
+        for (i, ((xi, pi), &f)) in self.training().zip(factors).enumerate() {
+            let a = outputs.alpha_t[(column, i)];
+            kp.grad_a_with(&xs, &px, xi, pi, f, &mut g);
+            for (gr, gk) in grad.iter_mut().zip(&g) {
+                *gr += a * gk;
+            }
+        }
+        for (gr, s) in grad.iter_mut().zip(&self.spec.scaling.scale) {
+            *gr *= s;
+        }
+        Ok(grad)
+    }
+
+    /// One raw point scaled, for an output column `outputs` has.
+    fn one_point(
+        &self,
+        x_raw: &[f64],
+        outputs: &Outputs,
+        column: usize,
+    ) -> Result<Vec<f64>, GpError> {
+        if column >= outputs.alpha_t.nrows() {
+            return Err(GpError::Shape {
+                what: "output column",
+                expected: outputs.alpha_t.nrows(),
+                got: column,
+            });
+        }
+        let xs = self.scale_points(x_raw)?;
+        if xs.len() != self.dim {
+            return Err(GpError::Shape {
+                what: "point",
+                expected: self.dim,
+                got: xs.len(),
+            });
+        }
+        Ok(xs)
+    }
+
     /// Means of every output column (t) and their gradients in the raw inputs (t × d) at one
     /// point: O(n d t), no variance work.
     pub fn means_with_grad_for(
