@@ -307,7 +307,7 @@ fn means_and_variances_from_one_kernel_matrix_equal_predict_bit_for_bit() {
 }
 
 #[test]
-fn a_kept_mean_and_its_gradient_equal_the_fresh_ones_bit_for_bit() {
+fn kept_predictions_and_their_gradients_equal_the_fresh_ones_bit_for_bit() {
     // The polish takes the value from mean_kept_for and the gradient from mean_grad_with; the
     // searches' results stay those of mean_for and mean_with_grad_for only if both agree with
     // them in every bit (a periodic coordinate included, both profiles, every output column).
@@ -345,6 +345,39 @@ fn a_kept_mean_and_its_gradient_equal_the_fresh_ones_bit_for_bit() {
                 assert_ne!(bits(&g_other), bits(&g_fresh));
             }
         }
+        // The same for the whole prediction (the variance's training search).
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for _ in 0..25 {
+            let p = random_points(&mut rng, 1, 3, -9.0, 9.0);
+            let fresh = model.predict_for(out, &p).unwrap_or_else(|e| panic!("{e}"));
+            let (kept_p, kept) = model
+                .predict_kept_for(out, &p)
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(bits(kept_p.mean.as_slice()), bits(fresh.mean.as_slice()));
+            assert_eq!(bits(&kept_p.var_latent), bits(&fresh.var_latent));
+            let g_fresh = model
+                .predict_with_grad_for(out, &p)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let g = model
+                .predict_grad_with(out, &p, &kept)
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(bits(&g.mean), bits(&g_fresh.mean), "{profile:?}");
+            assert_eq!(
+                bits(g.mean_grad.as_slice()),
+                bits(g_fresh.mean_grad.as_slice())
+            );
+            assert_eq!(g.var_latent.to_bits(), g_fresh.var_latent.to_bits());
+            assert_eq!(bits(&g.var_grad), bits(&g_fresh.var_grad), "{profile:?}");
+            let q = random_points(&mut rng, 1, 3, -3.0, 3.0);
+            let (_, other) = model
+                .predict_kept_for(out, &q)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let g_other = model
+                .predict_grad_with(out, &p, &other)
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert_ne!(bits(&g_other.var_grad), bits(&g_fresh.var_grad));
+        }
+        assert!(model.predict_grad_with(out, &x[..3], &[1.0; 5]).is_err());
         assert!(model.mean_kept_for(out, t, &x[..3]).is_err());
         assert!(model.mean_kept_for(out, 0, &x[..6]).is_err());
         assert!(model.mean_grad_with(out, 0, &x[..3], &[1.0; 4]).is_err());

@@ -209,25 +209,23 @@ impl Objective for Acq<'_> {
             };
         }
         match self.gp.predict_with_grad(&x) {
-            Ok(p) => {
-                let mean_grad: Vec<f64> = (o..o + 3).map(|k| p.mean_grad[(0, k)]).collect();
-                self.acq.value_grad(
-                    p.mean[0],
-                    &mean_grad,
-                    p.var_latent,
-                    &p.var_grad[o..o + 3],
-                    self.noise_var,
-                )
-            }
+            Ok(p) => self.scored(&p),
             Err(_) => (f64::NEG_INFINITY, vec![0.0; 3]),
         }
     }
 
     fn value_kept(&self, theta: &[f64]) -> (f64, Option<Vec<f64>>) {
-        if self.acq.needs_variance() {
-            return (self.values(theta)[0], None);
-        }
         let x = input(&self.target, self.env, theta);
+        if self.acq.needs_variance() {
+            return match self.gp.predict_kept_for(self.gp.outputs_ref(), &x) {
+                Ok((p, kept)) => (
+                    self.acq
+                        .value(p.mean[(0, 0)], p.var_latent[0], self.noise_var),
+                    Some(kept),
+                ),
+                Err(_) => (f64::NEG_INFINITY, None),
+            };
+        }
         match self.gp.mean_kept_for(self.gp.outputs_ref(), 0, &x) {
             Ok((m, kept)) => (m, Some(kept)),
             Err(_) => (f64::NEG_INFINITY, None),
@@ -235,15 +233,33 @@ impl Objective for Acq<'_> {
     }
 
     fn grad_after(&self, theta: &[f64], kept: &[f64]) -> Vec<f64> {
+        let x = input(&self.target, self.env, theta);
         if self.acq.needs_variance() {
-            return self.value_grad(theta).1;
+            return match self.gp.predict_grad_with(self.gp.outputs_ref(), &x, kept) {
+                Ok(p) => self.scored(&p).1,
+                Err(_) => vec![0.0; 3],
+            };
         }
         let o = 2 + self.env.len();
-        let x = input(&self.target, self.env, theta);
         match self.gp.mean_grad_with(self.gp.outputs_ref(), 0, &x, kept) {
             Ok(g) => g[o..o + 3].to_vec(),
             Err(_) => vec![0.0; 3],
         }
+    }
+}
+
+impl Acq<'_> {
+    /// The acquisition's value and θ-gradient from a one-point prediction with gradients.
+    fn scored(&self, p: &crate::gp::PointPrediction) -> (f64, Vec<f64>) {
+        let o = 2 + self.env.len();
+        let mean_grad: Vec<f64> = (o..o + 3).map(|k| p.mean_grad[(0, k)]).collect();
+        self.acq.value_grad(
+            p.mean[0],
+            &mean_grad,
+            p.var_latent,
+            &p.var_grad[o..o + 3],
+            self.noise_var,
+        )
     }
 }
 

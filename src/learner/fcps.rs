@@ -284,6 +284,21 @@ struct Acq<'a> {
     noise_var: f64,
 }
 
+impl Acq<'_> {
+    /// The acquisition's value and θ-gradient from a one-point prediction with gradients.
+    fn scored(&self, p: &crate::gp::PointPrediction) -> (f64, Vec<f64>) {
+        let (c, e) = (self.column, self.env.len());
+        let mean_grad: Vec<f64> = (e..e + 3).map(|k| p.mean_grad[(c, k)]).collect();
+        self.acq.value_grad(
+            p.mean[c],
+            &mean_grad,
+            p.var_latent,
+            &p.var_grad[e..e + 3],
+            self.noise_var,
+        )
+    }
+}
+
 impl Objective for Acq<'_> {
     fn values(&self, thetas: &[f64]) -> Vec<f64> {
         let xs = prefixed(self.env, thetas, 3);
@@ -314,26 +329,23 @@ impl Objective for Acq<'_> {
             };
         }
         match self.gp.predict_with_grad_for(self.outputs, &x) {
-            Ok(p) => {
-                let c = self.column;
-                let mean_grad: Vec<f64> = (e..e + 3).map(|k| p.mean_grad[(c, k)]).collect();
-                self.acq.value_grad(
-                    p.mean[c],
-                    &mean_grad,
-                    p.var_latent,
-                    &p.var_grad[e..e + 3],
-                    self.noise_var,
-                )
-            }
+            Ok(p) => self.scored(&p),
             Err(_) => (f64::NEG_INFINITY, vec![0.0; 3]),
         }
     }
 
     fn value_kept(&self, theta: &[f64]) -> (f64, Option<Vec<f64>>) {
-        if self.acq.needs_variance() {
-            return (self.values(theta)[0], None);
-        }
         let x = prefixed(self.env, theta, 3);
+        if self.acq.needs_variance() {
+            return match self.gp.predict_kept_for(self.outputs, &x) {
+                Ok((p, kept)) => (
+                    self.acq
+                        .value(p.mean[(self.column, 0)], p.var_latent[0], self.noise_var),
+                    Some(kept),
+                ),
+                Err(_) => (f64::NEG_INFINITY, None),
+            };
+        }
         match self.gp.mean_kept_for(self.outputs, self.column, &x) {
             Ok((m, kept)) => (m, Some(kept)),
             Err(_) => (f64::NEG_INFINITY, None),
@@ -341,11 +353,14 @@ impl Objective for Acq<'_> {
     }
 
     fn grad_after(&self, theta: &[f64], kept: &[f64]) -> Vec<f64> {
-        if self.acq.needs_variance() {
-            return self.value_grad(theta).1;
-        }
         let x = prefixed(self.env, theta, 3);
         let e = self.env.len();
+        if self.acq.needs_variance() {
+            return match self.gp.predict_grad_with(self.outputs, &x, kept) {
+                Ok(p) => self.scored(&p).1,
+                Err(_) => vec![0.0; 3],
+            };
+        }
         match self.gp.mean_grad_with(self.outputs, self.column, &x, kept) {
             Ok(g) => g[e..e + 3].to_vec(),
             Err(_) => vec![0.0; 3],

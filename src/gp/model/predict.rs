@@ -114,27 +114,115 @@ impl Gp {
                 dk[(i, c)] = *gc;
             }
         }
-        let mean: Vec<f64> = (alpha_t * &k)
+        let v = self.factor.w_mul(&k);
+        Ok(self.point_prediction(&k, &dk, &v, means, alpha_t))
+    }
+
+    /// The prediction at one point — [`Gp::predict_for`]'s there, bit for bit — and what
+    /// [`Gp::predict_grad_with`] needs to give [`Gp::predict_with_grad_for`]'s values at the same
+    /// point without the kernel's exponentials or the first triangular product: per training point
+    /// the kernel factor s²·f′(r²), then K(X, x) and v = W k (3n values).
+    pub fn predict_kept_for(
+        &self,
+        outputs: &Outputs,
+        x_raw: &[f64],
+    ) -> Result<(Prediction, Vec<f64>), GpError> {
+        self.check_alpha(&outputs.alpha_t)?;
+        let xs = self.one_point(x_raw, outputs, 0)?;
+        let n = self.len();
+        let px = self.phases_of(&xs);
+        let kp = self.spec.kernel.prepared();
+        let mut kept = Vec::with_capacity(3 * n);
+        let mut kt = DMatrix::zeros(n, 1);
+        for (i, (xi, pi)) in self.training().enumerate() {
+            // The order of `cross`, so the column is its column.
+            let (k, f) = kp.eval_keep(xi, pi, &xs, &px);
+            kt[(i, 0)] = k;
+            kept.push(f);
+        }
+        let v = self.factor.w_mul(&kt);
+        let kss = self.spec.kernel.diag();
+        let var_latent = v
+            .column_iter()
+            .map(|c| (kss - c.norm_squared()).max(0.0))
+            .collect();
+        kept.extend(kt.iter());
+        kept.extend(v.iter());
+        let prediction = Prediction {
+            mean: means_from_cross(&kt, &outputs.means, &outputs.alpha_t),
+            var_latent,
+            noise_var: self.spec.noise_sd * self.spec.noise_sd,
+        };
+        Ok((prediction, kept))
+    }
+
+    /// [`Gp::predict_with_grad_for`] at `x_raw`, bit for bit, from what [`Gp::predict_kept_for`]
+    /// kept at the same point: the kernel's input gradients from the kept factors (no
+    /// exponential) and the kept v = W k (one triangular product fewer).
+    pub fn predict_grad_with(
+        &self,
+        outputs: &Outputs,
+        x_raw: &[f64],
+        kept: &[f64],
+    ) -> Result<PointPrediction, GpError> {
+        self.check_alpha(&outputs.alpha_t)?;
+        let n = self.len();
+        if kept.len() != 3 * n {
+            return Err(GpError::Shape {
+                what: "kept prediction (3 n values)",
+                expected: 3 * n,
+                got: kept.len(),
+            });
+        }
+        let xs = self.one_point(x_raw, outputs, 0)?;
+        let d = self.dim;
+        let (factors, rest) = kept.split_at(n);
+        let (k, v) = rest.split_at(n);
+        let mut dk = DMatrix::zeros(n, d);
+        let mut g = vec![0.0; d];
+        let px = self.phases_of(&xs);
+        let kp = self.spec.kernel.prepared();
+        for (i, ((xi, pi), &f)) in self.training().zip(factors).enumerate() {
+            kp.grad_a_with(&xs, &px, xi, pi, f, &mut g);
+            for (c, gc) in g.iter().enumerate() {
+                dk[(i, c)] = *gc;
+            }
+        }
+        let k = DMatrix::from_column_slice(n, 1, k);
+        let v = DMatrix::from_column_slice(n, 1, v);
+        Ok(self.point_prediction(&k, &dk, &v, &outputs.means, &outputs.alpha_t))
+    }
+
+    /// Means, latent variance and their gradients at one point from K(X, x) (n × 1), its input
+    /// gradients (n × d) and v = W k.
+    fn point_prediction(
+        &self,
+        k: &DMatrix<f64>,
+        dk: &DMatrix<f64>,
+        v: &DMatrix<f64>,
+        means: &[f64],
+        alpha_t: &DMatrix<f64>,
+    ) -> PointPrediction {
+        let mean: Vec<f64> = (alpha_t * k)
             .iter()
             .zip(means)
             .map(|(a, m)| a + m)
             .collect();
-        let mut mean_grad = alpha_t * &dk;
+        let mut mean_grad = alpha_t * dk;
         // v = W k*, u = K⁻¹ k* = Wᵀ v (n); ∂σ²/∂x = −2 dkᵀ u, since k** does not depend on x.
-        let v = self.factor.w_mul(&k);
         let u = self.factor.mul_w(&v.transpose());
         let var_latent = (self.spec.kernel.diag() - v.norm_squared()).max(0.0);
-        let mut var_grad: Vec<f64> = (&u * &dk).iter().map(|x| -2.0 * x).collect();
+        let mut var_grad: Vec<f64> = (&u * dk).iter().map(|x| -2.0 * x).collect();
         for (c, s) in self.spec.scaling.scale.iter().enumerate() {
             mean_grad.column_mut(c).scale_mut(*s);
             var_grad[c] *= s;
         }
-        Ok(PointPrediction {
+        PointPrediction {
             mean,
             mean_grad,
             var_latent,
             var_grad,
-        })
+        }
     }
 
     /// [`Gp::predict_with_grad`] at m points at once (raw, row-major m × d): one kernel matrix

@@ -230,6 +230,26 @@ impl Objective for RewardObjective<'_> {
             Err(_) => (f64::NEG_INFINITY, vec![0.0; 3]),
         }
     }
+
+    fn value_kept(&self, theta: &[f64]) -> (f64, Option<Vec<f64>>) {
+        let x = prefixed(self.env, theta, 3);
+        match self.gp.predict_kept_for(self.gp.outputs_ref(), &x) {
+            Ok((p, kept)) => {
+                let mu = [p.mean[(0, 0)], p.mean[(1, 0)]];
+                let (m, v) = reward_moments(self.weights, &self.target, mu, p.var_latent[0], theta);
+                (self.combine(m, v), Some(kept))
+            }
+            Err(_) => (f64::NEG_INFINITY, None),
+        }
+    }
+
+    fn grad_after(&self, theta: &[f64], kept: &[f64]) -> Vec<f64> {
+        let x = prefixed(self.env, theta, 3);
+        match self.gp.predict_grad_with(self.gp.outputs_ref(), &x, kept) {
+            Ok(p) => self.scored(&p, theta).1,
+            Err(_) => vec![0.0; 3],
+        }
+    }
 }
 
 impl RewardObjective<'_> {
