@@ -2,8 +2,14 @@ use crate::common::{FLAT_RUN, fcps, flat_run};
 
 #[test]
 fn recording_flags_name_the_missing_feature() {
-    for flags in [vec!["--save", "x.rrd"], vec!["--spawn"], vec!["--connect"]] {
-        let out = env!("CARGO_TARGET_TMPDIR");
+    let out = env!("CARGO_TARGET_TMPDIR");
+    // Inside the test's own directory: a binary that did record would not write into the clone.
+    let save = format!("{out}/no-viewer-refused.rrd");
+    for flags in [
+        vec!["--save", save.as_str()],
+        vec!["--spawn"],
+        vec!["--connect"],
+    ] {
         let args = flat_run("12", out, &flags);
         let o = fcps(&args);
         assert!(!o.status.success(), "{flags:?}");
