@@ -33,6 +33,9 @@ mod active;
 /// DIRECT against the published evaluation counts; the `authors` searches on a fixed posterior.
 mod direct;
 
+/// The polish's memo: kept work changes no number.
+mod polish;
+
 /// The oracle against brute force and against every learner.
 mod oracle;
 

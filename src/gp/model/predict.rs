@@ -53,7 +53,11 @@ impl Gp {
 
     /// Latent variances from K(X, X*): k** − |W k*|² per column, floored at 0.
     fn vars_from_cross(&self, kt: &DMatrix<f64>) -> Vec<f64> {
-        let v = self.factor.w_mul(kt);
+        self.vars_of_w_k(&self.factor.w_mul(kt))
+    }
+
+    /// Latent variances from W K(X, X*): k** − |v|² per column, floored at 0.
+    fn vars_of_w_k(&self, v: &DMatrix<f64>) -> Vec<f64> {
         let kss = self.spec.kernel.diag();
         v.column_iter()
             .map(|c| (kss - c.norm_squared()).max(0.0))
@@ -94,14 +98,7 @@ impl Gp {
         alpha_t: &DMatrix<f64>,
     ) -> Result<PointPrediction, GpError> {
         self.check_alpha(alpha_t)?;
-        let xs = self.scale_points(x_raw)?;
-        if xs.len() != self.dim {
-            return Err(GpError::Shape {
-                what: "point",
-                expected: self.dim,
-                got: xs.len(),
-            });
-        }
+        let xs = self.one_point(x_raw)?;
         let (n, d) = (self.len(), self.dim);
         let mut k = DMatrix::zeros(n, 1);
         let mut dk = DMatrix::zeros(n, d);
@@ -128,24 +125,10 @@ impl Gp {
         x_raw: &[f64],
     ) -> Result<(Prediction, Vec<f64>), GpError> {
         self.check_alpha(&outputs.alpha_t)?;
-        let xs = self.one_point(x_raw, outputs, 0)?;
-        let n = self.len();
-        let px = self.phases_of(&xs);
-        let kp = self.spec.kernel.prepared();
-        let mut kept = Vec::with_capacity(3 * n);
-        let mut kt = DMatrix::zeros(n, 1);
-        for (i, (xi, pi)) in self.training().enumerate() {
-            // The order of `cross`, so the column is its column.
-            let (k, f) = kp.eval_keep(xi, pi, &xs, &px);
-            kt[(i, 0)] = k;
-            kept.push(f);
-        }
+        let (kt, mut kept) = self.cross_kept(&self.one_point(x_raw)?);
         let v = self.factor.w_mul(&kt);
-        let kss = self.spec.kernel.diag();
-        let var_latent = v
-            .column_iter()
-            .map(|c| (kss - c.norm_squared()).max(0.0))
-            .collect();
+        let var_latent = self.vars_of_w_k(&v);
+        kept.reserve(2 * self.len());
         kept.extend(kt.iter());
         kept.extend(v.iter());
         let prediction = Prediction {
@@ -174,7 +157,7 @@ impl Gp {
                 got: kept.len(),
             });
         }
-        let xs = self.one_point(x_raw, outputs, 0)?;
+        let xs = self.one_point(x_raw)?;
         let d = self.dim;
         let (factors, rest) = kept.split_at(n);
         let (k, v) = rest.split_at(n);
@@ -358,20 +341,8 @@ impl Gp {
         x_raw: &[f64],
     ) -> Result<(f64, Vec<f64>), GpError> {
         self.check_alpha(&outputs.alpha_t)?;
-        let xs = self.one_point(x_raw, outputs, column)?;
-        let px = self.phases_of(&xs);
-        let kp = self.spec.kernel.prepared();
-        let mut factors = Vec::with_capacity(self.len());
-        let kt = DMatrix::from_iterator(
-            self.len(),
-            1,
-            self.training().map(|(xi, pi)| {
-                // The order of `cross`, so the column is its column.
-                let (k, f) = kp.eval_keep(xi, pi, &xs, &px);
-                factors.push(f);
-                k
-            }),
-        );
+        Self::check_column(outputs, column)?;
+        let (kt, factors) = self.cross_kept(&self.one_point(x_raw)?);
         let mean = means_from_cross(&kt, &outputs.means, &outputs.alpha_t);
         Ok((mean[(column, 0)], factors))
     }
@@ -394,7 +365,8 @@ impl Gp {
                 got: factors.len(),
             });
         }
-        let xs = self.one_point(x_raw, outputs, column)?;
+        Self::check_column(outputs, column)?;
+        let xs = self.one_point(x_raw)?;
         let d = self.dim;
         let mut g = vec![0.0; d];
         let mut grad = vec![0.0; d];
@@ -413,20 +385,8 @@ impl Gp {
         Ok(grad)
     }
 
-    /// One raw point scaled, for an output column `outputs` has.
-    fn one_point(
-        &self,
-        x_raw: &[f64],
-        outputs: &Outputs,
-        column: usize,
-    ) -> Result<Vec<f64>, GpError> {
-        if column >= outputs.alpha_t.nrows() {
-            return Err(GpError::Shape {
-                what: "output column",
-                expected: outputs.alpha_t.nrows(),
-                got: column,
-            });
-        }
+    /// One raw point, scaled; anything but d values is an error.
+    fn one_point(&self, x_raw: &[f64]) -> Result<Vec<f64>, GpError> {
         let xs = self.scale_points(x_raw)?;
         if xs.len() != self.dim {
             return Err(GpError::Shape {
@@ -438,6 +398,38 @@ impl Gp {
         Ok(xs)
     }
 
+    /// `column` must be one of the output columns of `outputs`.
+    fn check_column(outputs: &Outputs, column: usize) -> Result<(), GpError> {
+        if column < outputs.alpha_t.nrows() {
+            Ok(())
+        } else {
+            Err(GpError::Shape {
+                what: "output column",
+                expected: outputs.alpha_t.nrows(),
+                got: column,
+            })
+        }
+    }
+
+    /// K(X, x) at one scaled point — [`Gp::cross`]'s column, bit for bit (the same kernel
+    /// evaluations in the same order) — with each training point's factor s²·f′(r²) for the
+    /// gradient ([`crate::gp::kernel::Prepared::eval_keep`]).
+    fn cross_kept(&self, xs: &[f64]) -> (DMatrix<f64>, Vec<f64>) {
+        let px = self.phases_of(xs);
+        let kp = self.spec.kernel.prepared();
+        let mut factors = Vec::with_capacity(self.len());
+        let kt = DMatrix::from_iterator(
+            self.len(),
+            1,
+            self.training().map(|(xi, pi)| {
+                let (k, f) = kp.eval_keep(xi, pi, xs, &px);
+                factors.push(f);
+                k
+            }),
+        );
+        (kt, factors)
+    }
+
     /// Means of every output column (t) and their gradients in the raw inputs (t × d) at one
     /// point: O(n d t), no variance work.
     pub fn means_with_grad_for(
@@ -446,15 +438,8 @@ impl Gp {
         x_raw: &[f64],
     ) -> Result<(Vec<f64>, DMatrix<f64>), GpError> {
         self.check_alpha(&outputs.alpha_t)?;
-        let xs = self.scale_points(x_raw)?;
+        let xs = self.one_point(x_raw)?;
         let (d, t) = (self.dim, outputs.alpha_t.nrows());
-        if xs.len() != d {
-            return Err(GpError::Shape {
-                what: "point",
-                expected: d,
-                got: xs.len(),
-            });
-        }
         let mut g = vec![0.0; d];
         // Per output column: the mean, then its d gradient entries (slices, not matrix indexing,
         // in the loop over the training points).
