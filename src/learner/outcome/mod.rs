@@ -198,6 +198,13 @@ pub struct RewardObjective<'a> {
 }
 
 impl RewardObjective<'_> {
+    /// E[R] + κ·sd[R] at point `j` of a prediction, launched at `theta`.
+    fn value_at(&self, p: &crate::gp::Prediction, j: usize, theta: &[f64]) -> f64 {
+        let mu = [p.mean[(0, j)], p.mean[(1, j)]];
+        let (m, v) = reward_moments(self.weights, &self.target, mu, p.var_latent[j], theta);
+        self.combine(m, v)
+    }
+
     fn combine(&self, mean: f64, var: f64) -> f64 {
         if self.kappa != 0.0 {
             mean + self.kappa * var.sqrt()
@@ -213,12 +220,7 @@ impl Objective for RewardObjective<'_> {
             Ok(p) => thetas
                 .chunks_exact(3)
                 .enumerate()
-                .map(|(j, th)| {
-                    let mu = [p.mean[(0, j)], p.mean[(1, j)]];
-                    let (m, v) =
-                        reward_moments(self.weights, &self.target, mu, p.var_latent[j], th);
-                    self.combine(m, v)
-                })
+                .map(|(j, th)| self.value_at(&p, j, th))
                 .collect(),
             Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
         }
@@ -234,11 +236,7 @@ impl Objective for RewardObjective<'_> {
     fn value_kept(&self, theta: &[f64]) -> (f64, Option<Vec<f64>>) {
         let x = prefixed(self.env, theta, 3);
         match self.gp.predict_kept_for(self.gp.outputs_ref(), &x) {
-            Ok((p, kept)) => {
-                let mu = [p.mean[(0, 0)], p.mean[(1, 0)]];
-                let (m, v) = reward_moments(self.weights, &self.target, mu, p.var_latent[0], theta);
-                (self.combine(m, v), Some(kept))
-            }
+            Ok((p, kept)) => (self.value_at(&p, 0, theta), Some(kept)),
             Err(_) => (f64::NEG_INFINITY, None),
         }
     }
