@@ -6,6 +6,7 @@
 //! m candidates. Rasmussen & Williams Alg. 2.1 throughout, with the inverse factor W = L⁻¹:
 //! α = K⁻¹(y − m) = Wᵀ W (y − m); μ* = m + K*α; v = W k*; σ²* = k** − vᵀv.
 
+mod kept;
 mod predict;
 
 use nalgebra::DMatrix;
