@@ -21,6 +21,9 @@ mod backends;
 /// The Gaussian-process core against dense references.
 mod gp;
 
+/// K(X, X) kept with the training set against the kernel evaluated afresh.
+mod self_cross;
+
 /// BO-CPS and FCPS-BO: re-scoring, the shared factor, the optimiser, learning.
 mod learners;
 

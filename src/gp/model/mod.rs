@@ -8,6 +8,7 @@
 
 mod kept;
 mod predict;
+mod self_cross;
 
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -468,10 +469,16 @@ impl Gp {
 
     /// k(X, X*)  (n × m) for scaled candidates.
     fn cross(&self, xs: &[f64]) -> DMatrix<f64> {
+        let m = xs.len() / self.dim.max(1);
+        let mut kt = DMatrix::zeros(self.len(), m);
+        self.cross_into(xs, &mut kt);
+        kt
+    }
+
+    /// k(X, X*) for scaled candidates into the first m columns of `kt` (n rows, at least m
+    /// columns).
+    fn cross_into(&self, xs: &[f64], kt: &mut DMatrix<f64>) {
         let d = self.dim.max(1);
-        let m = xs.len() / d;
-        let n = self.len();
-        let mut kt = DMatrix::zeros(n, m);
         let px = self.phases_of(xs);
         let kp = self.spec.kernel.prepared();
         for (j, xj) in xs.chunks_exact(d).enumerate() {
@@ -481,7 +488,6 @@ impl Gp {
                 *v = kp.eval(xi, pi, xj, pj);
             }
         }
-        kt
     }
 
     /// The log marginal likelihood summed over output columns (Rasmussen & Williams eq. 2.30).

@@ -298,6 +298,17 @@ pub struct OutcomeLearner {
     gp: Gp,
     /// Its hyperparameter refits.
     refits: super::Refits,
+    /// K(X, X) of the GP's training inputs ([`Gp::grow_self_cross`]) and the spec it was computed
+    /// under: the stored launches are candidates of every search, and their kernel columns are
+    /// taken from it while the spec and the training set are the ones it was computed for.
+    self_cross: Option<SelfCross>,
+}
+
+/// K(X, X) and the GP spec it holds for.
+#[derive(Clone)]
+struct SelfCross {
+    k: DMatrix<f64>,
+    spec: GpSpec,
 }
 
 impl OutcomeLearner {
@@ -315,7 +326,31 @@ impl OutcomeLearner {
             shots: Vec::new(),
             gp,
             refits: super::Refits::default(),
+            self_cross: None,
         })
+    }
+
+    /// K(X, X) for the current GP, if the one kept holds for it: same spec, every training point.
+    fn self_cross(&self) -> Option<&DMatrix<f64>> {
+        self.self_cross
+            .as_ref()
+            .filter(|c| c.spec == *self.gp.spec() && c.k.nrows() == self.gp.len())
+            .map(|c| &c.k)
+    }
+
+    /// Brings K(X, X) up to the GP's training set: the new points' columns alone while the spec
+    /// is the one it was computed under (appends keep the earlier points), all of it after a
+    /// refit changed the spec.
+    fn keep_self_cross(&mut self) -> Result<(), LearnerError> {
+        let known = match self.self_cross.take() {
+            Some(c) if c.spec == *self.gp.spec() && c.k.nrows() <= self.gp.len() => c.k,
+            _ => DMatrix::zeros(0, 0),
+        };
+        self.self_cross = Some(SelfCross {
+            k: self.gp.grow_self_cross(&known)?,
+            spec: self.gp.spec().clone(),
+        });
+        Ok(())
     }
 
     /// The stored shots.
@@ -431,7 +466,7 @@ impl Learner for OutcomeLearner {
             let fit = fit.clone();
             self.refit(&fit)?;
         }
-        Ok(())
+        self.keep_self_cross()
     }
 
     fn greedy(&self, ctx: &Context, rng: &mut dyn Rng) -> Launch {

@@ -71,16 +71,25 @@ impl OutcomeLearner {
                 .collect();
         };
         let mut pts = uniform_points(&self.sbox, None, 1.0, candidates.max(1), rng);
-        for s in self.shots.iter().filter(|s| s.env == env) {
-            pts.extend(to_array(&s.commanded));
+        let fresh = pts.len();
+        let own: Vec<usize> = (self.shots.iter().enumerate())
+            .filter(|(_, s)| s.env == env)
+            .map(|(k, _)| k)
+            .collect();
+        for &k in &own {
+            pts.extend(to_array(&self.shots[k].commanded));
         }
         let m = pts.len() / 3;
-        // One kernel matrix for the screen and for the full scores of the kept candidates.
-        let Ok((kt, mean)) = self
-            .gp
-            .cross_raw(&prefixed(env, &pts, 3))
-            .and_then(|kt| self.gp.means_of(&kt).map(|mean| (kt, mean)))
-        else {
+        // One kernel matrix for the screen and for the full scores of the kept candidates; the
+        // stored launches' columns from K(X, X) where it is kept.
+        let kt = match self.self_cross() {
+            Some(k0) => {
+                let uniform = prefixed(env, &pts[..fresh], 3);
+                self.gp.cross_raw_and_training(&uniform, k0, &own)
+            }
+            None => self.gp.cross_raw(&prefixed(env, &pts, 3)),
+        };
+        let Ok((kt, mean)) = kt.and_then(|kt| self.gp.means_of(&kt).map(|mean| (kt, mean))) else {
             return vec![to_launch(&pts); targets.len()];
         };
         // Per target: the best screened candidates (indices into `pts`), and points on its ridge
@@ -305,4 +314,83 @@ fn spread_out(sbox: &SearchBox, values: &[f64], points: &[f64], k: usize) -> (Ve
             .flat_map(|&i| points[3 * i..3 * i + 3].iter().copied())
             .collect(),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    use super::super::{OutcomeConfig, OutcomeLearner};
+    use crate::learner::optimise::to_array;
+    use crate::learner::{Context, Learner, Settings, prefixed};
+    use crate::sim::{Physics, Record, Shot};
+    use crate::task::{EnvContext, TargetContext};
+    use crate::world::World;
+
+    /// The kept K(X, X) is the kernel at the stored launches bit for bit, through appends and
+    /// refits (the first at 10 and 20 shots, in `powder`'s five environments), and every search
+    /// with it ends where one that evaluates the kernel there ends: a wrong column (another
+    /// shot's, a shot from another environment) or a matrix kept across a refit moves them.
+    #[test]
+    fn kept_training_kernel_changes_no_search() {
+        let w = World::load("powder", 1).unwrap_or_else(|e| panic!("{e}"));
+        let config = OutcomeConfig::new(Settings::Tuned, &w.env_length_scales());
+        let mut learner =
+            OutcomeLearner::new(config, w.launch, w.reward).unwrap_or_else(|e| panic!("{e}"));
+        let sim = Physics::Analytic.backend(&w);
+        let env_model = w.environment.unwrap_or_else(|| panic!("powder has one"));
+        let env_of = |k: usize| EnvContext(vec![0.8 + 0.1 * (k % 5) as f64]);
+        let target = TargetContext { x_m: 6.0, y_m: 4.0 };
+        for (k, l) in crate::sim::parity::random_launches(&w.launch, 27, 5)
+            .iter()
+            .enumerate()
+        {
+            let env = env_of(k);
+            let realised = env_model.act(l, &env);
+            let flight = sim
+                .fly(&realised, Record::ImpactOnly)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let shot = Shot {
+                commanded: *l,
+                realised,
+                flight,
+            };
+            let ctx = Context { target, env };
+            learner
+                .observe(&ctx, &shot, 0.0)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let raw: Vec<f64> = (learner.shots.iter())
+                .flat_map(|s| prefixed(&s.env, &to_array(&s.commanded), 3))
+                .collect();
+            let fresh = learner.gp.cross_raw(&raw).unwrap_or_else(|e| panic!("{e}"));
+            let kept = learner
+                .self_cross()
+                .unwrap_or_else(|| panic!("kept at {k}"));
+            assert_eq!(kept.as_slice(), fresh.as_slice(), "after shot {k}");
+        }
+        let mut without = learner.clone();
+        without.self_cross = None;
+        for e in [0.8, 1.0, 1.15] {
+            let ctxs: Vec<Context> = [(2.0, 1.0), (6.0, 4.0), (9.0, -3.0), (-4.0, 7.0)]
+                .iter()
+                .map(|&(x_m, y_m)| Context {
+                    target: TargetContext { x_m, y_m },
+                    env: EnvContext(vec![e]),
+                })
+                .collect();
+            let seeded = || ChaCha8Rng::seed_from_u64(7);
+            assert_eq!(
+                learner.greedy_many(&ctxs, &mut seeded()),
+                without.greedy_many(&ctxs, &mut seeded()),
+                "greedy, environment {e}"
+            );
+            let chosen = learner.choose(&ctxs[1], &mut seeded());
+            let chosen_without = without.choose(&ctxs[1], &mut seeded());
+            let launch = |c: Result<crate::learner::Choice, _>| {
+                c.map(|c| c.launch).unwrap_or_else(|e| panic!("{e}"))
+            };
+            assert_eq!(launch(chosen), launch(chosen_without), "training, {e}");
+        }
+    }
 }
