@@ -21,8 +21,9 @@ mod backends;
 /// The Gaussian-process core against dense references.
 mod gp;
 
-/// K(X, X) kept with the training set against the kernel evaluated afresh.
-mod self_cross;
+/// The GP's fast paths that must equal the plain ones bit for bit: K(X, X) kept with the
+/// training set, products with few rows.
+mod gp_exact;
 
 /// BO-CPS and FCPS-BO: re-scoring, the shared factor, the optimiser, learning.
 mod learners;

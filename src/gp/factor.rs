@@ -18,22 +18,42 @@ const BLOCK: usize = 64;
 /// 200–260 µs, 6 to 8 about 55 µs).
 const FEW: usize = 5;
 
-/// a · b with four partial sums (vectorises; one sum is a chain of dependent additions).
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let tail: f64 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .map(|(x, y)| x * y)
-        .sum();
-    for (x, y) in ca.zip(cb) {
-        for k in 0..4 {
-            acc[k] += x[k] * y[k];
+/// The dot product of each row's tail `row[from..]` with `b`, into `out`: per row four partial
+/// sums over the whole chunks of four (they vectorise; one sum is a chain of dependent
+/// additions), then the rest, each row's in the same order whatever the number of rows — the rows'
+/// chains run side by side on one read of `b`.
+fn dot_rows(rows: &[&[f64]], from: usize, b: &[f64], out: &mut [f64; FEW]) {
+    match rows.len() {
+        0 => {}
+        1 => dots::<1>(rows, from, b, out),
+        2 => dots::<2>(rows, from, b, out),
+        3 => dots::<3>(rows, from, b, out),
+        4 => dots::<4>(rows, from, b, out),
+        _ => dots::<FEW>(rows, from, b, out),
+    }
+}
+
+fn dots<const R: usize>(rows: &[&[f64]], from: usize, b: &[f64], out: &mut [f64; FEW]) {
+    let a: [&[f64]; R] = std::array::from_fn(|r| &rows[r][from..]);
+    let mut acc = [[0.0; 4]; R];
+    let whole = b.len() / 4 * 4;
+    for (i, y) in b[..whole].chunks_exact(4).enumerate() {
+        for (ar, acc) in a.iter().zip(acc.iter_mut()) {
+            let x = &ar[4 * i..4 * i + 4];
+            for k in 0..4 {
+                acc[k] += x[k] * y[k];
+            }
         }
     }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+    for r in 0..R {
+        let tail: f64 = a[r][whole..]
+            .iter()
+            .zip(&b[whole..])
+            .map(|(x, y)| x * y)
+            .sum();
+        let acc = &acc[r];
+        out[r] = (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail;
+    }
 }
 
 /// Jitter ladder, relative to the mean diagonal: 0, then 1e-10 … 1e-4.
@@ -159,13 +179,19 @@ impl Factor {
         let (n, m) = (self.n, b.ncols());
         let mut out = DMatrix::zeros(n, m);
         if m <= FEW {
-            // Column by column of W (contiguous below the diagonal): out += W[j.., j] · b[j, c].
-            for c in 0..m {
-                let mut col = out.column_mut(c);
-                for j in 0..n {
+            // Column by column of W (contiguous below the diagonal): out[.., c] += W[j.., j] ·
+            // b[j, c], each column of W read once for every right-hand side. Every output adds
+            // its terms in the order of j, as one right-hand side at a time did.
+            let cap = self.w.nrows();
+            let w = self.w.as_slice();
+            let o = out.as_mut_slice();
+            for j in 0..n {
+                let wj = &w[j * cap + j..j * cap + n];
+                for c in 0..m {
                     let bj = b[(j, c)];
-                    let w = self.w.column(j);
-                    col.rows_mut(j, n - j).axpy(bj, &w.rows(j, n - j), 1.0);
+                    for (y, x) in o[c * n + j..(c + 1) * n].iter_mut().zip(wj) {
+                        *y += bj * x;
+                    }
                 }
             }
             return out;
@@ -190,14 +216,17 @@ impl Factor {
         let (n, m) = (self.n, c.nrows());
         let mut out = DMatrix::zeros(m, n);
         if m <= FEW {
-            // (C W)[r, j] = C[r, j..] · W[j.., j]: a dot of contiguous slices (C transposed first).
+            // (C W)[r, j] = C[r, j..] · W[j.., j]: dots of contiguous slices (C transposed
+            // first), every row's against one column of W read once.
             let ct = c.transpose();
             let cap = self.w.nrows();
             let w = self.w.as_slice();
-            for r in 0..m {
-                let cr = &ct.as_slice()[r * n..(r + 1) * n];
-                for j in 0..n {
-                    out[(r, j)] = dot(&cr[j..], &w[j * cap + j..j * cap + n]);
+            let rows: Vec<&[f64]> = ct.as_slice().chunks_exact(n.max(1)).take(m).collect();
+            let mut dots = [0.0; FEW];
+            for j in 0..n {
+                dot_rows(&rows, j, &w[j * cap + j..j * cap + n], &mut dots);
+                for (r, v) in dots.iter().take(m).enumerate() {
+                    out[(r, j)] = *v;
                 }
             }
             return out;

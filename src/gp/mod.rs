@@ -12,6 +12,7 @@ pub mod factor;
 pub mod fit;
 pub mod kernel;
 pub mod model;
+pub mod product;
 
 pub use error::GpError;
 pub use fit::{FitOutcome, FitSpec, Hyperparameters, LogNormalPrior, RefitSchedule};

@@ -9,6 +9,7 @@ use super::{Gp, Outputs, PointPrediction, Prediction, Whitened, gram};
 use crate::gp::GpError;
 use crate::gp::factor::Factor;
 use crate::gp::kernel::Kernel;
+use crate::gp::product::product;
 
 impl Gp {
     /// αᵀ must have one column per training point.
@@ -125,16 +126,16 @@ impl Gp {
         means: &[f64],
         alpha_t: &DMatrix<f64>,
     ) -> PointPrediction {
-        let mean: Vec<f64> = (alpha_t * k)
+        let mean: Vec<f64> = product(alpha_t, k)
             .iter()
             .zip(means)
             .map(|(a, m)| a + m)
             .collect();
-        let mut mean_grad = alpha_t * dk;
+        let mut mean_grad = product(alpha_t, dk);
         // v = W k*, u = K⁻¹ k* = Wᵀ v (n); ∂σ²/∂x = −2 dkᵀ u, since k** does not depend on x.
         let u = self.factor.mul_w(&v.transpose());
         let var_latent = (self.spec.kernel.diag() - v.norm_squared()).max(0.0);
-        let mut var_grad: Vec<f64> = (&u * dk).iter().map(|x| -2.0 * x).collect();
+        let mut var_grad: Vec<f64> = product(&u, dk).iter().map(|x| -2.0 * x).collect();
         for (c, s) in self.spec.scaling.scale.iter().enumerate() {
             mean_grad.column_mut(c).scale_mut(*s);
             var_grad[c] *= s;
@@ -180,8 +181,8 @@ impl Gp {
                 }
             }
         }
-        let mean = &outputs.alpha_t * &k;
-        let mean_grad = &outputs.alpha_t * &dk;
+        let mean = product(&outputs.alpha_t, &k);
+        let mean_grad = product(&outputs.alpha_t, &dk);
         let v = self.factor.w_mul(&k);
         let u = self.factor.mul_w(&v.transpose());
         let (scale, kss) = (&self.spec.scaling.scale, self.spec.kernel.diag());
@@ -414,7 +415,7 @@ impl Gp {
     /// Posterior means of every column of `outputs` at whitened points (t × m).
     pub fn mean_whitened(&self, outputs: &Outputs, w: &Whitened) -> Result<DMatrix<f64>, GpError> {
         self.check_alpha(&outputs.alpha_t)?;
-        let mut mean = &outputs.alpha_t * &w.kt;
+        let mut mean = product(&outputs.alpha_t, &w.kt);
         for (c, mu) in outputs.means.iter().enumerate() {
             mean.row_mut(c).add_scalar_mut(*mu);
         }
@@ -501,7 +502,7 @@ pub(super) fn means_from_cross(
     means: &[f64],
     alpha_t: &DMatrix<f64>,
 ) -> DMatrix<f64> {
-    let mut mean = alpha_t * kt;
+    let mut mean = product(alpha_t, kt);
     for (c, mu) in means.iter().enumerate() {
         mean.row_mut(c).add_scalar_mut(*mu);
     }

@@ -1,0 +1,69 @@
+//! Matrix products with few rows, bit for bit nalgebra's and faster.
+//!
+//! nalgebra multiplies dynamic matrices through a blocked kernel only when every dimension but
+//! the inner one's partner exceeds five; otherwise it works column by column, adding one term at
+//! a time into each output (a chain of dependent additions, one multiply-add in flight per
+//! output row). The posterior means of a GP with one or two outputs (αᵀ K*, t × n times n × m)
+//! take that path. [`product`] computes each output with the same operations in the same order —
+//! the first term, then every next one added to the running sum — but several columns at once,
+//! so the chains of different columns overlap.
+
+use nalgebra::DMatrix;
+
+/// Output columns computed together.
+const LANES: usize = 4;
+
+/// Above this in every dimension nalgebra takes its blocked kernel ([`product`] then defers to it).
+const SMALL_DIM: usize = 5;
+
+/// a · b, equal in every bit to nalgebra's `a * b`.
+///
+/// Panics when the inner dimensions differ, as `a * b` does.
+pub fn product(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
+    let (t, n) = a.shape();
+    let m = b.ncols();
+    assert_eq!(n, b.nrows(), "product: inner dimensions differ");
+    if t > SMALL_DIM && m > SMALL_DIM && n > SMALL_DIM {
+        return a * b;
+    }
+    let mut out = DMatrix::zeros(t, m);
+    if n == 0 || t == 0 {
+        return out;
+    }
+    let (a, bs) = (a.as_slice(), b.as_slice());
+    // Per block of columns: b's rows interleaved (row i of the block at i·LANES), and the running
+    // sums of each output row, LANES at a time.
+    let mut block = vec![0.0; n * LANES];
+    let mut acc = vec![0.0; t * LANES];
+    let mut j0 = 0;
+    while j0 < m {
+        let w = LANES.min(m - j0);
+        for q in 0..w {
+            let col = &bs[(j0 + q) * n..(j0 + q + 1) * n];
+            for (i, v) in col.iter().enumerate() {
+                block[i * LANES + q] = *v;
+            }
+        }
+        for (r, sums) in acc.chunks_exact_mut(LANES).enumerate() {
+            let ar = a[r];
+            for (s, bv) in sums.iter_mut().zip(&block[..LANES]) {
+                *s = ar * bv;
+            }
+        }
+        for (i, row) in block.chunks_exact(LANES).enumerate().skip(1) {
+            let ai = &a[i * t..(i + 1) * t];
+            for (sums, ar) in acc.chunks_exact_mut(LANES).zip(ai) {
+                for (s, bv) in sums.iter_mut().zip(row) {
+                    *s += ar * bv;
+                }
+            }
+        }
+        for (r, sums) in acc.chunks_exact(LANES).enumerate() {
+            for (q, s) in sums.iter().take(w).enumerate() {
+                out[(r, j0 + q)] = *s;
+            }
+        }
+        j0 += w;
+    }
+    out
+}

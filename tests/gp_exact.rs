@@ -1,0 +1,191 @@
+//! Fast paths of the GP that stand in for plain ones and must equal them in every bit, so that a
+//! search using them finds the same points:
+//! - K(X, X) grown with the training set ([`Gp::grow_self_cross`]) and the kernel matrix built
+//!   from it ([`Gp::cross_raw_and_training`]) equal [`Gp::cross_raw`] at the training inputs;
+//! - [`product`] equals nalgebra's `a * b` for every shape, the few-row ones it computes itself
+//!   and the ones it leaves to nalgebra's blocked kernel.
+
+use std::f64::consts::TAU;
+
+use fcps::gp::product::product;
+use fcps::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
+use nalgebra::DMatrix;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn spec(profile: Profile, length_scales: Vec<f64>) -> GpSpec {
+    GpSpec {
+        kernel: Stationary::new(profile, length_scales, 1.3).with_period(1, TAU),
+        noise_sd: 0.07,
+        mean: PriorMean::OutputMean,
+        scaling: InputScaling {
+            offset: vec![0.1, 0.0, -0.3],
+            scale: vec![1.5, 2.0, 0.9],
+        },
+    }
+}
+
+fn bits(m: &DMatrix<f64>) -> Vec<u64> {
+    m.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn grown_training_kernel_equals_the_cross_covariance_at_the_training_inputs() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let point = |rng: &mut ChaCha8Rng| -> Vec<f64> {
+        (0..3).map(|_| rng.random_range(-3.0..7.0)).collect()
+    };
+    for profile in [Profile::SquaredExp, Profile::Matern52] {
+        let x: Vec<f64> = (0..40).flat_map(|_| point(&mut rng)).collect();
+        let y = DMatrix::from_fn(40, 2, |_, _| rng.random_range(-2.0..1.0));
+        let mut model =
+            Gp::new(spec(profile, vec![0.8, 1.1, 0.6]), &x, y).unwrap_or_else(|e| panic!("{e}"));
+        let mut raw = x.clone();
+        let whole = model
+            .grow_self_cross(&DMatrix::zeros(0, 0))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let fresh = model.cross_raw(&raw).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(bits(&whole), bits(&fresh), "{profile:?}, from nothing");
+        // Grown one append at a time, it stays the fresh matrix.
+        let mut kept = whole;
+        for k in 0..15 {
+            let p = point(&mut rng);
+            model
+                .append(&p, &[rng.random_range(-2.0..1.0), 0.5])
+                .unwrap_or_else(|e| panic!("{e}"));
+            raw.extend(&p);
+            kept = model
+                .grow_self_cross(&kept)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let fresh = model.cross_raw(&raw).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(bits(&kept), bits(&fresh), "{profile:?}, append {k}");
+        }
+        // Candidates, then training points picked by index (repeats and any order).
+        let cands: Vec<f64> = (0..9).flat_map(|_| point(&mut rng)).collect();
+        let cols = [54, 0, 17, 17, 3];
+        let both = model
+            .cross_raw_and_training(&cands, &kept, &cols)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let mut all = cands.clone();
+        for &c in &cols {
+            all.extend_from_slice(&raw[3 * c..3 * c + 3]);
+        }
+        let fresh = model.cross_raw(&all).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(
+            bits(&both),
+            bits(&fresh),
+            "{profile:?}, candidates and training"
+        );
+        // Under other hyperparameters the kept matrix is another one: what it holds depends on
+        // the spec, and the learner recomputes it after a refit.
+        let other = Gp::new(
+            spec(profile, vec![0.5, 0.9, 1.4]),
+            &raw,
+            model.outputs().clone(),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        let other_fresh = other.cross_raw(&raw).unwrap_or_else(|e| panic!("{e}"));
+        assert_ne!(bits(&kept), bits(&other_fresh));
+        // Shapes it cannot use are errors: not square, larger than the training set, an index
+        // past it, a kept matrix of another size.
+        let n = model.len();
+        assert!(model.grow_self_cross(&DMatrix::zeros(3, 4)).is_err());
+        assert!(
+            model
+                .grow_self_cross(&DMatrix::zeros(n + 1, n + 1))
+                .is_err()
+        );
+        assert!(model.cross_raw_and_training(&cands, &kept, &[n]).is_err());
+        let small = kept.view((0, 0), (n - 1, n - 1)).into_owned();
+        assert!(model.cross_raw_and_training(&cands, &small, &[0]).is_err());
+    }
+}
+
+#[test]
+fn few_row_products_equal_nalgebras_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    // Values of mixed sign and size, exact zeros among them (a product of −0 and a sum of
+    // opposite terms show where the first term is not added to a zero).
+    let value = |rng: &mut ChaCha8Rng| -> f64 {
+        match rng.random_range(0..10) {
+            0 => 0.0,
+            1 => -0.0,
+            _ => rng.random_range(-3.0..3.0) * 10f64.powi(rng.random_range(-6..6)),
+        }
+    };
+    let mut shapes = Vec::new();
+    for t in [0, 1, 2, 3, 5, 6, 9] {
+        for n in [0, 1, 2, 4, 5, 6, 37, 400] {
+            for m in [0, 1, 3, 4, 5, 6, 7, 9, 130] {
+                shapes.push((t, n, m));
+            }
+        }
+    }
+    for (t, n, m) in shapes {
+        let a = DMatrix::from_fn(t, n, |_, _| value(&mut rng));
+        let b = DMatrix::from_fn(n, m, |_, _| value(&mut rng));
+        assert_eq!(bits(&product(&a, &b)), bits(&(&a * &b)), "{t} x {n} x {m}");
+    }
+    // A sum whose order matters: reordered, these terms round to another value, so a product
+    // that summed them in another order would differ here.
+    let a = DMatrix::from_row_slice(1, 4, &[1.0, 1e16, -1e16, 1.0]);
+    let b = DMatrix::from_column_slice(4, 1, &[1.0, 1.0, 1.0, 1.0]);
+    assert_eq!(product(&a, &b)[(0, 0)], 1.0);
+    assert_eq!((&a * &b)[(0, 0)], 1.0);
+}
+
+/// The four-partial-sum dot product the triangular products have always summed with.
+fn dot4(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+#[test]
+fn triangular_products_with_few_vectors_sum_as_one_vector_at_a_time() {
+    // W·B and C·W for up to five vectors read W once for all of them; each output must still be
+    // the sum of one vector alone: W·b by axpy down W's columns in order, c·W by the
+    // four-partial-sum dot of c's tail with W's column.
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    for n in [1, 3, 4, 7, 61] {
+        let x: Vec<f64> = (0..3 * n).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let k = fcps::gp::model::gram(
+            &Stationary::new(Profile::Matern52, vec![0.7, 0.9, 1.2], 1.1),
+            &x,
+            3,
+            0.01,
+        );
+        let f = fcps::gp::factor::Factor::new(&k).unwrap_or_else(|e| panic!("{e}"));
+        let w = f.w();
+        for m in 0..=5 {
+            let b = DMatrix::from_fn(n, m, |_, _| rng.random_range(-1.0..1.0));
+            let mut reference = DMatrix::zeros(n, m);
+            for c in 0..m {
+                let mut col = reference.column_mut(c);
+                for j in 0..n {
+                    col.rows_mut(j, n - j)
+                        .axpy(b[(j, c)], &w.column(j).rows(j, n - j), 1.0);
+                }
+            }
+            assert_eq!(bits(&f.w_mul(&b)), bits(&reference), "W·B, n {n}, m {m}");
+            let c = DMatrix::from_fn(m, n, |_, _| rng.random_range(-1.0..1.0));
+            let reference = DMatrix::from_fn(m, n, |r, j| {
+                let cr: Vec<f64> = (j..n).map(|i| c[(r, i)]).collect();
+                let wj: Vec<f64> = (j..n).map(|i| w[(i, j)]).collect();
+                dot4(&cr, &wj)
+            });
+            assert_eq!(bits(&f.mul_w(&c)), bits(&reference), "C·W, n {n}, m {m}");
+        }
+    }
+}
