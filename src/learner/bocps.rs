@@ -10,6 +10,7 @@ use super::method::{Chooses, MethodEntry, Setup};
 use super::optimise::{
     Objective, Search, SearchBox, maximise, polish_best, to_array, to_launch, uniform_points,
 };
+use super::theta_acq::ThetaAcquisition;
 use super::{
     Choice, Context, Inspection, Learner, LearnerError, REWARD_SURFACES, Settings, SurfaceSpec,
     check_env, search_box, tuned_fit,
@@ -157,118 +158,29 @@ impl Bocps {
     }
 }
 
-/// The GP input of (target, environment, θ).
-fn input(target: &TargetContext, env: &[f64], theta: &[f64]) -> Vec<f64> {
+/// The GP inputs before θ: the target, then the environment context.
+fn context_input(target: &TargetContext, env: &[f64]) -> Vec<f64> {
     let mut v = Vec::with_capacity(5 + env.len());
     v.extend([target.x_m, target.y_m]);
     v.extend_from_slice(env);
+    v
+}
+
+/// The GP input of (target, environment, θ).
+fn input(target: &TargetContext, env: &[f64], theta: &[f64]) -> Vec<f64> {
+    let mut v = context_input(target, env);
     v.extend_from_slice(&theta[..3]);
     v
 }
 
-/// An acquisition over θ with the target pinned.
-struct Acq<'a> {
-    gp: &'a Gp,
-    target: TargetContext,
-    env: &'a [f64],
-    acq: Acquisition,
-    noise_var: f64,
-}
-
-impl Objective for Acq<'_> {
-    fn values(&self, thetas: &[f64]) -> Vec<f64> {
-        let xs: Vec<f64> = thetas
-            .chunks_exact(3)
-            .flat_map(|t| input(&self.target, self.env, t))
-            .collect();
-        // The greedy search needs no variance: the mean-only path, as FCPS-BO uses.
-        if !self.acq.needs_variance() {
-            return match self.gp.mean_for(self.gp.outputs_ref(), &xs) {
-                Ok(m) => m.row(0).iter().copied().collect(),
-                Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
-            };
-        }
-        match self.gp.predict(&xs) {
-            Ok(p) => (0..p.var_latent.len())
-                .map(|j| {
-                    self.acq
-                        .value(p.mean[(0, j)], p.var_latent[j], self.noise_var)
-                })
-                .collect(),
-            Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
-        }
-    }
-
-    fn value_grad(&self, theta: &[f64]) -> (f64, Vec<f64>) {
-        let o = 2 + self.env.len();
-        let x = input(&self.target, self.env, theta);
-        if !self.acq.needs_variance() {
-            return match self.gp.mean_with_grad_for(self.gp.outputs_ref(), 0, &x) {
-                Ok((m, g)) => (m, g[o..o + 3].to_vec()),
-                Err(_) => (f64::NEG_INFINITY, vec![0.0; 3]),
-            };
-        }
-        match self.gp.predict_with_grad(&x) {
-            Ok(p) => self.scored(&p),
-            Err(_) => (f64::NEG_INFINITY, vec![0.0; 3]),
-        }
-    }
-
-    fn value_kept(&self, theta: &[f64]) -> (f64, Option<Vec<f64>>) {
-        let x = input(&self.target, self.env, theta);
-        if self.acq.needs_variance() {
-            return match self.gp.predict_kept_for(self.gp.outputs_ref(), &x) {
-                Ok((p, kept)) => (
-                    self.acq
-                        .value(p.mean[(0, 0)], p.var_latent[0], self.noise_var),
-                    Some(kept),
-                ),
-                Err(_) => (f64::NEG_INFINITY, None),
-            };
-        }
-        match self.gp.mean_kept_for(self.gp.outputs_ref(), 0, &x) {
-            Ok((m, kept)) => (m, Some(kept)),
-            Err(_) => (f64::NEG_INFINITY, None),
-        }
-    }
-
-    fn grad_after(&self, theta: &[f64], kept: &[f64]) -> Vec<f64> {
-        let x = input(&self.target, self.env, theta);
-        if self.acq.needs_variance() {
-            return match self.gp.predict_grad_with(self.gp.outputs_ref(), &x, kept) {
-                Ok(p) => self.scored(&p).1,
-                Err(_) => vec![0.0; 3],
-            };
-        }
-        let o = 2 + self.env.len();
-        match self.gp.mean_grad_with(self.gp.outputs_ref(), 0, &x, kept) {
-            Ok(g) => g[o..o + 3].to_vec(),
-            Err(_) => vec![0.0; 3],
-        }
-    }
-}
-
-impl Acq<'_> {
-    /// The acquisition's value and θ-gradient from a one-point prediction with gradients.
-    fn scored(&self, p: &crate::gp::PointPrediction) -> (f64, Vec<f64>) {
-        let o = 2 + self.env.len();
-        let mean_grad: Vec<f64> = (o..o + 3).map(|k| p.mean_grad[(0, k)]).collect();
-        self.acq.value_grad(
-            p.mean[0],
-            &mean_grad,
-            p.var_latent,
-            &p.var_grad[o..o + 3],
-            self.noise_var,
-        )
-    }
-}
-
 impl Bocps {
-    fn acq<'a>(&'a self, target: TargetContext, env: &'a [f64], acq: Acquisition) -> Acq<'a> {
-        Acq {
+    /// The acquisition over θ with the target and the environment context pinned.
+    fn acq(&self, target: TargetContext, env: &[f64], acq: Acquisition) -> ThetaAcquisition<'_> {
+        ThetaAcquisition {
             gp: &self.gp,
-            target,
-            env,
+            outputs: self.gp.outputs_ref(),
+            column: 0,
+            prefix: context_input(&target, env),
             acq,
             noise_var: self.config.gp.noise_sd.powi(2),
         }

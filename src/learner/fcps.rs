@@ -11,8 +11,9 @@ use rand::Rng;
 use super::acquisition::{Acquisition, AcquisitionSpec};
 use super::method::{Chooses, MethodEntry, Setup};
 use super::optimise::{
-    Objective, Search, SearchBox, maximise, polish_best, to_array, to_launch, uniform_points,
+    Search, SearchBox, maximise, polish_best, to_array, to_launch, uniform_points,
 };
+use super::theta_acq::ThetaAcquisition;
 use super::{
     Choice, Context, Inspection, Learner, LearnerError, REWARD_SURFACES, Settings, SurfaceSpec,
     check_env, prefixed, search_box, tuned_fit,
@@ -220,12 +221,12 @@ impl Fcps {
         column: usize,
         env: &'a [f64],
         acq: Acquisition,
-    ) -> Acq<'a> {
-        Acq {
+    ) -> ThetaAcquisition<'a> {
+        ThetaAcquisition {
             gp: &self.gp,
             outputs,
             column,
-            env,
+            prefix: env.to_vec(),
             acq,
             noise_var: self.config.gp.noise_sd.powi(2),
         }
@@ -270,100 +271,6 @@ impl Fcps {
                     to_launch(&maximise(&acq, &self.sbox, &search, &[], rng).0)
                 })
                 .collect(),
-        }
-    }
-}
-
-/// An acquisition of one output column over θ, the environment context pinned.
-struct Acq<'a> {
-    gp: &'a Gp,
-    outputs: &'a Outputs,
-    column: usize,
-    env: &'a [f64],
-    acq: Acquisition,
-    noise_var: f64,
-}
-
-impl Acq<'_> {
-    /// The acquisition's value and θ-gradient from a one-point prediction with gradients.
-    fn scored(&self, p: &crate::gp::PointPrediction) -> (f64, Vec<f64>) {
-        let (c, e) = (self.column, self.env.len());
-        let mean_grad: Vec<f64> = (e..e + 3).map(|k| p.mean_grad[(c, k)]).collect();
-        self.acq.value_grad(
-            p.mean[c],
-            &mean_grad,
-            p.var_latent,
-            &p.var_grad[e..e + 3],
-            self.noise_var,
-        )
-    }
-}
-
-impl Objective for Acq<'_> {
-    fn values(&self, thetas: &[f64]) -> Vec<f64> {
-        let xs = prefixed(self.env, thetas, 3);
-        if !self.acq.needs_variance() {
-            return match self.gp.mean_for(self.outputs, &xs) {
-                Ok(m) => m.row(self.column).iter().copied().collect(),
-                Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
-            };
-        }
-        match self.gp.predict_for(self.outputs, &xs) {
-            Ok(p) => (0..p.var_latent.len())
-                .map(|j| {
-                    self.acq
-                        .value(p.mean[(self.column, j)], p.var_latent[j], self.noise_var)
-                })
-                .collect(),
-            Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
-        }
-    }
-
-    fn value_grad(&self, theta: &[f64]) -> (f64, Vec<f64>) {
-        let x = prefixed(self.env, theta, 3);
-        let e = self.env.len();
-        if !self.acq.needs_variance() {
-            return match self.gp.mean_with_grad_for(self.outputs, self.column, &x) {
-                Ok((m, g)) => (m, g[e..e + 3].to_vec()),
-                Err(_) => (f64::NEG_INFINITY, vec![0.0; 3]),
-            };
-        }
-        match self.gp.predict_with_grad_for(self.outputs, &x) {
-            Ok(p) => self.scored(&p),
-            Err(_) => (f64::NEG_INFINITY, vec![0.0; 3]),
-        }
-    }
-
-    fn value_kept(&self, theta: &[f64]) -> (f64, Option<Vec<f64>>) {
-        let x = prefixed(self.env, theta, 3);
-        if self.acq.needs_variance() {
-            return match self.gp.predict_kept_for(self.outputs, &x) {
-                Ok((p, kept)) => (
-                    self.acq
-                        .value(p.mean[(self.column, 0)], p.var_latent[0], self.noise_var),
-                    Some(kept),
-                ),
-                Err(_) => (f64::NEG_INFINITY, None),
-            };
-        }
-        match self.gp.mean_kept_for(self.outputs, self.column, &x) {
-            Ok((m, kept)) => (m, Some(kept)),
-            Err(_) => (f64::NEG_INFINITY, None),
-        }
-    }
-
-    fn grad_after(&self, theta: &[f64], kept: &[f64]) -> Vec<f64> {
-        let x = prefixed(self.env, theta, 3);
-        let e = self.env.len();
-        if self.acq.needs_variance() {
-            return match self.gp.predict_grad_with(self.outputs, &x, kept) {
-                Ok(p) => self.scored(&p).1,
-                Err(_) => vec![0.0; 3],
-            };
-        }
-        match self.gp.mean_grad_with(self.outputs, self.column, &x, kept) {
-            Ok(g) => g[e..e + 3].to_vec(),
-            Err(_) => vec![0.0; 3],
         }
     }
 }

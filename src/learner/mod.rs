@@ -19,6 +19,7 @@ pub mod method;
 pub mod optimise;
 pub mod outcome;
 pub mod registry;
+mod theta_acq;
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
