@@ -356,13 +356,7 @@ impl Gp {
 
     /// Replaces the outputs (n × t, any t) keeping the inputs and the factor: O(n² t).
     pub fn set_outputs(&mut self, y: DMatrix<f64>) -> Result<(), GpError> {
-        if y.nrows() != self.len() {
-            return Err(GpError::Shape {
-                what: "outputs (rows)",
-                expected: self.len(),
-                got: y.nrows(),
-            });
-        }
+        self.check_n("outputs (rows)", y.nrows())?;
         check_finite("outputs", y.as_slice())?;
         self.y = y;
         self.alpha_y_t = self.factor.solve_transposed(&self.y);

@@ -14,13 +14,18 @@ use crate::gp::product::product;
 impl Gp {
     /// αᵀ must have one column per training point.
     pub(super) fn check_alpha(&self, alpha_t: &DMatrix<f64>) -> Result<(), GpError> {
-        if alpha_t.ncols() == self.len() {
+        self.check_n("αᵀ columns", alpha_t.ncols())
+    }
+
+    /// `got`, the training points an argument has an entry for (`what`), is n.
+    pub(super) fn check_n(&self, what: &'static str, got: usize) -> Result<(), GpError> {
+        if got == self.len() {
             Ok(())
         } else {
             Err(GpError::Shape {
-                what: "αᵀ columns",
+                what,
                 expected: self.len(),
-                got: alpha_t.ncols(),
+                got,
             })
         }
     }
@@ -67,15 +72,7 @@ impl Gp {
 
     /// K(X, X*) given by a caller has one row per training point.
     fn check_cross(&self, kt: &DMatrix<f64>) -> Result<(), GpError> {
-        if kt.nrows() == self.len() {
-            Ok(())
-        } else {
-            Err(GpError::Shape {
-                what: "K(X, X*) rows",
-                expected: self.len(),
-                got: kt.nrows(),
-            })
-        }
+        self.check_n("K(X, X*) rows", kt.nrows())
     }
 
     /// Means, latent variance and their gradients in the raw inputs at one point.

@@ -47,13 +47,8 @@ impl Gp {
         cols: &[usize],
     ) -> Result<DMatrix<f64>, GpError> {
         let n = self.len();
-        if self_cross.shape() != (n, n) {
-            return Err(GpError::Shape {
-                what: "K(X, X) rows and columns",
-                expected: n,
-                got: self_cross.nrows(),
-            });
-        }
+        self.check_n("K(X, X) rows", self_cross.nrows())?;
+        self.check_n("K(X, X) columns", self_cross.ncols())?;
         if let Some(&bad) = cols.iter().find(|&&c| c >= n) {
             return Err(GpError::Shape {
                 what: "training point index (below n)",
