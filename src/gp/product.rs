@@ -1,8 +1,8 @@
 //! Matrix products with few rows, bit for bit nalgebra's and faster.
 //!
-//! nalgebra multiplies dynamic matrices through a blocked kernel only when every dimension but
-//! the inner one's partner exceeds five; otherwise it works column by column, adding one term at
-//! a time into each output (a chain of dependent additions, one multiply-add in flight per
+//! nalgebra multiplies dynamic matrices through a blocked kernel only when the rows, the columns
+//! and the inner dimension all exceed five; otherwise it works column by column, adding one term
+//! at a time into each output (a chain of dependent additions, one multiply-add in flight per
 //! output row). The posterior means of a GP with one or two outputs (αᵀ K*, t × n times n × m)
 //! take that path. [`product`] computes each output with the same operations in the same order —
 //! the first term, then every next one added to the running sum — but several columns at once,

@@ -311,6 +311,14 @@ struct SelfCross {
     spec: GpSpec,
 }
 
+impl SelfCross {
+    /// Computed under `gp`'s spec, for no more training points than `gp` has (appends keep the
+    /// earlier points, so it holds for the first of them).
+    fn is_for(&self, gp: &Gp) -> bool {
+        self.spec == *gp.spec() && self.k.nrows() <= gp.len()
+    }
+}
+
 impl OutcomeLearner {
     /// A learner with no shots.
     pub fn new(
@@ -334,7 +342,7 @@ impl OutcomeLearner {
     fn self_cross(&self) -> Option<&DMatrix<f64>> {
         self.self_cross
             .as_ref()
-            .filter(|c| c.spec == *self.gp.spec() && c.k.nrows() == self.gp.len())
+            .filter(|c| c.is_for(&self.gp) && c.k.nrows() == self.gp.len())
             .map(|c| &c.k)
     }
 
@@ -343,7 +351,7 @@ impl OutcomeLearner {
     /// refit changed the spec.
     fn keep_self_cross(&mut self) -> Result<(), LearnerError> {
         let known = match self.self_cross.take() {
-            Some(c) if c.spec == *self.gp.spec() && c.k.nrows() <= self.gp.len() => c.k,
+            Some(c) if c.is_for(&self.gp) => c.k,
             _ => DMatrix::zeros(0, 0),
         };
         self.self_cross = Some(SelfCross {
