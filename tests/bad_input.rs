@@ -7,7 +7,7 @@
 
 use fcps::world::{World, WorldError};
 
-use crate::common::{fcps, scratch_file};
+use crate::common::{fcps, flat_run, scratch_file};
 
 const PAPER: &str = include_str!("../worlds/fixed-hills.toml");
 
@@ -353,6 +353,83 @@ fn experiment_inputs_are_checked_first() {
     refused(
         &["report", "runs", "--out", &out],
         &["--out", "not a directory"],
+    );
+}
+
+/// Episodes whose GP matrices would not fit the memory budget are refused before any work:
+/// `--episodes 100000` was accepted, and its matrices alone (L and W = L⁻¹, 10¹⁰ entries each)
+/// would have asked for 160 GB partway through. The budget is given, so the test does not depend
+/// on this machine's memory.
+#[test]
+fn episodes_beyond_the_memory_budget_are_refused_first() {
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("memory-refused");
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = dir.to_string_lossy().to_string();
+    refused(
+        &flat_run("20000", &out, &["--memory-gb", "1"]),
+        &[
+            "20000 episodes (--episodes)",
+            "of fcps",
+            "--memory-gb allows 1.0 GB",
+            "Allowed within it: at most ",
+        ],
+    );
+    refused(
+        &[
+            "experiment",
+            "--worlds",
+            "2",
+            "--methods",
+            "fcps:authors,outcome:fixed",
+            "--episodes",
+            "3000",
+            "--threads",
+            "2",
+            "--memory-gb",
+            "1",
+            "--out",
+            &out,
+            "--quiet",
+        ],
+        &[
+            "3000 episodes (--episodes)",
+            "of outcome",
+            "2 runs at once",
+            "fewer --threads",
+        ],
+    );
+    assert!(!dir.exists(), "nothing is written before the refusal");
+    // The preset's own length is what is checked when no --episodes is given.
+    refused(
+        &[
+            "experiment",
+            "--preset",
+            "paper",
+            "--threads",
+            "1",
+            "--memory-gb",
+            "0.01",
+            "--out",
+            &out,
+        ],
+        &["400 episodes (--preset paper)"],
+    );
+    for bad in ["0", "-1", "nan", "inf", "2e6"] {
+        refused(
+            &flat_run("20", &out, &["--memory-gb", bad]),
+            &["--memory-gb", "a number of GB from 0.001 to 1000000"],
+        );
+    }
+    // Within the budget the run goes ahead.
+    let ok = fcps(&flat_run(
+        "12",
+        &out,
+        &["--memory-gb", "1", "--physics", "analytic", "--no-record"],
+    ));
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
     );
 }
 

@@ -1,5 +1,6 @@
 use std::path::{Path, PathBuf};
 
+use fcps::experiment::limits::MemoryBudget;
 use fcps::experiment::policy::Policy;
 use fcps::experiment::results::write_run;
 use fcps::learner::Settings;
@@ -110,6 +111,19 @@ fn the_saved_stream_position_and_hyperparameters_are_what_the_reload_checks() {
         .last()
         .map(|c| c.greedy.clone())
         .unwrap_or_default();
+
+    // A replay that would not fit the memory budget is refused before the learner is built.
+    let err = Policy::load_within(&registry, &dir, MemoryBudget::Given(1e6))
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(
+        err.contains("result.json: 50 episodes (result file) need about")
+            && err.contains("per run of fcps")
+            && err.contains("--memory-gb allows 1 MB. Not one run fits within it"),
+        "{err}"
+    );
+    assert!(Policy::load_within(&registry, &dir, MemoryBudget::Given(1e9)).is_ok());
 
     let mut moved = v.clone();
     moved["policy"]["eval_word_pos"] = serde_json::json!("0");

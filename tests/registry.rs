@@ -102,6 +102,7 @@ const CENTRE: MethodEntry = MethodEntry {
     baseline: Some("fcps"),
     chooses: Chooses::Nothing,
     build,
+    bytes_per_point2: 1.0,
 };
 
 fn registry() -> Registry {

@@ -35,18 +35,33 @@ fn whole(s: &str, min: u64, max: u64) -> Result<u64, String> {
     let t = s.trim();
     match t.parse::<u64>() {
         Ok(v) if (min..=max).contains(&v) => Ok(v),
-        _ => {
-            let shown: String = t.chars().take(24).collect();
-            let cut = if t.chars().count() > 24 { "…" } else { "" };
-            Err(format!(
-                "`{shown}{cut}` is not allowed: a whole number from {min} to {max}"
-            ))
-        }
+        _ => Err(format!(
+            "`{}` is not allowed: a whole number from {min} to {max}",
+            shown(t)
+        )),
     }
+}
+
+/// A user's input as an error shows it: at most 24 characters, `…` where it was cut.
+fn shown(t: &str) -> String {
+    let cut = if t.chars().count() > 24 { "…" } else { "" };
+    format!("{}{cut}", t.chars().take(24).collect::<String>())
 }
 
 fn limit(l: Limit) -> impl Fn(&str) -> Result<usize, String> + Clone + Send + Sync + 'static {
     move |s| whole(s, l.min, l.max).map(|v| v as usize)
+}
+
+fn memory_gb(s: &str) -> Result<f64, String> {
+    let t = s.trim();
+    match t.parse::<f64>() {
+        Ok(v) if (0.001..=limits::MAX_MEMORY_GB).contains(&v) => Ok(v),
+        _ => Err(format!(
+            "`{}` is not allowed: a number of GB from 0.001 to {}",
+            shown(t),
+            limits::MAX_MEMORY_GB
+        )),
+    }
 }
 
 fn seed(s: &str) -> Result<u64, String> {
@@ -109,6 +124,11 @@ pub struct RunArgs {
     /// Skip the oracle (no regret column).
     #[arg(long)]
     pub no_oracle: bool,
+    /// Memory the run may use, GB: refused before it starts if its episodes need more (its GP
+    /// matrices grow as the square of the episodes). Default: what the system reports available;
+    /// no check where it reports none. 0.001 to 1000000.
+    #[arg(long, value_name = "GB", allow_negative_numbers = true, value_parser = memory_gb)]
+    pub memory_gb: Option<f64>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -193,6 +213,11 @@ pub struct PolicyArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Memory the replay of the run's shots may use, GB: refused before it starts if its
+    /// episodes need more. Default: what the system reports available; no check where it
+    /// reports none. 0.001 to 1000000.
+    #[arg(long, value_name = "GB", allow_negative_numbers = true, value_parser = memory_gb)]
+    pub memory_gb: Option<f64>,
 }
 
 /// `fcps recording`.
@@ -235,6 +260,12 @@ pub struct ExperimentArgs {
     /// Worker threads (default: all cores; 1 to 1024). Results do not depend on it.
     #[arg(long, allow_negative_numbers = true, value_parser = limit(THREADS))]
     pub threads: Option<usize>,
+    /// Memory the runs in flight may use together, GB: refused before any work if the episodes
+    /// need more (a run's GP matrices grow as the square of its episodes; one run per thread).
+    /// Default: what the system reports available; no check where it reports none. 0.001 to
+    /// 1000000.
+    #[arg(long, value_name = "GB", allow_negative_numbers = true, value_parser = memory_gb)]
+    pub memory_gb: Option<f64>,
     /// Run only shard K of N (`K/N`, 1 ≤ K ≤ N): worlds whose index ≡ K − 1 (mod N).
     #[arg(long, value_parser = parse_shard)]
     pub shard: Option<(usize, usize)>,
@@ -372,8 +403,10 @@ fn parse_xy(s: &str) -> Result<[f64; 2], String> {
             .ok()
             .filter(|f| f.abs() <= MAX_TARGET_M)
             .ok_or_else(|| {
-                let shown: String = v.chars().take(24).collect();
-                format!("`{shown}` is not allowed: a number of metres from -{MAX_TARGET_M} to {MAX_TARGET_M}")
+                format!(
+                    "`{}` is not allowed: a number of metres from -{MAX_TARGET_M} to {MAX_TARGET_M}",
+                    shown(v)
+                )
             })
     };
     Ok([num(x)?, num(y)?])

@@ -282,6 +282,15 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
     use crate::learner::method::MethodId;
     limits::RUN_EPISODES.check("--episodes", a.episodes)?;
     let settings = registry.settings_for(&a.method, a.settings)?;
+    let entry = registry.get(&a.method)?;
+    limits::check_memory(
+        "--episodes",
+        a.episodes,
+        entry.name,
+        entry.bytes_per_point2,
+        1,
+        limits::MemoryBudget::from_flag(a.memory_gb),
+    )?;
     let record_options =
         record::options(a.record.posterior_every, a.episodes, 9, !a.record.no_record)?;
     let world = load(w)?;
@@ -483,6 +492,30 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
             spec.seeds.len(),
             spec.seeds.len().min(n)
         );
+    }
+    let hungriest = spec
+        .arms
+        .iter()
+        .map(|arm| registry.get(arm.method.as_str()))
+        .collect::<Result<Vec<_>, _>>()?
+        .into_iter()
+        .max_by(|x, y| x.bytes_per_point2.total_cmp(&y.bytes_per_point2));
+    if let Some(entry) = hungriest {
+        let source = if a.episodes.is_some() {
+            "--episodes".to_string()
+        } else if let Some(file) = &a.file {
+            file.display().to_string()
+        } else {
+            format!("--preset {}", a.preset.name())
+        };
+        limits::check_memory(
+            &source,
+            spec.episodes,
+            entry.name,
+            entry.bytes_per_point2,
+            pool.current_num_threads().min(total),
+            limits::MemoryBudget::from_flag(a.memory_gb),
+        )?;
     }
     writable_dir(&a.out, "--out")?;
     struct Bar {

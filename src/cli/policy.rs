@@ -37,7 +37,8 @@ struct Answer<'a> {
 }
 
 pub(super) fn run(registry: &Registry, a: &PolicyArgs) -> Result<ExitCode> {
-    let policy = Policy::load(registry, &a.run)?;
+    let budget = crate::experiment::limits::MemoryBudget::from_flag(a.memory_gb);
+    let policy = Policy::load_within(registry, &a.run, budget)?;
     let c = &policy.result.config;
     let mut answer = Answer {
         run: policy.path.display().to_string(),

@@ -15,6 +15,7 @@ use serde::Serialize;
 
 pub use super::episode::PolicyState;
 use super::episode::{EpisodeRecord, RunError, RunResult};
+use super::limits::{self, MemoryBudget};
 use super::seeds::repeat_stream;
 use crate::learner::registry::Registry;
 use crate::learner::{Context, Learner, ModelState};
@@ -25,6 +26,14 @@ use crate::world::{World, WorldSpec};
 /// Why a policy could not be loaded or asked.
 #[derive(Debug, thiserror::Error)]
 pub enum PolicyError {
+    /// Its episodes would not fit the memory budget.
+    #[error("{path}: {too_big}")]
+    Memory {
+        /// The result file.
+        path: PathBuf,
+        /// What the episodes need and the budget.
+        too_big: crate::experiment::limits::TooMuchMemory,
+    },
     /// Nothing at the path.
     #[error(
         "{0}: no such run directory or result file (a run writes RUN_DIR/result.json; an experiment OUT/runs/*.json)"
@@ -175,6 +184,16 @@ impl Policy {
     /// Loads the run at `path` (a run directory holding `result.json`, or a result file itself)
     /// and rebuilds its learner with the methods of `registry`.
     pub fn load(registry: &Registry, path: &Path) -> Result<Self, PolicyError> {
+        Self::load_within(registry, path, MemoryBudget::from_flag(None))
+    }
+
+    /// [`Policy::load`], refusing a run whose episodes would need more memory than `budget` to
+    /// replay (checked before the learner is built).
+    pub fn load_within(
+        registry: &Registry,
+        path: &Path,
+        budget: MemoryBudget,
+    ) -> Result<Self, PolicyError> {
         let file = if path.is_dir() {
             let f = path.join("result.json");
             if !f.exists() {
@@ -220,6 +239,20 @@ impl Policy {
             path: file.clone(),
             source,
         };
+        if let Ok(entry) = registry.get(result.config.method.as_str()) {
+            limits::check_memory(
+                "result file",
+                result.episodes.len(),
+                entry.name,
+                entry.bytes_per_point2,
+                1,
+                budget,
+            )
+            .map_err(|too_big| PolicyError::Memory {
+                path: file.clone(),
+                too_big,
+            })?;
+        }
         let mut learner = result.config.learner(registry, &world).map_err(rebuild)?;
         for e in &result.episodes {
             let ctx = Context {

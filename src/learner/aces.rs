@@ -22,6 +22,10 @@ pub const ENTRY: MethodEntry = MethodEntry {
     baseline: Some("bocps"),
     chooses: Chooses::Context,
     build,
+    // BO-CPS's 100, and the representers' K(X, R) and W K(X, R), linear in n (20 contexts × 200
+    // representers × 2 × 8 bytes per training point: 64 B per n² at 1,000 episodes, less beyond;
+    // measured: a 300-episode tuned run peaks at 57.8 MB, 21 MB above a 20-episode one).
+    bytes_per_point2: 170.0,
 };
 
 /// The entropy search of each settings ([`EsSpec::of`]): 20 representer contexts, the 8 nearest

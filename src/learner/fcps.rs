@@ -117,6 +117,10 @@ pub const ENTRY: MethodEntry = MethodEntry {
     baseline: Some("bocps"),
     chooses: Chooses::Nothing,
     build,
+    // Peak RSS over 1,500 episodes (paper world, analytic physics) less a 20-episode run: 32
+    // (authors) and 66 (tuned: a refit builds its own kernel matrix and factor) bytes per n²; half
+    // again for the factor's capacity step.
+    bytes_per_point2: 100.0,
 };
 
 fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {

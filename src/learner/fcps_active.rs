@@ -23,6 +23,10 @@ pub const ENTRY: MethodEntry = MethodEntry {
     baseline: Some("fcps"),
     chooses: Chooses::Environment,
     build,
+    // FCPS-BO's 100, and the representers' K(X, R) and W K(X, R), linear in n (10 contexts × 200
+    // representers × 2 × 8 bytes per training point: 32 B per n² at 1,000 episodes, less beyond;
+    // measured: a 300-episode tuned run peaks at 51.5 MB).
+    bytes_per_point2: 140.0,
 };
 
 /// The entropy search of each settings ([`EsSpec::of`]): 10 representer targets, all in each

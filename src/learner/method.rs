@@ -73,6 +73,10 @@ pub struct MethodEntry {
     pub chooses: Chooses,
     /// A fresh learner.
     pub build: fn(&Setup<'_>) -> Result<Box<dyn Learner>, LearnerError>,
+    /// Its peak resident memory beyond [`crate::experiment::limits::RUN_BASE_BYTES`], bytes per
+    /// n² at n episodes, under the settings that take the most: what the episode limits check
+    /// before a run starts (measured, README "Limits").
+    pub bytes_per_point2: f64,
 }
 
 /// Learner settings a sweep may replace (`learner.kappa`, `learner.noise_sd`, `learner.signal_sd`,

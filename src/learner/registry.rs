@@ -82,7 +82,8 @@ impl Registry {
     }
 
     /// This registry and one more method (listed last). Refused: a taken or malformed name, no
-    /// settings, a default outside them, a baseline that is not registered.
+    /// settings, a default outside them, a baseline that is not registered, a memory figure that
+    /// is not a finite number > 0.
     pub fn with(mut self, entry: MethodEntry) -> Result<Self, RegistryError> {
         let bad = |why| RegistryError::BadEntry {
             name: entry.name.to_string(),
@@ -106,6 +107,9 @@ impl Registry {
             && !self.entries.iter().any(|e| e.name == b)
         {
             return Err(bad("its baseline is not registered"));
+        }
+        if !(entry.bytes_per_point2.is_finite() && entry.bytes_per_point2 > 0.0) {
+            return Err(bad("its memory per n² is not a finite number > 0"));
         }
         self.entries.push(entry);
         Ok(self)
@@ -273,6 +277,11 @@ mod tests {
         e.settings = &[Settings::Tuned];
         assert!(r.clone().with(e).is_err(), "default outside its settings");
         e.default_settings = Settings::Tuned;
+        for bytes in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            e.bytes_per_point2 = bytes;
+            assert!(r.clone().with(e).is_err(), "memory per n² {bytes}");
+        }
+        e.bytes_per_point2 = 1.0;
         assert!(r.with(e).is_ok());
     }
 }

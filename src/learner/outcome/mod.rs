@@ -153,6 +153,10 @@ pub const ENTRY: MethodEntry = MethodEntry {
     baseline: Some("fcps"),
     chooses: Chooses::Nothing,
     build,
+    // Peak RSS over 1,500 episodes (paper world, analytic physics) less a 20-episode run: 89
+    // (fixed) and 92 (tuned) bytes per n² (the factor, the kept K(X, X) regrown per shot);
+    // half again for the capacity step.
+    bytes_per_point2: 140.0,
 };
 
 fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {
