@@ -7,7 +7,7 @@
 
 use fcps::world::{World, WorldError};
 
-use crate::common::{fcps, flat_run, scratch_file};
+use crate::common::{fcps, flat_run, fresh, scratch_file};
 
 const PAPER: &str = include_str!("../worlds/fixed-hills.toml");
 
@@ -362,8 +362,7 @@ fn experiment_inputs_are_checked_first() {
 /// on this machine's memory.
 #[test]
 fn episodes_beyond_the_memory_budget_are_refused_first() {
-    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("memory-refused");
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = fresh("memory-refused");
     let out = dir.to_string_lossy().to_string();
     refused(
         &flat_run("20000", &out, &["--memory-gb", "1"]),

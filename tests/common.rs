@@ -13,6 +13,21 @@ pub fn world(name: &str, seed: u64) -> World {
     }
 }
 
+/// A path under cargo's test scratch directory with nothing at it (whatever an earlier run left
+/// there is removed).
+pub fn fresh(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// [`fresh`], created as an empty directory.
+pub fn scratch_dir(name: &str) -> PathBuf {
+    let d = fresh(name);
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
 /// Runs the `fcps` binary.
 pub fn fcps(args: &[&str]) -> Output {
     match Command::new(env!("CARGO_BIN_EXE_fcps")).args(args).output() {

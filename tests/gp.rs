@@ -1,8 +1,5 @@
-//! Contract of the GP core.
-//! - Every kernel (SE and Matérn-5/2, each plain and with a periodic dimension) passes one
-//!   conformance list: input and hyperparameter gradients equal central finite differences
-//!   (relative 1e-5), the Gram matrix equals pairwise evaluation, diag(k) = k(a, a), symmetry,
-//!   positive semi-definiteness on random inputs, and periodicity of the periodic dimension.
+//! Contract of the GP core (the kernels' conformance list is in `gp_kernels`, the fast paths that
+//! must agree in every bit in `gp_exact`).
 //! - The fast paths equal a plain dense reference (fresh O(n³) factorisation, explicit formulas)
 //!   on random data to 1e-8 relative: append vs refactor, many right-hand sides vs one by one,
 //!   batched vs single prediction, mean/variance gradients vs finite differences, posterior
@@ -19,142 +16,28 @@ use fcps::gp::{
     FitSpec, Gp, GpError, GpSpec, InputScaling, Kernel, PriorMean, Profile, Stationary,
 };
 use nalgebra::DMatrix;
-use proptest::prelude::*;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 const TAU: f64 = std::f64::consts::TAU;
 
-fn kernels() -> Vec<(&'static str, Stationary)> {
-    let base = |p| Stationary::new(p, vec![0.7, 1.3, 0.4], 1.6);
-    vec![
-        ("se", base(Profile::SquaredExp)),
-        ("matern52", base(Profile::Matern52)),
-        ("se periodic", base(Profile::SquaredExp).with_period(1, TAU)),
-        (
-            "matern52 periodic",
-            base(Profile::Matern52).with_period(1, TAU),
-        ),
-    ]
-}
-
-fn rel_close(a: f64, b: f64, tol: f64) -> bool {
+pub(crate) fn rel_close(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
 }
 
-fn point() -> impl Strategy<Value = Vec<f64>> {
-    prop::collection::vec(-3.0..3.0_f64, 3)
-}
-
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
-
-    #[test]
-    fn input_gradient_matches_finite_differences(a in point(), b in point()) {
-        for (name, k) in kernels() {
-            let mut g = vec![0.0; 3];
-            let v = k.eval_grad_a(&a, &b, &mut g);
-            prop_assert!(rel_close(v, k.eval(&a, &b), 1e-14), "{name}");
-            for i in 0..3 {
-                let h = 1e-6;
-                let (mut ap, mut am) = (a.clone(), a.clone());
-                ap[i] += h;
-                am[i] -= h;
-                let fd = (k.eval(&ap, &b) - k.eval(&am, &b)) / (2.0 * h);
-                prop_assert!(rel_close(g[i], fd, 1e-5), "{name} dim {i}: {} vs {fd}", g[i]);
-            }
-        }
-    }
-
-    #[test]
-    fn phased_evaluation_equals_the_plain_one(a in point(), b in point(), turns in -3i32..4) {
-        // Far outside one period too: the phases carry the wrap, no reduction of the inputs.
-        let mut far = a.clone();
-        far[1] += f64::from(turns) * TAU;
-        for (name, k) in kernels() {
-            let phases = |x: &[f64]| {
-                let mut out = Vec::new();
-                k.phases_into(x, &mut out);
-                out
-            };
-            let (pa, pb) = (phases(&far), phases(&b));
-            prop_assert_eq!(pa.len(), 2 * k.n_periodic());
-            let plain = k.eval(&far, &b);
-            prop_assert!((k.prepared().eval(&far, &pa, &b, &pb) - plain).abs() < 1e-12, "{name}");
-            let (mut g, mut gp) = (vec![0.0; 3], vec![0.0; 3]);
-            let v = k.eval_grad_a(&far, &b, &mut g);
-            let vp = k.prepared().eval_grad_a(&far, &pa, &b, &pb, &mut gp);
-            prop_assert!((v - vp).abs() < 1e-12, "{name}");
-            for i in 0..3 {
-                prop_assert!((g[i] - gp[i]).abs() < 1e-12, "{name} dim {i}: {} vs {}", g[i], gp[i]);
-            }
-        }
-    }
-
-    #[test]
-    fn parameter_gradient_matches_finite_differences(a in point(), b in point(), shift in -0.5..0.5_f64) {
-        for (name, mut k) in kernels() {
-            let mut p = k.log_params();
-            for v in p.iter_mut() { *v += shift; }
-            k.set_log_params(&p);
-            let mut g = vec![0.0; k.n_params()];
-            k.eval_grad_params(&a, &b, &mut g);
-            for i in 0..k.n_params() {
-                let h = 1e-6;
-                let (mut kp, mut km) = (k.clone(), k.clone());
-                let (mut pp, mut pm) = (p.clone(), p.clone());
-                pp[i] += h;
-                pm[i] -= h;
-                kp.set_log_params(&pp);
-                km.set_log_params(&pm);
-                let fd = (kp.eval(&a, &b) - km.eval(&a, &b)) / (2.0 * h);
-                prop_assert!(rel_close(g[i], fd, 1e-5), "{name} param {i}: {} vs {fd}", g[i]);
-            }
-        }
-    }
-
-    #[test]
-    fn symmetric_with_the_right_diagonal_and_periodic(a in point(), b in point(), turns in -2i32..3) {
-        for (name, k) in kernels() {
-            prop_assert!(rel_close(k.eval(&a, &b), k.eval(&b, &a), 1e-14), "{name} symmetry");
-            prop_assert!(rel_close(k.eval(&a, &a), k.diag(), 1e-14), "{name} diag");
-            if k.periods[1].is_some() {
-                let mut w = a.clone();
-                w[1] += f64::from(turns) * TAU;
-                prop_assert!(rel_close(k.eval(&w, &b), k.eval(&a, &b), 1e-9), "{name} period");
-            }
-        }
-    }
-}
-
-fn random_points(rng: &mut ChaCha8Rng, n: usize, d: usize, lo: f64, hi: f64) -> Vec<f64> {
+pub(crate) fn random_points(
+    rng: &mut ChaCha8Rng,
+    n: usize,
+    d: usize,
+    lo: f64,
+    hi: f64,
+) -> Vec<f64> {
     (0..n * d).map(|_| rng.random_range(lo..hi)).collect()
 }
 
-#[test]
-fn gram_equals_pairwise_and_is_positive_semidefinite() {
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let x = random_points(&mut rng, 60, 3, -2.0, 2.0);
-    for (name, k) in kernels() {
-        let g = fcps::gp::model::gram(&k, &x, 3, 0.0);
-        for i in 0..60 {
-            for j in 0..60 {
-                let e = k.eval(&x[3 * i..3 * i + 3], &x[3 * j..3 * j + 3]);
-                assert!(rel_close(g[(i, j)], e, 1e-14), "{name} ({i}, {j})");
-            }
-        }
-        let eig = g.symmetric_eigenvalues();
-        let min = eig.iter().copied().fold(f64::INFINITY, f64::min);
-        assert!(
-            min > -1e-10 * 60.0 * k.diag(),
-            "{name}: min eigenvalue {min}"
-        );
-    }
-}
-
 /// A spec over 3 inputs, the middle one periodic, with a scaling that is not the identity.
-fn spec(profile: Profile, mean: PriorMean) -> GpSpec {
+pub(crate) fn spec(profile: Profile, mean: PriorMean) -> GpSpec {
     GpSpec {
         kernel: Stationary::new(profile, vec![0.8, 1.1, 0.6], 1.3).with_period(1, TAU * 2.0),
         noise_sd: 0.07,
@@ -166,7 +49,7 @@ fn spec(profile: Profile, mean: PriorMean) -> GpSpec {
     }
 }
 
-fn outputs(rng: &mut ChaCha8Rng, n: usize, t: usize) -> DMatrix<f64> {
+pub(crate) fn outputs(rng: &mut ChaCha8Rng, n: usize, t: usize) -> DMatrix<f64> {
     DMatrix::from_fn(n, t, |_, _| rng.random_range(-2.0..1.0))
 }
 
@@ -219,7 +102,7 @@ fn scale(spec: &GpSpec, x_raw: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-fn gp(spec: GpSpec, x: &[f64], y: DMatrix<f64>) -> Gp {
+pub(crate) fn gp(spec: GpSpec, x: &[f64], y: DMatrix<f64>) -> Gp {
     Gp::new(spec, x, y).unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -252,135 +135,6 @@ fn batched_prediction_equals_dense_formulas_and_single_points() {
                 assert!(rel_close(single.mean[(c, 0)], pred.mean[(c, j)], 1e-12));
             }
         }
-    }
-}
-
-/// The outcome learner's screen scores means at many points from one kernel matrix and variances
-/// at a subset of its columns; both must be `predict`'s values exactly (the search's choices were
-/// made from `predict` before), for any subset of more than five columns, in any order.
-#[test]
-fn means_and_variances_from_one_kernel_matrix_equal_predict_bit_for_bit() {
-    let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let (n, t, m) = (120, 2, 90);
-    let x = random_points(&mut rng, n, 3, -3.0, 3.0);
-    let model = gp(
-        spec(Profile::SquaredExp, PriorMean::OutputMean),
-        &x,
-        outputs(&mut rng, n, t),
-    );
-    let cands = random_points(&mut rng, m, 3, -3.5, 3.5);
-    let kt = model.cross_raw(&cands).unwrap_or_else(|e| panic!("{e}"));
-    let means = model.means_of(&kt).unwrap_or_else(|e| panic!("{e}"));
-    let cols: Vec<usize> = (0..m).filter(|j| j % 3 != 1).rev().collect();
-    let vars = model
-        .latent_vars_of(&kt.select_columns(&cols))
-        .unwrap_or_else(|e| panic!("{e}"));
-    let sub: Vec<f64> = cols
-        .iter()
-        .flat_map(|&j| cands[3 * j..3 * j + 3].iter().copied())
-        .collect();
-    let full = model.predict(&cands).unwrap_or_else(|e| panic!("{e}"));
-    let of_sub = model.predict(&sub).unwrap_or_else(|e| panic!("{e}"));
-    for (k, &j) in cols.iter().enumerate() {
-        assert_eq!(
-            vars[k].to_bits(),
-            of_sub.var_latent[k].to_bits(),
-            "variance {j}"
-        );
-        assert_eq!(
-            vars[k].to_bits(),
-            full.var_latent[j].to_bits(),
-            "variance {j} in all"
-        );
-    }
-    for j in 0..m {
-        for c in 0..t {
-            assert_eq!(
-                means[(c, j)].to_bits(),
-                full.mean[(c, j)].to_bits(),
-                "mean {c},{j}"
-            );
-        }
-    }
-    assert!(model.latent_vars_of(&DMatrix::zeros(n - 1, 7)).is_err());
-    assert!(model.means_of(&DMatrix::zeros(n + 1, 2)).is_err());
-}
-
-#[test]
-fn kept_predictions_and_their_gradients_equal_the_fresh_ones_bit_for_bit() {
-    // The polish takes the value from mean_kept_for and the gradient from mean_grad_with; the
-    // searches' results stay those of mean_for and mean_with_grad_for only if both agree with
-    // them in every bit (a periodic coordinate included, both profiles, every output column).
-    let mut rng = ChaCha8Rng::seed_from_u64(12);
-    let (n, t) = (90, 3);
-    let x = random_points(&mut rng, n, 3, -3.0, 3.0);
-    let y = outputs(&mut rng, n, t);
-    for profile in [Profile::SquaredExp, Profile::Matern52] {
-        let model = gp(spec(profile, PriorMean::OutputMean), &x, y.clone());
-        let out = model.outputs_ref();
-        for _ in 0..25 {
-            let p = random_points(&mut rng, 1, 3, -9.0, 9.0);
-            let fresh = model.mean_for(out, &p).unwrap_or_else(|e| panic!("{e}"));
-            for c in 0..t {
-                let (m, kept) = model
-                    .mean_kept_for(out, c, &p)
-                    .unwrap_or_else(|e| panic!("{e}"));
-                assert_eq!(m.to_bits(), fresh[(c, 0)].to_bits(), "{profile:?} mean {c}");
-                let (_, g_fresh) = model
-                    .mean_with_grad_for(out, c, &p)
-                    .unwrap_or_else(|e| panic!("{e}"));
-                let g = model
-                    .mean_grad_with(out, c, &p, &kept)
-                    .unwrap_or_else(|e| panic!("{e}"));
-                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(&g), bits(&g_fresh), "{profile:?} gradient {c}");
-                // Factors from another point give another gradient: they are used.
-                let q = random_points(&mut rng, 1, 3, -3.0, 3.0);
-                let (_, other) = model
-                    .mean_kept_for(out, c, &q)
-                    .unwrap_or_else(|e| panic!("{e}"));
-                let g_other = model
-                    .mean_grad_with(out, c, &p, &other)
-                    .unwrap_or_else(|e| panic!("{e}"));
-                assert_ne!(bits(&g_other), bits(&g_fresh));
-            }
-        }
-        // The same for the whole prediction (the variance's training search).
-        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        for _ in 0..25 {
-            let p = random_points(&mut rng, 1, 3, -9.0, 9.0);
-            let fresh = model.predict_for(out, &p).unwrap_or_else(|e| panic!("{e}"));
-            let (kept_p, kept) = model
-                .predict_kept_for(out, &p)
-                .unwrap_or_else(|e| panic!("{e}"));
-            assert_eq!(bits(kept_p.mean.as_slice()), bits(fresh.mean.as_slice()));
-            assert_eq!(bits(&kept_p.var_latent), bits(&fresh.var_latent));
-            let g_fresh = model
-                .predict_with_grad_for(out, &p)
-                .unwrap_or_else(|e| panic!("{e}"));
-            let g = model
-                .predict_grad_with(out, &p, &kept)
-                .unwrap_or_else(|e| panic!("{e}"));
-            assert_eq!(bits(&g.mean), bits(&g_fresh.mean), "{profile:?}");
-            assert_eq!(
-                bits(g.mean_grad.as_slice()),
-                bits(g_fresh.mean_grad.as_slice())
-            );
-            assert_eq!(g.var_latent.to_bits(), g_fresh.var_latent.to_bits());
-            assert_eq!(bits(&g.var_grad), bits(&g_fresh.var_grad), "{profile:?}");
-            let q = random_points(&mut rng, 1, 3, -3.0, 3.0);
-            let (_, other) = model
-                .predict_kept_for(out, &q)
-                .unwrap_or_else(|e| panic!("{e}"));
-            let g_other = model
-                .predict_grad_with(out, &p, &other)
-                .unwrap_or_else(|e| panic!("{e}"));
-            assert_ne!(bits(&g_other.var_grad), bits(&g_fresh.var_grad));
-        }
-        assert!(model.predict_grad_with(out, &x[..3], &[1.0; 5]).is_err());
-        assert!(model.mean_kept_for(out, t, &x[..3]).is_err());
-        assert!(model.mean_kept_for(out, 0, &x[..6]).is_err());
-        assert!(model.mean_grad_with(out, 0, &x[..3], &[1.0; 4]).is_err());
     }
 }
 

@@ -3,7 +3,9 @@
 //! - K(X, X) grown with the training set ([`Gp::grow_self_cross`]) and the kernel matrix built
 //!   from it ([`Gp::cross_raw_and_training`]) equal [`Gp::cross_raw`] at the training inputs;
 //! - [`product`] equals nalgebra's `a * b` for every shape, the few-row ones it computes itself
-//!   and the ones it leaves to nalgebra's blocked kernel.
+//!   and the ones it leaves to nalgebra's blocked kernel;
+//! - means and variances from one kernel matrix, and the kept predictions and their gradients,
+//!   equal `predict`'s and the fresh ones.
 
 use std::f64::consts::TAU;
 
@@ -12,6 +14,8 @@ use fcps::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+use crate::gp::{gp, outputs, random_points};
 
 fn spec(profile: Profile, length_scales: Vec<f64>) -> GpSpec {
     GpSpec {
@@ -187,5 +191,138 @@ fn triangular_products_with_few_vectors_sum_as_one_vector_at_a_time() {
             });
             assert_eq!(bits(&f.mul_w(&c)), bits(&reference), "C·W, n {n}, m {m}");
         }
+    }
+}
+
+/// The outcome learner's screen scores means at many points from one kernel matrix and variances
+/// at a subset of its columns; both must be `predict`'s values exactly (the search's choices were
+/// made from `predict` before), for any subset of more than five columns, in any order.
+#[test]
+fn means_and_variances_from_one_kernel_matrix_equal_predict_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (n, t, m) = (120, 2, 90);
+    let x = random_points(&mut rng, n, 3, -3.0, 3.0);
+    let model = gp(
+        crate::gp::spec(Profile::SquaredExp, PriorMean::OutputMean),
+        &x,
+        outputs(&mut rng, n, t),
+    );
+    let cands = random_points(&mut rng, m, 3, -3.5, 3.5);
+    let kt = model.cross_raw(&cands).unwrap_or_else(|e| panic!("{e}"));
+    let means = model.means_of(&kt).unwrap_or_else(|e| panic!("{e}"));
+    let cols: Vec<usize> = (0..m).filter(|j| j % 3 != 1).rev().collect();
+    let vars = model
+        .latent_vars_of(&kt.select_columns(&cols))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let sub: Vec<f64> = cols
+        .iter()
+        .flat_map(|&j| cands[3 * j..3 * j + 3].iter().copied())
+        .collect();
+    let full = model.predict(&cands).unwrap_or_else(|e| panic!("{e}"));
+    let of_sub = model.predict(&sub).unwrap_or_else(|e| panic!("{e}"));
+    for (k, &j) in cols.iter().enumerate() {
+        assert_eq!(
+            vars[k].to_bits(),
+            of_sub.var_latent[k].to_bits(),
+            "variance {j}"
+        );
+        assert_eq!(
+            vars[k].to_bits(),
+            full.var_latent[j].to_bits(),
+            "variance {j} in all"
+        );
+    }
+    for j in 0..m {
+        for c in 0..t {
+            assert_eq!(
+                means[(c, j)].to_bits(),
+                full.mean[(c, j)].to_bits(),
+                "mean {c},{j}"
+            );
+        }
+    }
+    assert!(model.latent_vars_of(&DMatrix::zeros(n - 1, 7)).is_err());
+    assert!(model.means_of(&DMatrix::zeros(n + 1, 2)).is_err());
+}
+
+#[test]
+fn kept_predictions_and_their_gradients_equal_the_fresh_ones_bit_for_bit() {
+    // The polish takes the value from mean_kept_for and the gradient from mean_grad_with; the
+    // searches' results stay those of mean_for and mean_with_grad_for only if both agree with
+    // them in every bit (a periodic coordinate included, both profiles, every output column).
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let (n, t) = (90, 3);
+    let x = random_points(&mut rng, n, 3, -3.0, 3.0);
+    let y = outputs(&mut rng, n, t);
+    for profile in [Profile::SquaredExp, Profile::Matern52] {
+        let model = gp(
+            crate::gp::spec(profile, PriorMean::OutputMean),
+            &x,
+            y.clone(),
+        );
+        let out = model.outputs_ref();
+        for _ in 0..25 {
+            let p = random_points(&mut rng, 1, 3, -9.0, 9.0);
+            let fresh = model.mean_for(out, &p).unwrap_or_else(|e| panic!("{e}"));
+            for c in 0..t {
+                let (m, kept) = model
+                    .mean_kept_for(out, c, &p)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                assert_eq!(m.to_bits(), fresh[(c, 0)].to_bits(), "{profile:?} mean {c}");
+                let (_, g_fresh) = model
+                    .mean_with_grad_for(out, c, &p)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                let g = model
+                    .mean_grad_with(out, c, &p, &kept)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&g), bits(&g_fresh), "{profile:?} gradient {c}");
+                // Factors from another point give another gradient: they are used.
+                let q = random_points(&mut rng, 1, 3, -3.0, 3.0);
+                let (_, other) = model
+                    .mean_kept_for(out, c, &q)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                let g_other = model
+                    .mean_grad_with(out, c, &p, &other)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                assert_ne!(bits(&g_other), bits(&g_fresh));
+            }
+        }
+        // The same for the whole prediction (the variance's training search).
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for _ in 0..25 {
+            let p = random_points(&mut rng, 1, 3, -9.0, 9.0);
+            let fresh = model.predict_for(out, &p).unwrap_or_else(|e| panic!("{e}"));
+            let (kept_p, kept) = model
+                .predict_kept_for(out, &p)
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(bits(kept_p.mean.as_slice()), bits(fresh.mean.as_slice()));
+            assert_eq!(bits(&kept_p.var_latent), bits(&fresh.var_latent));
+            let g_fresh = model
+                .predict_with_grad_for(out, &p)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let g = model
+                .predict_grad_with(out, &p, &kept)
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(bits(&g.mean), bits(&g_fresh.mean), "{profile:?}");
+            assert_eq!(
+                bits(g.mean_grad.as_slice()),
+                bits(g_fresh.mean_grad.as_slice())
+            );
+            assert_eq!(g.var_latent.to_bits(), g_fresh.var_latent.to_bits());
+            assert_eq!(bits(&g.var_grad), bits(&g_fresh.var_grad), "{profile:?}");
+            let q = random_points(&mut rng, 1, 3, -3.0, 3.0);
+            let (_, other) = model
+                .predict_kept_for(out, &q)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let g_other = model
+                .predict_grad_with(out, &p, &other)
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert_ne!(bits(&g_other.var_grad), bits(&g_fresh.var_grad));
+        }
+        assert!(model.predict_grad_with(out, &x[..3], &[1.0; 5]).is_err());
+        assert!(model.mean_kept_for(out, t, &x[..3]).is_err());
+        assert!(model.mean_kept_for(out, 0, &x[..6]).is_err());
+        assert!(model.mean_grad_with(out, 0, &x[..3], &[1.0; 4]).is_err());
     }
 }

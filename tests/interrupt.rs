@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::common::fresh;
+
 /// Files under `dir` (recursively) whose name contains `needle`.
 fn files_with(dir: &Path, needle: &str) -> Vec<PathBuf> {
     let mut found = Vec::new();
@@ -71,15 +73,9 @@ fn interrupt_when(
     }
 }
 
-fn fresh_dir(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
 #[test]
 fn sigint_removes_the_recording_in_progress() {
-    let out = fresh_dir("interrupt-main");
+    let out = fresh("interrupt-main");
     let out_s = out.to_string_lossy().into_owned();
     let child = spawn(&[
         "--world",
@@ -112,7 +108,7 @@ fn sigint_removes_the_recording_in_progress() {
 
 #[test]
 fn sigterm_keeps_finished_runs_and_removes_the_rest() {
-    let out = fresh_dir("interrupt-experiment");
+    let out = fresh("interrupt-experiment");
     let record = out.join("recordings");
     let (out_s, record_s) = (
         out.to_string_lossy().into_owned(),

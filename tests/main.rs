@@ -21,6 +21,9 @@ mod backends;
 /// The Gaussian-process core against dense references.
 mod gp;
 
+/// Every kernel's conformance list: gradients, Gram matrix, symmetry, periodicity.
+mod gp_kernels;
+
 /// The GP's fast paths that must equal the plain ones bit for bit: K(X, X) kept with the
 /// training set, products with few rows.
 mod gp_exact;
@@ -46,6 +49,9 @@ mod oracle;
 /// The experiment runner: resume, shards, threads, bad files; the quick preset end to end.
 mod experiment;
 
+/// Repeats per world: re-seeded, paired across arms, repeat 0 the plain run; bad counts refused.
+mod experiment_repeats;
+
 /// The method registry: a method registered in this test binary runs through the main run, the
 /// experiment and the report.
 mod registry;
@@ -58,6 +64,11 @@ mod policy;
 /// sinks never fail a run.
 #[cfg(feature = "viewer")]
 mod viewer;
+
+/// The recording's sinks: spawn, connect and save fall back, time out or refuse, and the run's
+/// results are kept.
+#[cfg(feature = "viewer")]
+mod viewer_sinks;
 
 /// A run stopped by a signal removes what it had not finished and keeps what it had (the
 /// recording's `.partial` is the long-lived unfinished file the tests can catch).

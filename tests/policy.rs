@@ -9,9 +9,7 @@ use fcps::learner::registry::Registry;
 use crate::common::{analytic_config, fcps, run_builtin, world};
 
 fn fresh(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("policy-{name}"));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    crate::common::fresh(&format!("policy-{name}"))
 }
 
 /// A run of `method:settings` in the powder world (an environment context: the grid is 3 × 64

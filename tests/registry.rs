@@ -5,7 +5,7 @@
 //! recording draws the surface it declares. The shipped binary does not know it. A learner that
 //! chooses its own context trains and is scored there, and only inside the world.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 
 use fcps::learner::method::{Chooses, MethodEntry, Setup};
@@ -17,7 +17,7 @@ use fcps::sim::Shot;
 use fcps::task::Launch;
 use rand::Rng;
 
-use crate::common::fcps;
+use crate::common::{fcps, fresh};
 
 /// Always the centre of the launch box.
 #[derive(Clone)]
@@ -114,12 +114,6 @@ fn registry() -> Registry {
 fn run_cli(registry: &Registry, args: &[&str]) -> ExitCode {
     let argv = std::iter::once("fcps").chain(args.iter().copied());
     fcps::cli::run_with(registry, argv).unwrap_or_else(|e| panic!("{args:?}: {e:#}"))
-}
-
-fn fresh(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
 }
 
 fn read(path: &Path) -> String {
