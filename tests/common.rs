@@ -21,7 +21,8 @@ pub fn fresh(name: &str) -> PathBuf {
     dir
 }
 
-/// [`fresh`], created as an empty directory.
+/// [`fresh`], created as an empty directory (the recording tests').
+#[cfg(feature = "viewer")]
 pub fn scratch_dir(name: &str) -> PathBuf {
     let d = fresh(name);
     std::fs::create_dir_all(&d).expect("scratch dir");
