@@ -101,6 +101,7 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
     limits::check_memory(
         "--episodes",
         a.episodes,
+        limits::RUN_EPISODES,
         entry.name,
         entry.bytes_per_point2,
         1,
@@ -326,6 +327,7 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
         limits::check_memory(
             &source,
             spec.episodes,
+            limits::EXPERIMENT_EPISODES,
             entry.name,
             entry.bytes_per_point2,
             pool.current_num_threads().min(total),

@@ -89,8 +89,9 @@ pub const PARITY_LAUNCHES: Limit = Limit {
     max: 10_000_000,
 };
 
-/// Resident memory of a run beyond its GP matrices (the world, the binary, buffers), bytes: what a
-/// 20-episode run of any method peaks at, rounded up (README, "Limits").
+/// Resident memory of a run beyond its GP matrices (the world, the binary, buffers), bytes: a
+/// whole 20-episode run peaked at 9–41 MB (analytic physics without the oracle, rapier with the
+/// oracle and the recording), and this leaves room (README, "Memory").
 pub const RUN_BASE_BYTES: f64 = 64e6;
 
 /// Peak resident memory of one run of `episodes` episodes, bytes, for a method whose matrices
@@ -155,7 +156,7 @@ fn mem_available(meminfo: &str) -> Option<f64> {
         MemoryBudget::Available(b) => format!("this machine has {} available (set another budget with --memory-gb)", gb(*b)),
         MemoryBudget::Unknown => String::new(),
     },
-    if *max_episodes > 0 { format!("Allowed within it: at most {max_episodes} episodes") } else { "Not one run fits within it".to_string() },
+    if *max_episodes >= *min_episodes { format!("Allowed within it: at most {max_episodes} episodes") } else if *min_episodes > 1 { format!("Not one run of {min_episodes} episodes or more fits within it") } else { "Not one run fits within it".to_string() },
     if *at_once > 1 { " (or fewer --threads)" } else { "" }
 )]
 pub struct TooMuchMemory {
@@ -173,6 +174,8 @@ pub struct TooMuchMemory {
     pub budget: MemoryBudget,
     /// Most episodes that fit.
     pub max_episodes: usize,
+    /// Fewest episodes a run may have here.
+    pub min_episodes: usize,
 }
 
 /// Bytes as MB below a GB, as GB with one decimal above.
@@ -184,25 +187,27 @@ fn gb(bytes: f64) -> String {
     }
 }
 
-/// Refuses `at_once` runs of `episodes` episodes (given by `source`) of a method that takes
-/// `bytes_per_point2` · n² (`method` names it) when together they need more than `budget`.
+/// Refuses `at_once` runs of `episodes` episodes (given by `source`, at least `limit.min`) of a
+/// method that takes `bytes_per_point2` · n² (`method` names it) when together they need more
+/// than `budget`.
 pub fn check_memory(
     source: &str,
     episodes: usize,
+    limit: Limit,
     method: &str,
     bytes_per_point2: f64,
     at_once: usize,
     budget: MemoryBudget,
 ) -> Result<(), TooMuchMemory> {
-    let Some(limit) = budget.bytes() else {
+    let Some(bytes) = budget.bytes() else {
         return Ok(());
     };
     let at_once = at_once.max(1);
     let need_each = run_memory_bytes(bytes_per_point2, episodes);
-    if need_each * at_once as f64 <= limit {
+    if need_each * at_once as f64 <= bytes {
         return Ok(());
     }
-    let per_run = limit / at_once as f64 - RUN_BASE_BYTES;
+    let per_run = bytes / at_once as f64 - RUN_BASE_BYTES;
     let max_episodes = if per_run > 0.0 {
         (per_run / bytes_per_point2).sqrt().floor() as usize
     } else {
@@ -216,6 +221,7 @@ pub fn check_memory(
         at_once,
         budget,
         max_episodes: max_episodes.min(episodes.saturating_sub(1)),
+        min_episodes: limit.min as usize,
     })
 }
 
@@ -233,10 +239,10 @@ mod tests {
         assert!((need - 1.0064e10).abs() < 1.0, "{need}");
         let fits = MemoryBudget::Given(need);
         assert_eq!(
-            check_memory("--episodes", 10_000, "m", 100.0, 1, fits),
+            check_memory("--episodes", 10_000, RUN_EPISODES, "m", 100.0, 1, fits),
             Ok(())
         );
-        let e = check_memory("--episodes", 10_000, "m", 100.0, 2, fits).unwrap_err();
+        let e = check_memory("--episodes", 10_000, RUN_EPISODES, "m", 100.0, 2, fits).unwrap_err();
         // Half the budget each: (need/2 − base)/100 = 4.968e7 → √ = 7,048 episodes.
         assert_eq!(e.max_episodes, 7048);
         assert!(run_memory_bytes(100.0, 7048) * 2.0 <= need);
@@ -248,15 +254,34 @@ mod tests {
              within it: at most 7048 episodes (or fewer --threads)"
         );
         let small = MemoryBudget::Available(1e6);
-        let e = check_memory("exp.toml", 20, "m", 100.0, 1, small).unwrap_err();
+        let e =
+            check_memory("exp.toml", 20, EXPERIMENT_EPISODES, "m", 100.0, 1, small).unwrap_err();
         assert_eq!(e.max_episodes, 0);
         assert!(
             e.to_string()
-                .ends_with("this machine has 1 MB available (set another budget with --memory-gb). Not one run fits within it"),
+                .ends_with("this machine has 1 MB available (set another budget with --memory-gb). Not one run of 10 episodes or more fits within it"),
             "{e}"
         );
+        // Room for 9 episodes is no room for an experiment, which needs 10.
+        let nine = MemoryBudget::Given(run_memory_bytes(100.0, 9));
+        let e = check_memory("exp.toml", 20, EXPERIMENT_EPISODES, "m", 100.0, 1, nine).unwrap_err();
+        assert_eq!(e.max_episodes, 9);
+        assert!(
+            e.to_string().contains("Not one run of 10 episodes or more"),
+            "{e}"
+        );
+        let e = check_memory("--episodes", 20, RUN_EPISODES, "m", 100.0, 1, nine).unwrap_err();
+        assert!(e.to_string().ends_with("at most 9 episodes"), "{e}");
         assert_eq!(
-            check_memory("--episodes", 100_000, "m", 100.0, 64, MemoryBudget::Unknown),
+            check_memory(
+                "--episodes",
+                100_000,
+                RUN_EPISODES,
+                "m",
+                100.0,
+                64,
+                MemoryBudget::Unknown
+            ),
             Ok(())
         );
     }

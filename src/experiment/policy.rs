@@ -32,7 +32,7 @@ pub enum PolicyError {
         /// The result file.
         path: PathBuf,
         /// What the episodes need and the budget.
-        too_big: crate::experiment::limits::TooMuchMemory,
+        too_big: Box<crate::experiment::limits::TooMuchMemory>,
     },
     /// Nothing at the path.
     #[error(
@@ -243,6 +243,7 @@ impl Policy {
             limits::check_memory(
                 "result file",
                 result.episodes.len(),
+                limits::RUN_EPISODES,
                 entry.name,
                 entry.bytes_per_point2,
                 1,
@@ -250,7 +251,7 @@ impl Policy {
             )
             .map_err(|too_big| PolicyError::Memory {
                 path: file.clone(),
-                too_big,
+                too_big: Box::new(too_big),
             })?;
         }
         let mut learner = result.config.learner(registry, &world).map_err(rebuild)?;

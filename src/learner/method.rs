@@ -75,7 +75,7 @@ pub struct MethodEntry {
     pub build: fn(&Setup<'_>) -> Result<Box<dyn Learner>, LearnerError>,
     /// Its peak resident memory beyond [`crate::experiment::limits::RUN_BASE_BYTES`], bytes per
     /// n² at n episodes, under the settings that take the most: what the episode limits check
-    /// before a run starts (measured, README "Limits").
+    /// before a run starts (measured, README "Memory").
     pub bytes_per_point2: f64,
 }
 
