@@ -359,13 +359,17 @@ fn experiment_inputs_are_checked_first() {
 /// Episodes whose GP matrices would not fit the memory budget are refused before any work:
 /// `--episodes 100000` was accepted, and its matrices alone (L and W = L⁻¹, 10¹⁰ entries each)
 /// would have asked for 160 GB partway through. The budget is given, so the test does not depend
-/// on this machine's memory.
+/// on this machine's memory. `--out` names a regular file: the memory refusal must come before
+/// the output check (and before anything is written), and without it each command fails at once
+/// on the output, not hours into a run.
 #[test]
 fn episodes_beyond_the_memory_budget_are_refused_first() {
     let dir = fresh("memory-refused");
     let out = dir.to_string_lossy().to_string();
+    let blocker = scratch_file("memory-refused-out", "not a directory\n");
+    let blocked = blocker.to_string_lossy().to_string();
     refused(
-        &flat_run("20000", &out, &["--memory-gb", "1"]),
+        &flat_run("20000", &blocked, &["--memory-gb", "1"]),
         &[
             "20000 episodes (--episodes)",
             "of fcps",
@@ -387,7 +391,7 @@ fn episodes_beyond_the_memory_budget_are_refused_first() {
             "--memory-gb",
             "1",
             "--out",
-            &out,
+            &blocked,
             "--quiet",
         ],
         &[
@@ -397,7 +401,6 @@ fn episodes_beyond_the_memory_budget_are_refused_first() {
             "fewer --threads",
         ],
     );
-    assert!(!dir.exists(), "nothing is written before the refusal");
     // The preset's own length is what is checked when no --episodes is given.
     refused(
         &[
@@ -409,9 +412,14 @@ fn episodes_beyond_the_memory_budget_are_refused_first() {
             "--memory-gb",
             "0.01",
             "--out",
-            &out,
+            &blocked,
         ],
         &["400 episodes (--preset paper)"],
+    );
+    assert_eq!(
+        std::fs::read_to_string(&blocker).ok().as_deref(),
+        Some("not a directory\n"),
+        "nothing is written before the refusal"
     );
     for bad in ["0", "-1", "nan", "inf", "2e6"] {
         refused(
