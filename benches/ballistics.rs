@@ -1,4 +1,5 @@
-//! One shot through each backend and building a world's terrain, on the paper's world, seed 1.
+//! One shot through each backend, a checkpoint's 64 rapier shots (one by one and in one batch)
+//! and building a world's terrain, on the paper's world, seed 1.
 //! The benchmark shot is elevation 45°, speed 5 m/s (about 7 s of flight at g = 0.981).
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -33,6 +34,27 @@ fn shots(c: &mut Criterion) {
     group.finish();
 }
 
+/// A checkpoint's worth of shots (64 launches drawn in the paper's launch box), flown one by one
+/// and as one batch (`Ballistics::impacts`: rapier flies them in one physics world).
+fn grid_shots(c: &mut Criterion) {
+    let world = paper_world();
+    let launches = fcps::sim::parity::random_launches(&world.launch, 64, 1);
+    let rapier = RapierBallistics::new(&world);
+    let mut group = c.benchmark_group("64 shots");
+    group.bench_function("rapier one by one", |b| {
+        b.iter(|| {
+            black_box(&launches)
+                .iter()
+                .map(|l| rapier.impact(l))
+                .collect::<Vec<_>>()
+        })
+    });
+    group.bench_function("rapier in one batch", |b| {
+        b.iter(|| rapier.impacts(black_box(&launches)))
+    });
+    group.finish();
+}
+
 fn terrain(c: &mut Criterion) {
     let world = paper_world();
     let hills = world.terrain.hills().to_vec();
@@ -47,5 +69,5 @@ fn terrain(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, shots, terrain);
+criterion_group!(benches, shots, grid_shots, terrain);
 criterion_main!(benches);

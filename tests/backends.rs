@@ -331,3 +331,78 @@ fn speeds_beyond_what_rapier_flies_are_refused() {
     powder.launch.speed_mps.max = 300.0;
     assert!(powder.check("powder-ok", 1).is_ok());
 }
+
+#[test]
+fn rapier_flights_in_one_batch_are_each_the_flight_alone() {
+    // A hilly world whose flights end every way: landings on the hills, shots off the edge (a
+    // 30 m square), lobs past the time limit (4 s), launches into the ground; and launches rapier
+    // refuses, between them.
+    let mut spec = world("random", 2).to_spec();
+    spec.terrain.half_extent_m = 15.0;
+    spec.flight.max_secs = 4.0;
+    let w = spec.check("batch", 2).unwrap_or_else(|e| panic!("{e}"));
+    let mut launches = fcps::sim::parity::random_launches(&w.launch, 300, 7);
+    let at = |elevation_rad: f64, speed_mps: f64| Launch {
+        elevation_rad,
+        azimuth_rad: 0.7,
+        speed_mps,
+    };
+    for (i, l) in [
+        at(0.6, 14.0),     // off the edge
+        at(1.45, 14.0),    // past the time limit
+        at(-0.05, 2.0),    // into the ground
+        at(0.5, 450.0),    // too fast for rapier
+        at(f64::NAN, 3.0), // not a launch
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        launches.insert(40 * i + 3, l);
+    }
+    // More than one physics world's worth, each recorded or not.
+    assert!(launches.len() > 2 * fcps::sim::rapier::BATCH_FLIGHTS);
+    let batch: Vec<(Launch, Record)> = launches
+        .iter()
+        .enumerate()
+        .map(|(i, l)| {
+            let record = if i % 3 == 0 {
+                Record::Trajectory
+            } else {
+                Record::ImpactOnly
+            };
+            (*l, record)
+        })
+        .collect();
+    let rapier = fcps::sim::rapier::RapierBallistics::new(&w);
+    let together = rapier.flights(&batch);
+    assert_eq!(together.len(), batch.len());
+    let mut seen = std::collections::BTreeSet::new();
+    for ((l, record), f) in batch.iter().zip(&together) {
+        let alone = fcps::sim::Ballistics::fly(&rapier, l, *record);
+        // Bit for bit: the same outcome, point, time, incidence and samples, or the same error
+        // (compared as printed: a float prints as the shortest text that reads back to it, and
+        // a refused NaN launch equals itself this way).
+        assert_eq!(format!("{f:?}"), format!("{alone:?}"), "{l:?}");
+        seen.insert(match f {
+            Ok(f) => format!("{:?}", f.outcome),
+            Err(_) => "refused".to_string(),
+        });
+        if let Ok(f) = f {
+            assert_eq!(f.trajectory.is_some(), *record == Record::Trajectory);
+        }
+    }
+    for what in ["Landed", "LeftTerrain", "TimedOut", "Blocked", "refused"] {
+        assert!(seen.contains(what), "no flight ended {what}: {seen:?}");
+    }
+    // The trait's batch gives the same flights (impact only).
+    let impacts = fcps::sim::Ballistics::impacts(&rapier, &launches);
+    for (f, g) in impacts.iter().zip(&together) {
+        let strip = |f: &Result<fcps::sim::Flight, fcps::sim::SimError>| {
+            f.clone().map(|mut f| {
+                f.trajectory = None;
+                f
+            })
+        };
+        assert_eq!(format!("{:?}", strip(f)), format!("{:?}", strip(g)));
+    }
+}

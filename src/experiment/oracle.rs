@@ -92,8 +92,26 @@ struct Neg<'a> {
 impl Neg<'_> {
     fn value(&self, t: &[f64]) -> f64 {
         let l = to_launch(&clamp_to(self.bounds, t));
-        match self.sim.impact(&(self.act)(&l)) {
-            Ok(f) => self.reward.reward(self.target, f.impact_xy(), &l),
+        self.score(&l, self.sim.impact(&(self.act)(&l)))
+    }
+
+    /// [`Self::value`] of each point, the flights in one batch.
+    fn values(&self, ts: &[[f64; 3]]) -> Vec<f64> {
+        let launches: Vec<Launch> = ts
+            .iter()
+            .map(|t| to_launch(&clamp_to(self.bounds, t)))
+            .collect();
+        let flown: Vec<Launch> = launches.iter().map(|l| (self.act)(l)).collect();
+        launches
+            .iter()
+            .zip(self.sim.impacts(&flown))
+            .map(|(l, f)| self.score(l, f))
+            .collect()
+    }
+
+    fn score(&self, l: &Launch, flight: Result<crate::sim::Flight, crate::sim::SimError>) -> f64 {
+        match flight {
+            Ok(f) => self.reward.reward(self.target, f.impact_xy(), l),
             Err(_) => f64::NEG_INFINITY,
         }
     }
@@ -276,10 +294,9 @@ pub fn solve_target_with(
     }
     finalists.extend(polished.iter().map(|(p, _)| *p));
     let mut best = ([0.0; 3], f64::NEG_INFINITY);
-    for f in finalists {
-        let v = on(physics).value(&f);
+    for (f, v) in finalists.iter().zip(on(physics).values(&finalists)) {
         if v > best.1 {
-            best = (f, v);
+            best = (*f, v);
         }
     }
     // Where the two models agree on the winner (the usual case: a steep, clean landing), the
@@ -354,11 +371,17 @@ pub fn flat_ground_rewards(
         &OracleBudget::TRAINING,
     );
     let sim = physics.backend(world);
+    let flown: Vec<Launch> = on_flat
+        .iter()
+        .zip(contexts)
+        .map(|(o, c)| world.flown(&o.launch, &c.env))
+        .collect();
     on_flat
         .iter()
         .zip(contexts)
-        .map(|(o, c)| {
-            let flight = sim.impact(&world.flown(&o.launch, &c.env)).ok()?;
+        .zip(sim.impacts(&flown))
+        .map(|((o, c), flight)| {
+            let flight = flight.ok()?;
             Some(
                 world
                     .reward

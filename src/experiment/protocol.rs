@@ -55,8 +55,14 @@ pub fn score(
 ) -> Result<Checkpoint, RunError> {
     let mut rewards = Vec::with_capacity(contexts.len());
     let mut impacts_in_world = Vec::with_capacity(contexts.len());
-    for (c, l) in contexts.iter().zip(&greedy) {
-        let f = sim.impact(&world.flown(l, &c.env))?;
+    // All the grid's shots in one batch (rapier flies them in one physics world).
+    let flown: Vec<Launch> = contexts
+        .iter()
+        .zip(&greedy)
+        .map(|(c, l)| world.flown(l, &c.env))
+        .collect();
+    for ((c, l), f) in contexts.iter().zip(&greedy).zip(sim.impacts(&flown)) {
+        let f = f?;
         rewards.push(world.reward.reward(&c.target, f.impact_xy(), l));
         impacts_in_world.push(f.impact_in_world);
     }

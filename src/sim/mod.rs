@@ -189,6 +189,12 @@ pub trait Ballistics: Send + Sync {
         self.fly(realised, Record::ImpactOnly)
     }
 
+    /// The flights of many launches, impact only, in order: each exactly what [`Self::impact`]
+    /// gives for it (a backend that can fly them together, for speed, still does).
+    fn impacts(&self, realised: &[Launch]) -> Vec<Result<Flight, SimError>> {
+        realised.iter().map(|l| self.impact(l)).collect()
+    }
+
     /// A shot: `commanded` with noise realised from `rng`, flown.
     fn shoot(
         &self,
