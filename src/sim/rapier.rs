@@ -81,19 +81,27 @@ impl HeightBlocks {
         let cells = n.saturating_sub(1).max(1);
         let block_cells = ((radius_m / cell_m).floor() as usize).clamp(1, 64);
         let per_side = cells.div_ceil(block_cells);
-        let mut top_m = vec![f32::NEG_INFINITY; per_side * per_side];
+        // Block b spans the vertices b·k ..= b·k + k (clamped to the grid): a vertex on a block's
+        // edge belongs to both blocks beside it. First the highest vertex per row and block
+        // column, then per block row.
+        let last = n.saturating_sub(1);
+        let span = |b: usize| (b * block_cells).min(last)..=((b + 1) * block_cells).min(last);
+        let mut row_tops = vec![f32::NEG_INFINITY; n * per_side];
         for row in 0..n {
-            // A vertex on a block's edge belongs to both blocks beside it.
-            let rows = (row.saturating_sub(1) / block_cells)..=(row.min(cells - 1) / block_cells);
-            for col in 0..n {
-                let h = heights[row * n + col];
-                let cols =
-                    (col.saturating_sub(1) / block_cells)..=(col.min(cells - 1) / block_cells);
-                for br in rows.clone() {
-                    for bc in cols.clone() {
-                        let t = &mut top_m[br * per_side + bc];
-                        *t = t.max(h);
-                    }
+            let heights = &heights[row * n..(row + 1) * n];
+            for bc in 0..per_side {
+                row_tops[row * per_side + bc] = heights[span(bc)]
+                    .iter()
+                    .copied()
+                    .fold(f32::NEG_INFINITY, f32::max);
+            }
+        }
+        let mut top_m = vec![f32::NEG_INFINITY; per_side * per_side];
+        for br in 0..per_side {
+            for row in span(br) {
+                for bc in 0..per_side {
+                    let t = &mut top_m[br * per_side + bc];
+                    *t = t.max(row_tops[row * per_side + bc]);
                 }
             }
         }
