@@ -95,17 +95,32 @@ pub struct ParityStats {
     pub steep_incidence_rad: f64,
 }
 
-/// Flies every launch through `a` and `b`.
+/// Launches flown through each backend in one batch ([`Ballistics::impacts`]).
+const PARITY_BATCH: usize = 256;
+
+/// Flies every launch through `a` and `b` (in batches; the first launch either refuses ends it).
 pub fn compare(
+    a: &dyn Ballistics,
+    b: &dyn Ballistics,
+    launches: &[Launch],
+) -> Result<Vec<ParityCase>, SimError> {
+    let mut cases = Vec::with_capacity(launches.len());
+    for chunk in launches.chunks(PARITY_BATCH) {
+        cases.extend(compare_batch(a, b, chunk)?);
+    }
+    Ok(cases)
+}
+
+fn compare_batch(
     a: &dyn Ballistics,
     b: &dyn Ballistics,
     launches: &[Launch],
 ) -> Result<Vec<ParityCase>, SimError> {
     launches
         .iter()
-        .map(|l| {
-            let fa = a.impact(l)?;
-            let fb = b.impact(l)?;
+        .zip(a.impacts(launches).into_iter().zip(b.impacts(launches)))
+        .map(|(l, (fa, fb))| {
+            let (fa, fb) = (fa?, fb?);
             let dx = fa.impact_in_world[0] - fb.impact_in_world[0];
             let dy = fa.impact_in_world[1] - fb.impact_in_world[1];
             Ok(ParityCase {
