@@ -35,6 +35,11 @@ use rapier3d::prelude::{
     SharedShape, Vector,
 };
 
+mod blocks;
+mod contact;
+
+use self::blocks::HeightBlocks;
+use self::contact::{check_landing, gap, refine_contact, signed_distance, touching_after};
 use super::{
     Ballistics, Flight, Outcome, Record, SimError, TrajectorySample, check_flyable, incidence,
 };
@@ -52,87 +57,6 @@ pub fn to_rapier(p: [f64; 3]) -> Vector {
 /// rapier (Y up) → world (Z up).
 pub fn from_rapier(v: Vector) -> [f64; 3] {
     [f64::from(v.x), -f64::from(v.z), f64::from(v.y)]
-}
-
-/// The highest heightfield vertex of each block of k × k grid cells, world
-/// heights: the heightfield's surface over a block (piecewise linear between its vertices) lies
-/// at or below it, so a ball whose lowest point is above the blocks under it cannot touch the
-/// surface — a bound on the heightfield itself, not on the smooth terrain it samples.
-#[derive(Debug)]
-struct HeightBlocks {
-    /// Smallest x and y of the grid, metres.
-    min_m: [f64; 2],
-    cell_m: f64,
-    /// Grid cells per side.
-    cells: usize,
-    /// Grid cells per side of a block (k).
-    block_cells: usize,
-    /// Blocks per side.
-    per_side: usize,
-    /// Highest vertex per block, row-major by y.
-    top_m: Vec<f32>,
-}
-
-impl HeightBlocks {
-    /// The blocks of the grid `heights` (n × n nodes, row-major by y, from `min_m` = (x, y)),
-    /// each about as wide as a ball of radius `radius_m` (a ball's neighbourhood then spans a few
-    /// blocks: a tight bound, a short lookup).
-    fn new(heights: &[f32], n: usize, min_m: [f64; 2], cell_m: f64, radius_m: f64) -> Self {
-        let cells = n.saturating_sub(1).max(1);
-        let block_cells = ((radius_m / cell_m).floor() as usize).clamp(1, 64);
-        let per_side = cells.div_ceil(block_cells);
-        // Block b spans the vertices b·k ..= b·k + k (clamped to the grid): a vertex on a block's
-        // edge belongs to both blocks beside it. First the highest vertex per row and block
-        // column, then per block row.
-        let last = n.saturating_sub(1);
-        let span = |b: usize| (b * block_cells).min(last)..=((b + 1) * block_cells).min(last);
-        let mut row_tops = vec![f32::NEG_INFINITY; n * per_side];
-        for row in 0..n {
-            let heights = &heights[row * n..(row + 1) * n];
-            for bc in 0..per_side {
-                row_tops[row * per_side + bc] = heights[span(bc)]
-                    .iter()
-                    .copied()
-                    .fold(f32::NEG_INFINITY, f32::max);
-            }
-        }
-        let mut top_m = vec![f32::NEG_INFINITY; per_side * per_side];
-        for br in 0..per_side {
-            for row in span(br) {
-                for bc in 0..per_side {
-                    let t = &mut top_m[br * per_side + bc];
-                    *t = t.max(row_tops[row * per_side + bc]);
-                }
-            }
-        }
-        Self {
-            min_m,
-            cell_m,
-            cells,
-            block_cells,
-            per_side,
-            top_m,
-        }
-    }
-
-    /// The highest surface point over the square [x0, x1] × [y0, y1] (world metres), bounded
-    /// from above; parts outside the grid add nothing.
-    fn top_over(&self, x0: f64, x1: f64, y0: f64, y1: f64) -> f64 {
-        let block = |v: f64, min_m: f64| {
-            let cell = ((v - min_m) / self.cell_m).floor();
-            (cell.clamp(0.0, (self.cells - 1) as f64) as usize) / self.block_cells
-        };
-        let [xm, ym] = self.min_m;
-        let (c0, c1) = (block(x0, xm), block(x1, xm));
-        let (r0, r1) = (block(y0, ym), block(y1, ym));
-        let mut top = f32::NEG_INFINITY;
-        for r in r0..=r1 {
-            for c in c0..=c1 {
-                top = top.max(self.top_m[r * self.per_side + c]);
-            }
-        }
-        f64::from(top)
-    }
 }
 
 /// The rapier heightfield of `terrain` (its exact heights at every grid node, spanning the square),
@@ -240,132 +164,6 @@ impl RapierBallistics {
 
     fn ground_below(&self, x: f64, y: f64) -> [f64; 3] {
         [x, y, self.terrain.height(x, y)]
-    }
-}
-
-/// Distance from a point to the heightfield, metres (negative below it).
-fn signed_distance(pw: &PhysicsWorld, p: Vector, filter: QueryFilter<'_>) -> Option<(f64, Vector)> {
-    pw.project_point(p, f32::MAX, true, filter)
-        .map(|(_, proj)| {
-            let d = f64::from((p - proj.point).length());
-            (if proj.is_inside { -d } else { d }, proj.point)
-        })
-}
-
-/// The gap F(u) = dist(arc(u), heightfield) − r at step fraction `u`, and the foot point.
-fn gap(
-    pw: &PhysicsWorld,
-    filter: QueryFilter<'_>,
-    arc: &dyn Fn(f32) -> Vector,
-    u: f32,
-    r: f64,
-) -> Option<(f64, Vector)> {
-    signed_distance(pw, arc(u), filter).map(|(d, foot)| (d - r, foot))
-}
-
-/// Path length between two samples of the scan that looks for the touch after a shape cast's
-/// hit, metres (well under the cast's ~0.4 mm tolerance).
-const SCAN_M: f64 = 2e-4;
-
-/// The first step fraction in `[u0, hi]` where the ball touches (F ≤ 0), scanned every
-/// [`SCAN_M`] of path: a shape cast's hit at `u0` may be a near miss within its tolerance, so the
-/// touch is confirmed on the exact distance.
-fn touching_after(
-    pw: &PhysicsWorld,
-    filter: QueryFilter<'_>,
-    arc: &dyn Fn(f32) -> Vector,
-    u0: f32,
-    hi: f32,
-    r: f64,
-) -> Option<f32> {
-    let len_per_u = f64::from((arc(hi) - arc(u0)).length()) / f64::from(hi - u0).max(1e-9);
-    let du = ((SCAN_M / len_per_u.max(1e-9)) as f32).max(1e-6);
-    let mut u = u0;
-    loop {
-        if gap(pw, filter, arc, u, r)?.0 <= 0.0 {
-            return Some(u);
-        }
-        if u >= hi {
-            return None;
-        }
-        u = (u + du).min(hi);
-    }
-}
-
-/// Solves the contact F(u) = 0 on a bracket `[lo, hi]` of step fractions with F(lo) > 0 ≥ F(hi)
-/// (see [`gap`]): parry's cast stops within its own tolerance of the touch (measured: up to
-/// ~0.4 mm early, the witness up to ~1.5 mm off along the path), so the contact is solved again
-/// on the exact ball–heightfield distance. Safeguarded Newton (F'(u) = n·arc'(u)): a Newton step
-/// that would leave the bracket bisects instead, and every evaluation shrinks the bracket by its
-/// sign, so the contact cannot leave the chord that holds it — an unguarded Newton step from a
-/// grazing start can run to a root of the step's parabola extended back before the launch.
-/// Returns (u, centre, foot) of the touching end, within 1e-7 m or 1e-7 of a step of the touch.
-fn refine_contact(
-    pw: &PhysicsWorld,
-    filter: QueryFilter<'_>,
-    arc: &dyn Fn(f32) -> Vector,
-    lo: f32,
-    hi: f32,
-    r: f64,
-) -> Option<(f32, Vector, Vector)> {
-    let (mut lo, mut hi) = (lo, hi);
-    let (f_hi, foot_hi) = gap(pw, filter, arc, hi, r)?;
-    let mut best = (hi, arc(hi), foot_hi);
-    let (mut u, mut fu, mut foot) = (hi, f_hi, foot_hi);
-    for _ in 0..80 {
-        if fu.abs() < 1e-7 || hi - lo < 1e-7 {
-            break;
-        }
-        let c = arc(u);
-        let n = (c - foot).normalize_or_zero();
-        let du = 1e-4_f32.min(0.25 * (hi - lo));
-        let slope = f64::from(n.dot(arc(u + du) - arc(u - du)) / (2.0 * du));
-        let newton = (f64::from(u) - fu / slope) as f32;
-        u = if slope.is_finite() && slope.abs() > 1e-12 && newton > lo && newton < hi {
-            newton
-        } else {
-            0.5 * (lo + hi)
-        };
-        (fu, foot) = gap(pw, filter, arc, u, r)?;
-        if fu > 0.0 {
-            lo = u;
-            if fu < 1e-7 {
-                best = (u, arc(u), foot);
-            }
-        } else {
-            hi = u;
-            best = (u, arc(u), foot);
-        }
-    }
-    Some(best)
-}
-
-/// Checks what every landing must satisfy: inside the step that found it, at a positive time,
-/// and ahead of the muzzle along the launch's horizontal direction (for a launch that has one).
-fn check_landing(
-    u: f32,
-    t_secs: f64,
-    start: [f64; 3],
-    centre: [f64; 3],
-    launch: &Launch,
-) -> Result<(), SimError> {
-    let (sa, ca) = launch.azimuth_rad.sin_cos();
-    let horizontal = launch.speed_mps * launch.elevation_rad.cos();
-    let along_m = (centre[0] - start[0]) * ca + (centre[1] - start[1]) * sa;
-    let ahead = horizontal.abs() < 1e-9 || along_m * horizontal.signum() > -1e-6;
-    let ok = (0.0..=1.0).contains(&u) && t_secs > 0.0 && ahead;
-    debug_assert!(
-        ok,
-        "impossible landing: step fraction {u}, t {t_secs} s, {along_m} m along the flight"
-    );
-    if ok {
-        Ok(())
-    } else {
-        Err(SimError::ImpossibleLanding {
-            t_secs,
-            along_m,
-            launch: *launch,
-        })
     }
 }
 
@@ -700,70 +498,5 @@ impl Ballistics for RapierBallistics {
         let batch: Vec<(Launch, Record)> =
             realised.iter().map(|l| (*l, Record::ImpactOnly)).collect();
         self.flights(&batch)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::HeightBlocks;
-    use rand::{RngExt, SeedableRng};
-
-    /// The heightfield's surface at (x, y): the plane of its cell's triangle, bounded above by the
-    /// cell's highest vertex (the bound every block must keep).
-    fn cell_top(h: &[f32], n: usize, min_m: [f64; 2], cell_m: f64, x: f64, y: f64) -> f32 {
-        let c = (((x - min_m[0]) / cell_m).floor() as usize).min(n - 2);
-        let r = (((y - min_m[1]) / cell_m).floor() as usize).min(n - 2);
-        [(r, c), (r, c + 1), (r + 1, c), (r + 1, c + 1)]
-            .iter()
-            .map(|&(r, c)| h[r * n + c])
-            .fold(f32::NEG_INFINITY, f32::max)
-    }
-
-    #[test]
-    fn blocks_bound_the_surface_under_any_square_and_no_more_than_it_needs() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        let (n, min_m, cell_m) = (37, [-3.0, -2.0], 0.25);
-        let h: Vec<f32> = (0..n * n).map(|_| rng.random_range(-1.0..1.0)).collect();
-        let side = cell_m * (n - 1) as f64;
-        for radius_m in [0.0, 0.3, 0.6, 2.5] {
-            let b = HeightBlocks::new(&h, n, min_m, cell_m, radius_m);
-            for _ in 0..2000 {
-                let x0 = min_m[0] - 0.5 + rng.random_range(0.0..side + 1.0);
-                let y0 = min_m[1] - 0.5 + rng.random_range(0.0..side + 1.0);
-                let (w, d) = (rng.random_range(0.0..1.0), rng.random_range(0.0..1.0));
-                let top = b.top_over(x0, x0 + w, y0, y0 + d);
-                // Every point of the square that is over the grid lies at or below the bound.
-                let mut highest = f32::NEG_INFINITY;
-                for i in 0..=8 {
-                    for j in 0..=8 {
-                        let x = x0 + w * f64::from(i) / 8.0;
-                        let y = y0 + d * f64::from(j) / 8.0;
-                        let inside = (min_m[0]..=min_m[0] + side).contains(&x)
-                            && (min_m[1]..=min_m[1] + side).contains(&y);
-                        if inside {
-                            highest = highest.max(cell_top(&h, n, min_m, cell_m, x, y));
-                        }
-                    }
-                }
-                assert!(
-                    f64::from(highest) <= top,
-                    "radius {radius_m}: square at ({x0}, {y0}) {w} × {d}: surface up to {highest}, bound {top}"
-                );
-            }
-        }
-        // One cell a block (a ball narrower than a cell): the bound over a point is its cell's
-        // highest vertex exactly, not a neighbour's.
-        let b = HeightBlocks::new(&h, n, min_m, cell_m, 0.1);
-        for _ in 0..500 {
-            let x = min_m[0] + rng.random_range(0.0..side);
-            let y = min_m[1] + rng.random_range(0.0..side);
-            let want = cell_top(&h, n, min_m, cell_m, x, y);
-            let got = b.top_over(x, x, y, y);
-            assert_eq!(
-                got.to_bits(),
-                f64::from(want).to_bits(),
-                "at ({x}, {y}): {got} against {want}"
-            );
-        }
     }
 }
