@@ -88,8 +88,9 @@ fn heightfield_and_blocks(terrain: &Terrain, radius_m: f64) -> (SharedShape, f64
     (shape, f64::from(top_m), blocks)
 }
 
-/// The rapier-backed simulator of one world; cheap to share across threads (the heightfield is
-/// reference-counted and each shot builds its own small physics world).
+/// The rapier-backed simulator of one world; cheap to share across threads (the heightfield and
+/// its blocks are reference-counted, and each flight, or batch of flights, builds its own small
+/// physics world).
 #[derive(Clone)]
 pub struct RapierBallistics {
     terrain: Terrain,
@@ -184,7 +185,7 @@ struct Sweep {
 
 /// One ball in flight: its body and what the landing search carries from step to step.
 struct InFlight {
-    /// Index of its launch in the batch.
+    /// Index of its launch in the physics world's share of the batch.
     index: usize,
     launch: Launch,
     body: RigidBodyHandle,
@@ -238,30 +239,27 @@ impl RapierBallistics {
         Ok(())
     }
 
-    /// Flies every launch of `batch` in one physics world, each ball its own rapier rigid body,
-    /// and returns their flights in order. The bodies carry the ball's mass properties but no
+    /// Flies the launches of `batch` together, up to [`BATCH_FLIGHTS`] in one physics world, each
+    /// ball its own rapier rigid body, and returns their flights in order. The bodies carry the ball's mass properties but no
     /// collider (the landing is found by sweeping the ball's shape against the heightfield, and
     /// the shot ends at first contact, so a collider would only be broad-phase work): they cannot
     /// meet each other, and each integrates exactly as it would alone — a flight is the same bit
-    /// for bit in any batch (`tests/physics.rs` holds it), and the step's fixed cost is paid once
+    /// for bit in any batch (`tests/backends.rs` holds it), and the step's fixed cost is paid once
     /// for them all.
     pub fn flights(&self, batch: &[(Launch, Record)]) -> Vec<Result<Flight, SimError>> {
         let mut out: Vec<Option<Result<Flight, SimError>>> = vec![None; batch.len()];
-        for chunk_start in (0..batch.len()).step_by(BATCH_FLIGHTS) {
-            let end = (chunk_start + BATCH_FLIGHTS).min(batch.len());
-            self.fly_chunk(&batch[chunk_start..end], chunk_start, &mut out);
+        for (chunk, out) in batch
+            .chunks(BATCH_FLIGHTS)
+            .zip(out.chunks_mut(BATCH_FLIGHTS))
+        {
+            self.fly_chunk(chunk, out);
         }
         out.into_iter()
             .map(|f| f.expect("every launch of the batch ends"))
             .collect()
     }
 
-    fn fly_chunk(
-        &self,
-        batch: &[(Launch, Record)],
-        offset: usize,
-        out: &mut [Option<Result<Flight, SimError>>],
-    ) {
+    fn fly_chunk(&self, batch: &[(Launch, Record)], out: &mut [Option<Result<Flight, SimError>>]) {
         let dt = self.params.dt_secs;
         let h_sub = dt / self.params.substeps as f64;
         let g = self.gravity_mps2;
@@ -291,7 +289,7 @@ impl RapierBallistics {
         let mut flying = Vec::with_capacity(batch.len());
         for (i, (realised, record)) in batch.iter().enumerate() {
             if let Err(e) = Self::check(realised) {
-                out[offset + i] = Some(Err(e));
+                out[i] = Some(Err(e));
                 continue;
             }
             let v = realised.velocity_in_world();
@@ -305,7 +303,7 @@ impl RapierBallistics {
                     .can_sleep(false),
             );
             let mut ball = InFlight {
-                index: offset + i,
+                index: i,
                 launch: *realised,
                 body,
                 record: *record,
