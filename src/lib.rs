@@ -10,6 +10,7 @@
 pub mod cli;
 pub mod experiment;
 pub mod gp;
+pub mod input;
 pub mod learner;
 pub mod report;
 pub mod sim;

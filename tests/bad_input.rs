@@ -2,7 +2,8 @@
 //! NaN, an interval of other than two values, a cell size that does not divide the terrain, an unknown world, and a launch outside the
 //! bounds (or NaN) on the command line, a count out of range or not a whole number, a target too
 //! far to score, a flag that would be ignored, an experiment parameter both fixed and swept, a
-//! shard with no world and an output that is not a directory each give an error — never a panic,
+//! shard with no world, an output that is not a directory and a world or experiment file longer
+//! than 16 MiB (or a device with no end) each give an error — never a panic,
 //! and before any work — that names the file or flag, the field, and what is allowed.
 
 use fcps::world::{World, WorldError};
@@ -231,6 +232,27 @@ fn refused(args: &[&str], needles: &[&str]) {
         assert!(err.contains(n), "{args:?}: `{n}` missing in: {err}");
     }
     assert!(!err.contains("panicked"), "{err}");
+}
+
+/// A world or experiment file longer than 16 MiB is refused at that bound, before it is parsed
+/// (a comment of 16 MiB + 1 bytes would otherwise parse and fail for the missing `name`); a device
+/// with no end (`/dev/zero`) is refused the same way instead of read until memory runs out, as it
+/// once was.
+#[test]
+fn files_past_the_length_bound_are_refused_unread() {
+    let long = format!("#{}\n", "a".repeat(16 << 20));
+    let path = scratch_file("longer-than-the-bound.toml", &long);
+    let path = path.to_string_lossy();
+    let bound = "longer than 16 MiB";
+    refused(&["world", "--world", &path], &[&path, bound]);
+    refused(&["experiment", "--file", &path], &[&path, bound]);
+    if cfg!(target_os = "linux") {
+        refused(&["--world", "/dev/zero"], &["/dev/zero", bound]);
+        refused(
+            &["experiment", "--file", "/dev/zero"],
+            &["/dev/zero", bound],
+        );
+    }
 }
 
 /// Counts out of range, negative or not whole say what is allowed (they once said "unexpected

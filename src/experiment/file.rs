@@ -126,7 +126,8 @@ impl ExperimentSpec {
     }
 
     fn read(path: &Path, registry: &Registry) -> Result<Self, FileProblem> {
-        let text = std::fs::read_to_string(path).map_err(FileProblem::Read)?;
+        let text = crate::input::read_text(path, crate::input::TEXT_FILE_LIMIT)
+            .map_err(FileProblem::Read)?;
         let f: ExperimentFile =
             toml::from_str(&text).map_err(|e| FileProblem::Parse(Box::new(e)))?;
         let mut spec = match f.preset.as_deref() {

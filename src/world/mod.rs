@@ -133,10 +133,12 @@ impl World {
                             .join(", "),
                     });
                 }
-                let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io {
-                    path: path.to_path_buf(),
-                    source,
-                })?;
+                let text = crate::input::read_text(path, crate::input::TEXT_FILE_LIMIT).map_err(
+                    |source| WorldError::Io {
+                        path: path.to_path_buf(),
+                        source,
+                    },
+                )?;
                 (text, path.display().to_string())
             }
         };
@@ -181,10 +183,13 @@ impl World {
 
     /// Loads a world file.
     pub fn from_file(path: &Path, seed: u64) -> Result<World, WorldError> {
-        let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text =
+            crate::input::read_text(path, crate::input::TEXT_FILE_LIMIT).map_err(|source| {
+                WorldError::Io {
+                    path: path.to_path_buf(),
+                    source,
+                }
+            })?;
         let source_name = path.display().to_string();
         WorldSpec::from_toml(&text, &source_name)?.check(&source_name, seed)
     }
