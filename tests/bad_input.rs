@@ -328,7 +328,7 @@ fn shoot_refuses_what_it_cannot_honour() {
     refused(&flat_shot(&["--trajectory"]), &["--json"]);
 }
 
-/// A parameter both fixed and swept (the sweep once won silently), a shard that selects no world
+/// A parameter both fixed and swept (the sweep once won silently), an arm listed twice, a shard that selects no world
 /// (once "no usable results" after the run) and an output that is a file are refused before any
 /// work.
 #[test]
@@ -340,6 +340,24 @@ fn experiment_inputs_are_checked_first() {
     refused(
         &["experiment", "--file", &f.to_string_lossy()],
         &["learner.kappa", "[set]", "[sweep]"],
+    );
+    // An arm named twice (once run once, silently) is refused on the flag and in a file, the
+    // spelling the user gave named.
+    refused(
+        &[
+            "experiment",
+            "--methods",
+            "fcps:authors,bocps:tuned, fcps:authors",
+        ],
+        &["--methods", "arm `fcps:authors` is listed twice"],
+    );
+    let twice = scratch_file(
+        "arm-twice.toml",
+        "worlds = 1\nmethods = [\"outcome:tuned\", \"outcome:tuned\"]\n",
+    );
+    refused(
+        &["experiment", "--file", &twice.to_string_lossy()],
+        &["arm-twice.toml", "arm `outcome:tuned` is listed twice"],
     );
     refused(
         &["experiment", "--worlds", "2", "--shard", "3/4", "--quiet"],

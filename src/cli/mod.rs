@@ -274,11 +274,8 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
         spec.physics = p;
     }
     if !a.methods.is_empty() {
-        spec.arms = a
-            .methods
-            .iter()
-            .map(|m| Arm::named(registry, m).map_err(|e| anyhow::anyhow!("--methods: {e}")))
-            .collect::<Result<_>>()?;
+        spec.arms =
+            Arm::all_named(registry, &a.methods).map_err(|e| anyhow::anyhow!("--methods: {e}"))?;
     }
     spec.check_runs()?;
     let record_options = record::options(

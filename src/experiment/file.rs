@@ -156,10 +156,7 @@ impl ExperimentSpec {
             spec.physics = p;
         }
         if let Some(m) = f.methods {
-            spec.arms = m
-                .iter()
-                .map(|n| Arm::named(registry, n))
-                .collect::<Result<_, _>>()?;
+            spec.arms = Arm::all_named(registry, &m)?;
         }
         if let Some(k) = f.sweep.keys().find(|k| f.set.contains_key(*k)) {
             return Err(FileProblem::SetAndSwept(k.clone()));

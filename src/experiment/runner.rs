@@ -66,6 +66,24 @@ impl Arm {
             .collect()
     }
 
+    /// The arms named in `labels` (`method:settings` each, in that order), each at most once.
+    pub fn all_named<S: AsRef<str>>(
+        registry: &Registry,
+        labels: &[S],
+    ) -> Result<Vec<Arm>, crate::learner::registry::RegistryError> {
+        let mut arms: Vec<Arm> = Vec::with_capacity(labels.len());
+        for label in labels {
+            let arm = Self::named(registry, label.as_ref())?;
+            if arms.contains(&arm) {
+                return Err(crate::learner::registry::RegistryError::RepeatedArm(
+                    label.as_ref().trim().to_string(),
+                ));
+            }
+            arms.push(arm);
+        }
+        Ok(arms)
+    }
+
     /// The arm named `method:settings` in `registry`.
     pub fn named(
         registry: &Registry,

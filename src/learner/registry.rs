@@ -48,6 +48,9 @@ pub enum RegistryError {
         /// Every arm, comma-separated.
         known: String,
     },
+    /// An arm named twice in one list.
+    #[error("arm `{0}` is listed twice; each arm runs once per world (--repeats runs it again)")]
+    RepeatedArm(String),
     /// An entry that cannot be registered.
     #[error("method `{name}` cannot be registered: {why}")]
     BadEntry {
