@@ -390,9 +390,54 @@ fn experiment_inputs_are_checked_first() {
         ],
         &["--out", "not a directory"],
     );
+    // Under a file: the file is named (the main run once blamed `--save`, which was not given,
+    // for its default recording under --out).
+    let under = format!("{out}/sub");
     refused(
-        &["report", "runs", "--out", &out],
+        &["--world", "flat", "--episodes", "10", "--out", &under],
+        &[&format!("--out {under}: {out} is not a directory")],
+    );
+    refused(
+        &["experiment", "--worlds", "1", "--out", &under, "--quiet"],
+        &[&format!("--out {under}: {out} is not a directory")],
+    );
+    let some_dir = fresh("report-input");
+    std::fs::create_dir_all(&some_dir).unwrap_or_else(|e| panic!("{e}"));
+    let some_dir = some_dir.to_string_lossy().to_string();
+    refused(
+        &["report", &some_dir, "--out", &out],
         &["--out", "not a directory"],
+    );
+    // A file among the report's inputs is named as such (it was once called `--out`, the flag
+    // its default comes from, though none was given).
+    refused(
+        &["report", &out],
+        &[&format!("{out}: not a directory"), "experiment directories"],
+    );
+    // `--record FILE` once warned "not recording" and ran every run unrecorded, status 0.
+    if !cfg!(feature = "viewer") {
+        return;
+    }
+    refused(
+        &[
+            "experiment",
+            "--worlds",
+            "1",
+            "--episodes",
+            "10",
+            "--methods",
+            "fcps:authors",
+            "--out",
+            &some_dir,
+            "--record",
+            &out,
+            "--quiet",
+        ],
+        &["--record", "not a directory"],
+    );
+    assert!(
+        std::fs::read_dir(&some_dir).is_ok_and(|mut d| d.next().is_none()),
+        "nothing written before the refusal"
     );
 }
 

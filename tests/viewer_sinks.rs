@@ -128,8 +128,8 @@ fn a_viewer_that_never_answers_costs_at_most_the_flush_timeout() {
 
 /// `--save` checks its path before any work: a directory (or a path ending in `/`) is refused with
 /// status 2 and nothing run; a character device or a FIFO is written into and never replaced; a
-/// missing directory is created with a note; a recording that cannot be written is said and the
-/// exit status is 1, the results kept.
+/// missing directory is created with a note; a path under a regular file is refused before the
+/// run.
 #[test]
 fn save_never_replaces_what_is_not_a_regular_file() {
     let dir = scratch_dir("viewer-save-targets");
@@ -207,18 +207,22 @@ fn save_never_replaces_what_is_not_a_regular_file() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("note: creating") && deep.is_file(), "{err}");
-    // Under a regular file no directory can be made: said, exit status 1, the results kept.
+    // Under a regular file no directory can be made: refused before the run (it once ran the
+    // whole run and then said the recording was not written), however deep below the file.
     let file = dir.join("plain.txt");
     std::fs::write(&file, b"x").expect("write");
     std::fs::remove_file(&result).expect("the last run's result");
-    let o = save(file.join("r.rrd").to_str().expect("utf-8"));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{err}");
-    assert!(
-        err.contains("was not written") && err.contains("results are kept"),
-        "{err}"
-    );
-    assert!(result.exists(), "the results are kept");
+    for under in ["r.rrd", "sub/deeper/r.rrd"] {
+        let o = save(file.join(under).to_str().expect("utf-8"));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains("a parent on its path exists and is not a directory")
+                && err.contains("allowed:"),
+            "{err}"
+        );
+        assert!(!result.exists(), "refused before the run");
+    }
 }
 
 #[test]

@@ -126,6 +126,8 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
     };
     let learner = config.learner(registry, &world)?;
     let default_recording = crate::viewer::recording_path(&a.out, &world.name, &config);
+    // --out first: the default recording lives under it.
+    refuse_non_dir(&a.out, "--out")?;
     let sink = record::sink(&a.record, default_recording.clone())?;
     record::check(sink.as_ref(), a.record.save.is_some())?;
     writable_dir(&a.out, "--out")?;
@@ -332,6 +334,9 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
         )?;
     }
     writable_dir(&a.out, "--out")?;
+    if let Some(dir) = &a.record {
+        writable_dir(dir, "--record")?;
+    }
     struct Bar {
         bar: indicatif::ProgressBar,
         done: std::sync::Mutex<std::collections::BTreeMap<String, usize>>,
@@ -442,15 +447,32 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
 }
 
 /// Makes `dir` (with its parents) if missing; refuses a path that is not a directory, before any
-/// work is done.
+/// work is done ([`refuse_non_dir`]).
 fn writable_dir(dir: &std::path::Path, flag: &str) -> Result<()> {
-    if dir.exists() && !dir.is_dir() {
-        bail!(
-            "{flag} {}: not a directory (allowed: a directory, made if missing)",
-            dir.display()
-        );
-    }
+    refuse_non_dir(dir, flag)?;
     std::fs::create_dir_all(dir).with_context(|| format!("{flag} {}", dir.display()))
+}
+
+/// Refuses `dir` (given as `flag`) if it, or the nearest part of its path that exists, is not a
+/// directory (no directory could be made there); creates nothing.
+fn refuse_non_dir(dir: &std::path::Path, flag: &str) -> Result<()> {
+    let existing = dir
+        .ancestors()
+        .find(|a| !a.as_os_str().is_empty() && std::fs::symlink_metadata(a).is_ok());
+    match existing {
+        Some(a) if !a.is_dir() => {
+            let what = if a == dir {
+                "not a directory".to_string()
+            } else {
+                format!("{} is not a directory", a.display())
+            };
+            bail!(
+                "{flag} {}: {what} (allowed: a directory, made if missing)",
+                dir.display()
+            )
+        }
+        _ => Ok(()),
+    }
 }
 
 fn report(
@@ -458,6 +480,12 @@ fn report(
     dirs: &[std::path::PathBuf],
     out: &std::path::Path,
 ) -> Result<ExitCode> {
+    if let Some(d) = dirs.iter().find(|d| !d.is_dir()) {
+        bail!(
+            "{}: not a directory (allowed: experiment directories, each with a `runs/` inside)",
+            d.display()
+        );
+    }
     writable_dir(out, "--out")?;
     let loaded = crate::report::load(dirs);
     for p in &loaded.problems {

@@ -109,7 +109,8 @@ pub struct SavePathError {
 /// How a recording at `path` would be written (`-`: standard output, direct), checked before any
 /// work: a path ending in `/`, a
 /// directory and any other non-regular file (a socket, a block device) are refused. A missing
-/// parent directory is not an error (the recorder creates it).
+/// parent directory is not an error (the recorder creates it); a parent that exists as something
+/// other than a directory is (the recording could never be written there).
 pub fn save_mode(path: &Path) -> Result<SaveMode, SavePathError> {
     let refuse = |why| SavePathError {
         path: path.display().to_string(),
@@ -122,6 +123,13 @@ pub fn save_mode(path: &Path) -> Result<SaveMode, SavePathError> {
         return Err(refuse("a path ending in `/` names a directory"));
     }
     let Ok(meta) = std::fs::metadata(path) else {
+        let existing = path
+            .ancestors()
+            .skip(1)
+            .find(|a| !a.as_os_str().is_empty() && std::fs::symlink_metadata(a).is_ok());
+        if existing.is_some_and(|a| !a.is_dir()) {
+            return Err(refuse("a parent on its path exists and is not a directory"));
+        }
         return Ok(SaveMode::Rename);
     };
     let t = meta.file_type();
