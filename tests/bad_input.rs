@@ -129,6 +129,34 @@ fn nan_in_a_world_file_is_named() {
     assert!(msg.contains("NaN"), "{msg}");
 }
 
+/// A flight limit and a step that would take rapier 10⁸ substeps to a timed-out flight (a shot
+/// that ran for minutes, its recorded trajectory growing all the while) are refused, with the
+/// step that would do; that step, exactly at the bound, loads.
+#[test]
+fn a_flight_of_more_substeps_than_the_bound_is_refused() {
+    let with_dt = |dt: &str| {
+        replace("max_secs = 60.0", "max_secs = 1000.0").replacen(
+            "dt_secs = 0.016666666666666666",
+            &format!("dt_secs = {dt}"),
+            1,
+        )
+    };
+    let (e, msg) = load_error("many-steps.toml", &with_dt("0.00001"));
+    assert!(
+        matches!(e, WorldError::Invalid { ref field, .. } if field == "rapier.dt_secs"),
+        "{e}"
+    );
+    assert!(
+        msg.contains("at most 10000000 rapier substeps a flight")
+            && msg.contains("dt_secs >= 0.0001"),
+        "{msg}"
+    );
+    let path = scratch_file("at-the-step-bound.toml", &with_dt("0.0001"));
+    if let Err(e) = World::from_file(&path, 1) {
+        panic!("{e}");
+    }
+}
+
 #[test]
 fn cell_that_does_not_divide_the_terrain_is_named() {
     let (e, _) = load_error("cell.toml", &replace("cell_m = 0.05", "cell_m = 0.07"));

@@ -123,6 +123,10 @@ impl Default for FlightSpec {
     }
 }
 
+/// The most rapier substeps one flight may take to its time limit (flight.max_secs / rapier.dt_secs
+/// × rapier.substeps).
+pub const MAX_SUBSTEPS_A_FLIGHT: f64 = 1e7;
+
 /// The hills of a world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
@@ -410,6 +414,25 @@ impl WorldSpec {
                 ));
             },
         };
+        // A flight that runs to its time limit in rapier takes max_secs / dt_secs steps of
+        // `substeps` each (and a recorded one keeps every step): bounded so one shot costs at
+        // most about half a minute of one core (~3 µs a substep).
+        let substeps_a_flight = flight_max_secs / rapier.dt_secs * rapier.substeps as f64;
+        if substeps_a_flight > MAX_SUBSTEPS_A_FLIGHT {
+            return Err(c.fail(
+                "rapier.dt_secs",
+                rapier.dt_secs,
+                &format!(
+                    "with flight.max_secs = {} and rapier.substeps = {}, at most {} rapier substeps a flight (max_secs / dt_secs × substeps): dt_secs >= {}",
+                    crate::task::compact(flight_max_secs),
+                    rapier.substeps,
+                    crate::task::compact(MAX_SUBSTEPS_A_FLIGHT),
+                    crate::task::compact(
+                        flight_max_secs * rapier.substeps as f64 / MAX_SUBSTEPS_A_FLIGHT
+                    ),
+                ),
+            ));
+        }
         let (hills, drawn_from) = match &self.hills {
             HillsSpec::Random(generator) => {
                 self.check_generator(&c, generator)?;
