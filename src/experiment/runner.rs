@@ -71,13 +71,12 @@ impl Arm {
         registry: &Registry,
         labels: &[S],
     ) -> Result<Vec<Arm>, crate::learner::registry::RegistryError> {
-        let mut arms: Vec<Arm> = Vec::with_capacity(labels.len());
-        for label in labels {
-            let arm = Self::named(registry, label.as_ref())?;
+        use crate::learner::registry::RegistryError::RepeatedArm;
+        let mut arms: Vec<Arm> = Vec::new();
+        for label in labels.iter().map(|l| l.as_ref().trim()) {
+            let arm = Self::named(registry, label)?;
             if arms.contains(&arm) {
-                return Err(crate::learner::registry::RegistryError::RepeatedArm(
-                    label.as_ref().trim().to_string(),
-                ));
+                return Err(RepeatedArm(label.to_string()));
             }
             arms.push(arm);
         }
