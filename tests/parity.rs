@@ -19,6 +19,9 @@
 //! negative time. Two such launches now land where the analytic model (which agrees with an
 //! independent oracle there) says.
 //!
+//! Where a hill is too narrow for the cells to follow it within the ball's radius, every command that
+//! loads the world says so (no paper or shipped world has one).
+//!
 //! On `flat`, both match the textbook range v² sin 2θ / g and flight time 2 v sin θ / g: analytic to
 //! 1e-6 m and 1e-9 s, rapier to 0.5 mm and 5e-5 s (measured 0.12 mm and 1.4e-5 s).
 
@@ -263,4 +266,79 @@ fn flat_world_matches_the_textbook() {
         checked > LAUNCHES / 2,
         "only {checked} launches stayed on the terrain"
     );
+}
+
+/// Where the contract cannot hold, the user is told first: a hill far narrower than a cell (a
+/// 50 m spike of spread 0.001 m², about 3 cm wide, against 5 cm cells: `fcps parity` measured
+/// landings 32 m apart) is named on stderr by every command that loads the world, with the bound
+/// that says why; no paper world (seeds 1–50) and no shipped world comes near it.
+#[test]
+fn a_hill_too_narrow_for_the_cells_is_named() {
+    let base = include_str!("../worlds/fixed-hills.toml");
+    let at = base
+        .find("hill = [")
+        .unwrap_or_else(|| panic!("the fixture lists hills"));
+    let spiky = format!(
+        "{}hill = [\n  {{ x_m = 3.0, y_m = 0.5, height_m = 0.3, spread_m2 = 4.0 }},\n  {{ x_m = 6.0, y_m = 0.0, height_m = 50.0, spread_m2 = 0.001 }},\n]\n",
+        &base[..at]
+    );
+    let path = crate::common::scratch_file("spike.toml", &spiky);
+    let path = path.to_string_lossy();
+    for args in [
+        vec!["world", "--world", &path],
+        vec![
+            "shoot",
+            "--world",
+            &path,
+            "--elevation-rad",
+            "0.5",
+            "--azimuth-rad",
+            "0",
+            "--speed-mps",
+            "3",
+        ],
+        vec!["parity", "--world", &path, "--launches", "10"],
+    ] {
+        let out = crate::common::fcps(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{args:?}: {err}");
+        assert!(
+            err.contains("note: hill 1 (height 50 m, spread 0.001 m²) is too narrow")
+                && err.contains("up to 50.000 m off it"),
+            "{args:?}: {err}"
+        );
+    }
+    // An experiment says it once, for all its worlds (here a generator of spikes only), before
+    // any run (this one is then refused for its shard).
+    let generator = include_str!("../worlds/paper.toml")
+        .replacen("spread_m2 = [0.5, 8.0]", "spread_m2 = [0.001, 0.002]", 1)
+        .replacen("height_m = [0.1, 0.5]", "height_m = [10.0, 20.0]", 1);
+    let g = crate::common::scratch_file("spiky-generator.toml", &generator);
+    let file = crate::common::scratch_file(
+        "spiky-experiment.toml",
+        &format!("world = {:?}\nworlds = 2\n", g.to_string_lossy()),
+    );
+    let out = crate::common::fcps(&[
+        "experiment",
+        "--file",
+        &file.to_string_lossy(),
+        "--shard",
+        "3/4",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("worlds with a hill the heightfield cannot follow: 2 of the experiment's 2")
+            && err.contains("selects no world"),
+        "{err}"
+    );
+    let worst = |w: &World| w.terrain.worst_resolved_hill().map_or(0.0, |(_, e)| e);
+    for seed in 1..=50 {
+        let w = world("random", seed);
+        assert!(worst(&w) < 0.1 * w.ball_radius_m, "paper seed {seed}");
+    }
+    for name in ["paper", "flat", "fixed-hills", "powder"] {
+        let w = world(name, 1);
+        assert!(worst(&w) < 0.1 * w.ball_radius_m, "{name}");
+    }
 }

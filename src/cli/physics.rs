@@ -16,7 +16,7 @@ use crate::experiment::limits;
 use crate::sim::parity::{compare, random_launches, summarise};
 use crate::sim::{Flight, Physics, Record};
 use crate::task::{Launch, LaunchNoise, TargetContext};
-use crate::world::{World, WorldSpec};
+use crate::world::WorldSpec;
 
 /// What `fcps shoot --json` prints.
 #[derive(Serialize)]
@@ -120,12 +120,7 @@ pub(super) fn print_world(a: &WorldArgs) -> Result<ExitCode> {
 }
 
 pub(super) fn parity(a: &ParityArgs) -> Result<ExitCode> {
-    let mut spec = WorldSpec::from_toml(
-        &World::load(&a.world.world, a.world.seed)?
-            .to_spec()
-            .to_toml(),
-        &a.world.world,
-    )?;
+    let mut spec = WorldSpec::from_toml(&load(&a.world)?.to_spec().to_toml(), &a.world.world)?;
     if let Some(dt) = a.dt_secs {
         spec.rapier.dt_secs = dt;
     }

@@ -107,6 +107,21 @@ impl Terrain {
         t
     }
 
+    /// The hill rapier's heightfield resolves worst, and how far the heightfield can be from it,
+    /// metres: the heightfield interpolates linearly over triangles of legs `cell_m`, which is
+    /// within M·R²/2 of a surface whose second derivatives are at most M (R = cell_m/√2, the
+    /// radius of a triangle's smallest enclosing circle), and hill k alone has M = 2|h|/spread:
+    /// |h|·cell²/(2·spread). A hill much narrower than a cell is missed by up to its height; where
+    /// this is more than the ball's radius the two backends cannot agree near that hill.
+    pub fn worst_resolved_hill(&self) -> Option<(usize, f64)> {
+        let c2 = self.cell_m * self.cell_m;
+        self.hills
+            .iter()
+            .map(|h| (h.height_m.abs() * c2 / (2.0 * h.spread_m2)).min(h.height_m.abs()))
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
     /// The hills, as given.
     pub fn hills(&self) -> &[Hill] {
         &self.hills
