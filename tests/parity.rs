@@ -308,6 +308,33 @@ fn a_hill_too_narrow_for_the_cells_is_named() {
             "{args:?}: {err}"
         );
     }
+    // `fcps parity --cell-m` notes what the world it flies has: the 0.3 m hill alone, followed
+    // within 9 mm by 5 cm cells (0.3·0.05²/8), is off by 38 mm under 1 m cells.
+    let gentle = format!(
+        "{}hill = [\n  {{ x_m = 3.0, y_m = 0.5, height_m = 0.3, spread_m2 = 4.0 }},\n]\n",
+        &base[..at]
+    );
+    let gentle = crate::common::scratch_file("gentle.toml", &gentle);
+    let gentle = gentle.to_string_lossy();
+    for (cell, noted) in [("0.05", false), ("1.0", true)] {
+        let args = [
+            "parity",
+            "--world",
+            &gentle,
+            "--launches",
+            "1",
+            "--cell-m",
+            cell,
+        ];
+        let out = crate::common::fcps(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{err}");
+        assert_eq!(
+            err.contains("note: hill 0 (height 0.3 m, spread 4 m²)"),
+            noted,
+            "{cell}: {err}"
+        );
+    }
     // An experiment says it once, for all its worlds (here a generator of spikes only), before
     // any run (this one is then refused for its shard).
     let generator = include_str!("../worlds/paper.toml")

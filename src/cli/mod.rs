@@ -135,7 +135,7 @@ fn note_under_resolved(spec: &crate::experiment::runner::ExperimentSpec) {
 /// What to tell a user whose world has a hill the heightfield cannot follow within the ball's
 /// radius ([`crate::world::Terrain::worst_resolved_hill`]): rapier and the analytic model will
 /// disagree near it.
-fn under_resolved(world: &World) -> Option<String> {
+pub(super) fn under_resolved(world: &World) -> Option<String> {
     let t = &world.terrain;
     let (k, err) = t.worst_resolved_hill()?;
     (err > world.ball_radius_m).then(|| {

@@ -16,7 +16,7 @@ use crate::experiment::limits;
 use crate::sim::parity::{compare, random_launches, summarise};
 use crate::sim::{Flight, Physics, Record};
 use crate::task::{Launch, LaunchNoise, TargetContext};
-use crate::world::WorldSpec;
+use crate::world::{World, WorldSpec};
 
 /// What `fcps shoot --json` prints.
 #[derive(Serialize)]
@@ -120,7 +120,10 @@ pub(super) fn print_world(a: &WorldArgs) -> Result<ExitCode> {
 }
 
 pub(super) fn parity(a: &ParityArgs) -> Result<ExitCode> {
-    let mut spec = WorldSpec::from_toml(&load(&a.world)?.to_spec().to_toml(), &a.world.world)?;
+    // The note on hills the cells cannot follow is for the world flown, after --cell-m.
+    let loaded = World::load(&a.world.world, a.world.seed)
+        .with_context(|| format!("loading world `{}`", a.world.world))?;
+    let mut spec = WorldSpec::from_toml(&loaded.to_spec().to_toml(), &a.world.world)?;
     if let Some(dt) = a.dt_secs {
         spec.rapier.dt_secs = dt;
     }
@@ -130,6 +133,9 @@ pub(super) fn parity(a: &ParityArgs) -> Result<ExitCode> {
     let world = spec
         .check(&a.world.world, a.world.seed)
         .context("applying --dt-secs / --cell-m")?;
+    if let Some(note) = super::under_resolved(&world) {
+        eprintln!("note: {note}");
+    }
     limits::PARITY_LAUNCHES.check("--launches", a.launches)?;
     let launches = random_launches(&world.launch, a.launches, a.launch_seed);
     let built = Instant::now();
