@@ -119,6 +119,21 @@ pub(super) fn print_world(a: &WorldArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// One parity case as a line: the gap, the launch, both outcomes.
+fn describe(c: &crate::sim::parity::ParityCase) -> String {
+    format!(
+        "gap {:.3} mm: elevation {} rad, azimuth {} rad, speed {} m/s ({:?} / {:?}, flight gap {:.2e} s, incidence {:?} rad)",
+        c.impact_gap_m * 1e3,
+        c.launch.elevation_rad,
+        c.launch.azimuth_rad,
+        c.launch.speed_mps,
+        c.outcome_a,
+        c.outcome_b,
+        c.flight_gap_secs,
+        c.incidence_rad
+    )
+}
+
 pub(super) fn parity(a: &ParityArgs) -> Result<ExitCode> {
     // The note on hills the cells cannot follow is for the world flown, after --cell-m.
     let loaded = World::load(&a.world.world, a.world.seed)
@@ -175,20 +190,23 @@ pub(super) fn parity(a: &ParityArgs) -> Result<ExitCode> {
                 g.max_flight_gap_secs
             );
         }
+        // Every mismatch is a case the backends disagree on: listed (the first ten), whatever
+        // its gap.
+        let listed = 10;
+        for c in stats.mismatched.iter().take(listed) {
+            println!("  mismatch: {}", describe(c));
+        }
+        if stats.outcome_mismatches > listed {
+            println!(
+                "  … and {} more mismatches (--json lists up to {})",
+                stats.outcome_mismatches - listed,
+                crate::sim::parity::LISTED_MISMATCHES
+            );
+        }
         let mut worst: Vec<_> = cases.iter().collect();
         worst.sort_by(|x, y| y.impact_gap_m.total_cmp(&x.impact_gap_m));
         for c in worst.iter().take(a.worst) {
-            println!(
-                "  gap {:.3} mm: elevation {} rad, azimuth {} rad, speed {} m/s ({:?} / {:?}, flight gap {:.2e} s, incidence {:?} rad)",
-                c.impact_gap_m * 1e3,
-                c.launch.elevation_rad,
-                c.launch.azimuth_rad,
-                c.launch.speed_mps,
-                c.outcome_a,
-                c.outcome_b,
-                c.flight_gap_secs,
-                c.incidence_rad
-            );
+            println!("  {}", describe(c));
         }
         println!(
             "heightfield build {:.1} ms; {:.1} µs per launch pair",

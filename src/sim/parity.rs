@@ -85,6 +85,8 @@ pub struct ParityStats {
     pub launches: usize,
     /// Launches on which the outcomes differ (e.g. one lands right at the edge, one leaves).
     pub outcome_mismatches: usize,
+    /// The first [`LISTED_MISMATCHES`] of them, in launch order.
+    pub mismatched: Vec<ParityCase>,
     /// Over launches both backends landed.
     pub landed: GapStats,
     /// Over those both backends land at an incidence of at least `steep_incidence_rad` (not
@@ -138,6 +140,9 @@ fn compare_batch(
         .collect()
 }
 
+/// Outcome mismatches a summary lists (all are counted).
+pub const LISTED_MISMATCHES: usize = 1000;
+
 /// The q-quantile (nearest rank) of sorted values; NaN when empty.
 pub fn quantile(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
@@ -153,6 +158,12 @@ pub fn summarise(cases: &[ParityCase], steep_incidence_rad: f64) -> ParityStats 
     ParityStats {
         launches: cases.len(),
         outcome_mismatches: cases.iter().filter(|c| c.outcome_a != c.outcome_b).count(),
+        mismatched: cases
+            .iter()
+            .filter(|c| c.outcome_a != c.outcome_b)
+            .take(LISTED_MISMATCHES)
+            .cloned()
+            .collect(),
         landed: GapStats::of(cases.iter().filter(both)),
         steep: GapStats::of(
             cases
@@ -161,5 +172,45 @@ pub fn summarise(cases: &[ParityCase], steep_incidence_rad: f64) -> ParityStats 
                 .filter(|c| c.incidence_rad.is_some_and(|i| i >= steep_incidence_rad)),
         ),
         steep_incidence_rad,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn case(k: usize, a: Outcome, b: Outcome) -> ParityCase {
+        ParityCase {
+            launch: Launch {
+                elevation_rad: 0.1,
+                azimuth_rad: 0.0,
+                speed_mps: 1.0 + k as f64,
+            },
+            outcome_a: a,
+            outcome_b: b,
+            impact_gap_m: 1e-4,
+            flight_gap_secs: 0.0,
+            incidence_rad: None,
+        }
+    }
+
+    /// Every mismatch is counted; the first [`LISTED_MISMATCHES`] are listed in launch order and
+    /// no agreeing case among them (a filter on the wrong field, or a list sorted by gap, fails).
+    #[test]
+    fn mismatches_are_counted_and_the_first_listed() {
+        let mut cases: Vec<ParityCase> = (0..LISTED_MISMATCHES + 7)
+            .map(|k| case(k, Outcome::Blocked, Outcome::Landed))
+            .collect();
+        cases.insert(3, case(9999, Outcome::Landed, Outcome::Landed));
+        let stats = summarise(&cases, 0.1);
+        assert_eq!(stats.outcome_mismatches, LISTED_MISMATCHES + 7);
+        assert_eq!(stats.mismatched.len(), LISTED_MISMATCHES);
+        let speeds: Vec<f64> = stats
+            .mismatched
+            .iter()
+            .map(|c| c.launch.speed_mps)
+            .collect();
+        let expected: Vec<f64> = (0..LISTED_MISMATCHES).map(|k| 1.0 + k as f64).collect();
+        assert_eq!(speeds, expected);
     }
 }
