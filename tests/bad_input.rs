@@ -369,6 +369,30 @@ fn experiment_inputs_are_checked_first() {
         &["experiment", "--file", &f.to_string_lossy()],
         &["learner.kappa", "[set]", "[sweep]"],
     );
+    // A seed listed twice (once counted as two worlds), and sweeps whose product is 8·10⁹
+    // points (once made, point by point, before they were counted: memory ran out first).
+    let seeds = scratch_file("seed-twice.toml", "seeds = [3, 1, 3]\n");
+    refused(
+        &["experiment", "--file", &seeds.to_string_lossy()],
+        &["seed-twice.toml", "seeds lists 3 twice"],
+    );
+    let values: Vec<String> = (0..2000)
+        .map(|k| format!("{}", 0.1 + k as f64 * 1e-3))
+        .collect();
+    let values = values.join(", ");
+    let sweeps = scratch_file(
+        "sweep-product.toml",
+        &format!(
+            "worlds = 1\n[sweep]\n\"learner.kappa\" = [{values}]\n\"learner.noise_sd\" = [{values}]\n\"learner.signal_sd\" = [{values}]\n"
+        ),
+    );
+    refused(
+        &["experiment", "--file", &sweeps.to_string_lossy()],
+        &[
+            "runs (worlds × sweep points × repeats × arms)",
+            "allowed 1 to 1000000",
+        ],
+    );
     // An arm named twice (once run once, silently) is refused on the flag and in a file, the
     // spelling the user gave named.
     refused(

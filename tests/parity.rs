@@ -355,7 +355,7 @@ fn a_hill_too_narrow_for_the_cells_is_named() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("worlds with a hill the heightfield cannot follow: 2 of the experiment's 2")
+        err.contains("worlds with a hill the heightfield cannot follow: 2 of 2 checked (the experiment has 2)")
             && err.contains("selects no world"),
         "{err}"
     );

@@ -107,12 +107,15 @@ fn note_under_resolved(spec: &crate::experiment::runner::ExperimentSpec) {
         &spec.points[..]
     };
     let mut found = Vec::new();
+    let mut checked = 0;
     for p in points {
         let overrides = crate::experiment::episode::world_overrides(p);
         let Ok((world_spec, name)) = World::spec_with(&spec.world, &overrides) else {
             continue;
         };
-        for &seed in &spec.seeds {
+        // About 0.4 ms a world: the first NOTE_CHECKS say enough.
+        for &seed in spec.seeds.iter().take(NOTE_CHECKS.saturating_sub(checked)) {
+            checked += 1;
             if let Some(note) = world_spec
                 .check(&name, seed)
                 .ok()
@@ -125,12 +128,15 @@ fn note_under_resolved(spec: &crate::experiment::runner::ExperimentSpec) {
     }
     if let Some((seed, note)) = found.first() {
         eprintln!(
-            "note: worlds with a hill the heightfield cannot follow: {} of the experiment's {}; world seed {seed}: {note}",
+            "note: worlds with a hill the heightfield cannot follow: {} of {checked} checked (the experiment has {}); world seed {seed}: {note}",
             found.len(),
             spec.seeds.len() * points.len()
         );
     }
 }
+
+/// Worlds of an experiment checked for hills the heightfield cannot follow.
+const NOTE_CHECKS: usize = 1000;
 
 /// What to tell a user whose world has a hill the heightfield cannot follow within the ball's
 /// radius ([`crate::world::Terrain::worst_resolved_hill`]): rapier and the analytic model will
@@ -344,7 +350,7 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
         spec.arms =
             Arm::all_named(registry, &a.methods).map_err(|e| anyhow::anyhow!("--methods: {e}"))?;
     }
-    spec.check_runs()?;
+    spec.check_runs(spec.points.len())?;
     note_under_resolved(&spec);
     let record_options = record::options(
         a.posterior_every,

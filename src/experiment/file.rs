@@ -89,6 +89,9 @@ pub enum FileProblem {
     /// Both `worlds` and `seeds`.
     #[error("give `worlds` or `seeds`, not both")]
     WorldsAndSeeds,
+    /// A seed listed twice.
+    #[error("seeds lists {0} twice; each world runs once (`repeats` runs it again)")]
+    RepeatedSeed(u64),
     /// `seeds = []`.
     #[error("seeds is empty")]
     NoSeeds,
@@ -142,7 +145,12 @@ impl ExperimentSpec {
         match (f.worlds, f.seeds) {
             (Some(_), Some(_)) => return Err(FileProblem::WorldsAndSeeds),
             (Some(n), None) => spec.seeds = (1..=WORLDS.check("worlds =", n)?).collect(),
-            (None, Some(s)) if !s.is_empty() => spec.seeds = s,
+            (None, Some(s)) if !s.is_empty() => {
+                if let Some(k) = (1..s.len()).find(|&k| s[..k].contains(&s[k])) {
+                    return Err(FileProblem::RepeatedSeed(s[k]));
+                }
+                spec.seeds = s
+            }
             (None, Some(_)) => return Err(FileProblem::NoSeeds),
             (None, None) => {}
         }
@@ -161,6 +169,11 @@ impl ExperimentSpec {
         if let Some(k) = f.sweep.keys().find(|k| f.set.contains_key(*k)) {
             return Err(FileProblem::SetAndSwept(k.clone()));
         }
+        // Counted before they are made: a few long sweeps multiply to more points than memory.
+        let n_points = (f.sweep.values())
+            .try_fold(1usize, |n, v| n.checked_mul(v.len()))
+            .unwrap_or(usize::MAX);
+        spec.check_runs(n_points)?;
         let mut points = vec![f.set.clone()];
         for (k, values) in &f.sweep {
             if values.is_empty() {
@@ -189,7 +202,6 @@ impl ExperimentSpec {
             World::load_with(&spec.world, seed, &world_overrides(p))?;
         }
         spec.points = points;
-        spec.check_runs()?;
         Ok(spec)
     }
 }

@@ -127,18 +127,14 @@ fn one() -> usize {
 }
 
 impl ExperimentSpec {
-    /// Runs in all (worlds × sweep points × repeats × arms), checked against [`RUNS`].
-    pub fn check_runs(&self) -> Result<usize, OutOfRange> {
-        let n = [
-            self.seeds.len(),
-            self.points.len().max(1),
-            self.repeats.max(1),
-            self.arms.len(),
-        ]
-        .iter()
-        .try_fold(1usize, |acc, &k| acc.checked_mul(k))
-        .unwrap_or(usize::MAX);
-        RUNS.check("runs (worlds × sweep points × repeats × arms)", n)
+    /// Runs in all (worlds × `points` sweep points × repeats × arms), checked against [`RUNS`]:
+    /// `points` is `self.points.len()` once they are made (counted before, for a sweep).
+    pub fn check_runs(&self, points: usize) -> Result<usize, OutOfRange> {
+        let (w, r, a) = (self.seeds.len(), self.repeats.max(1), self.arms.len());
+        let counts = [w, points.max(1), r, a];
+        let n = counts.iter().try_fold(1, |n: usize, &k| n.checked_mul(k));
+        let what = "runs (worlds × sweep points × repeats × arms)";
+        RUNS.check(what, n.unwrap_or(usize::MAX))
     }
 }
 
