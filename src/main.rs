@@ -1,4 +1,5 @@
-//! The `fcps` binary: parse the flags, run, print an error once.
+//! The `fcps` binary: parse the flags, run, print an error once (none when the reader of its output
+//! stopped reading).
 
 use std::process::ExitCode;
 
@@ -6,6 +7,7 @@ fn main() -> ExitCode {
     fcps::cli::remove_unfinished_files_on_interrupt();
     match fcps::cli::run(std::env::args_os()) {
         Ok(code) => code,
+        Err(e) if fcps::cli::is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", fcps::cli::error_message(&e));
             ExitCode::from(2)

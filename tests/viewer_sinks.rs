@@ -320,3 +320,50 @@ fn recording_summary_refuses_a_truncated_file_and_leaves_out_the_layout() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("is truncated: it has no RRD footer"), "{err}");
 }
+
+/// A reader that stops reading (`fcps … | head`) is not a failure and costs nothing written: the
+/// main run's recording is finished before its table is printed, and the binary ends with status
+/// 0 and no message (it once panicked on `failed printing to stdout: Broken pipe`, status 101, or
+/// returned the write error before finishing the recording). Standard output here is a pipe whose
+/// reading end is closed before the run prints anything.
+#[test]
+fn a_closed_output_pipe_ends_quietly_and_keeps_the_recording() {
+    use std::process::{Command, Stdio};
+    let dir = scratch_dir("closed-pipe");
+    let out = dir.to_str().expect("utf-8 path").to_string();
+    let spawn = |args: &[&str]| {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_fcps"))
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot run fcps: {e}"));
+        drop(child.stdout.take());
+        child
+            .wait_with_output()
+            .unwrap_or_else(|e| panic!("fcps: {e}"))
+    };
+    for args in [
+        flat_run("20", &out, &[]),
+        vec![
+            "parity",
+            "--world",
+            "flat",
+            "--launches",
+            "300",
+            "--worst",
+            "300",
+        ],
+    ] {
+        let o = spawn(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {err}");
+        assert!(!err.contains("panicked") && !err.contains("error"), "{err}");
+    }
+    let rrd = dir.join(format!("{FLAT_RUN}.rrd"));
+    assert!(
+        fcps::viewer::read::has_footer(&rrd).unwrap_or(false),
+        "the recording is whole"
+    );
+    assert!(dir.join(format!("{FLAT_RUN}/result.json")).is_file());
+}

@@ -39,6 +39,15 @@ pub fn error_message(e: &anyhow::Error) -> String {
     out
 }
 
+/// True when `e` is standard output closed by its reader (`fcps parity … | head`): not a failure
+/// of the command — what was asked for is done and written — so the binary ends quietly.
+pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
 /// Runs the command line `argv` (program name first) with the methods this build ships.
 pub fn run<I, T>(argv: I) -> Result<ExitCode>
 where
@@ -267,6 +276,9 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
     progress.0.finish_and_clear();
     let dir = results::write_run(&a.out, &result)
         .with_context(|| format!("writing results under {}", a.out.display()))?;
+    // The recording is finished before anything is printed: a reader that stops early (`| head`)
+    // must not cost it.
+    let finished = session.finish();
     // With the recording on standard output (`--save -`) the run's own text goes to stderr.
     let to_stdout = a.record.save.as_deref() == Some(std::path::Path::new("-"));
     let mut out: Box<dyn Write> = if to_stdout {
@@ -311,19 +323,15 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
         }
     }
     writeln!(out, "results: {}", dir.display())?;
-    drop(out);
-    if let Some((line, warning)) = session.finish() {
+    if let Some((line, warning)) = finished {
         if warning {
             // A recording was asked for and not delivered: the run's results are kept, and the
             // exit status says it.
+            drop(out);
             eprintln!("{line}");
             return Ok(ExitCode::from(1));
         }
-        if to_stdout {
-            eprintln!("{line}");
-        } else {
-            println!("{line}");
-        }
+        writeln!(out, "{line}")?;
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -507,12 +515,13 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
             .unwrap_or_default();
         files.sort();
         if let Some(first) = files.first() {
-            println!(
+            writeln!(
+                std::io::stdout(),
                 "recordings: {} in {} (open one with: rerun {})",
                 files.len(),
                 dir.display(),
                 first.display()
-            );
+            )?;
         }
     }
     Ok(code)
@@ -574,10 +583,12 @@ fn report(
     }
     let summary = crate::report::write_report(registry, &loaded, out)
         .with_context(|| format!("writing the report into {}", out.display()))?;
-    println!("{summary}");
-    println!(
+    let mut stdout = std::io::stdout().lock();
+    writeln!(stdout, "{summary}")?;
+    writeln!(
+        stdout,
         "report: {}/{{curves.csv, summary.md, regret_map.md, curves.png/svg, compute.png/svg, regret_map.png/svg}}",
         out.display()
-    );
+    )?;
     Ok(ExitCode::SUCCESS)
 }

@@ -112,9 +112,10 @@ pub(super) fn print_world(a: &WorldArgs) -> Result<ExitCode> {
     let world = load(a)?;
     let spec: WorldSpec = world.to_spec();
     let text = spec.to_toml();
-    print!("{text}");
+    let mut out = std::io::stdout().lock();
+    write!(out, "{text}")?;
     if !text.ends_with('\n') {
-        println!();
+        writeln!(out)?;
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -161,10 +162,12 @@ pub(super) fn parity(a: &ParityArgs) -> Result<ExitCode> {
     let cases = compare(rapier.as_ref(), other.as_ref(), &launches)?;
     let secs = started.elapsed().as_secs_f64();
     let stats = summarise(&cases, a.steep_incidence_rad);
+    let mut out = std::io::stdout().lock();
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&stats)?);
+        writeln!(out, "{}", serde_json::to_string_pretty(&stats)?)?;
     } else {
-        println!(
+        writeln!(
+            out,
             "world {} (seed {}), rapier dt {:.6} s, cell {} m, vs {}: {} launches, {} outcome mismatches",
             world.name,
             a.world.seed,
@@ -173,7 +176,7 @@ pub(super) fn parity(a: &ParityArgs) -> Result<ExitCode> {
             a.against.name(),
             stats.launches,
             stats.outcome_mismatches
-        );
+        )?;
         for (label, g) in [
             ("landed by both".to_string(), &stats.landed),
             (
@@ -181,38 +184,41 @@ pub(super) fn parity(a: &ParityArgs) -> Result<ExitCode> {
                 &stats.steep,
             ),
         ] {
-            println!(
+            writeln!(
+                out,
                 "  {label} ({}): impact gap median {:.4} mm, p95 {:.4} mm, max {:.4} mm; max flight-time gap {:.2e} s",
                 g.count,
                 g.median_m * 1e3,
                 g.p95_m * 1e3,
                 g.max_m * 1e3,
                 g.max_flight_gap_secs
-            );
+            )?;
         }
         // Every mismatch is a case the backends disagree on: listed (the first ten), whatever
         // its gap.
         let listed = 10;
         for c in stats.mismatched.iter().take(listed) {
-            println!("  mismatch: {}", describe(c));
+            writeln!(out, "  mismatch: {}", describe(c))?;
         }
         if stats.outcome_mismatches > listed {
-            println!(
+            writeln!(
+                out,
                 "  … and {} more mismatches (--json lists up to {})",
                 stats.outcome_mismatches - listed,
                 crate::sim::parity::LISTED_MISMATCHES
-            );
+            )?;
         }
         let mut worst: Vec<_> = cases.iter().collect();
         worst.sort_by(|x, y| y.impact_gap_m.total_cmp(&x.impact_gap_m));
         for c in worst.iter().take(a.worst) {
-            println!("  {}", describe(c));
+            writeln!(out, "  {}", describe(c))?;
         }
-        println!(
+        writeln!(
+            out,
             "heightfield build {:.1} ms; {:.1} µs per launch pair",
             build_secs * 1e3,
             secs * 1e6 / stats.launches as f64
-        );
+        )?;
     }
     Ok(ExitCode::SUCCESS)
 }
