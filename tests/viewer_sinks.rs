@@ -128,8 +128,8 @@ fn a_viewer_that_never_answers_costs_at_most_the_flush_timeout() {
 
 /// `--save` checks its path before any work: a directory (or a path ending in `/`) is refused with
 /// status 2 and nothing run; a character device or a FIFO is written into and never replaced; a
-/// missing directory is created with a note; a path under a regular file is refused before the
-/// run.
+/// missing directory is created with a note; a path under a regular file, or in a directory where
+/// no file can be created, is refused before the run.
 #[test]
 fn save_never_replaces_what_is_not_a_regular_file() {
     let dir = scratch_dir("viewer-save-targets");
@@ -219,6 +219,18 @@ fn save_never_replaces_what_is_not_a_regular_file() {
         assert!(
             err.contains("a parent on its path exists and is not a directory")
                 && err.contains("allowed:"),
+            "{err}"
+        );
+        assert!(!result.exists(), "refused before the run");
+    }
+    // A directory where no file can be made (procfs refuses new files, whoever asks): the
+    // recording cannot open, so nothing is run (it once ran the whole run, then warned, status 1).
+    if std::path::Path::new("/proc/self").exists() {
+        let o = save("/proc/fcps-cannot-be-created.rrd");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains("cannot record") && err.contains("nothing was run"),
             "{err}"
         );
         assert!(!result.exists(), "refused before the run");

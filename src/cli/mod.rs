@@ -264,7 +264,7 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
         &record_options,
         oracle.as_deref(),
         &default_recording,
-    );
+    )?;
     let mut progress = Progress(bar);
     let result = experiment::run(
         &world,

@@ -76,15 +76,14 @@ pub(super) fn check(sink: Option<&Sink>, named: bool) -> Result<()> {
 pub(super) struct Session {
     #[cfg(feature = "viewer")]
     recorder: Option<viewer::Recorder>,
-    /// Why the recording asked for could not be opened.
-    failed: Option<String>,
     none: NoObserver,
 }
 
 impl Session {
-    /// Opens `sink`. A viewer that cannot be spawned, or no viewer at the `--connect` address,
-    /// falls back to saving `fallback`; any other failure to open is a warning, the run goes on
-    /// unrecorded and [`Session::finish`] reports it as a failure.
+    /// Opens `sink`, before the run. A viewer that cannot be spawned, or no viewer at the
+    /// `--connect` address, falls back to saving `fallback`; a recording that cannot be opened at
+    /// all (a `--save` file that cannot be created) is an error, so the run does not go ahead
+    /// unrecorded (it once ran to the end and then said so).
     #[cfg_attr(not(feature = "viewer"), allow(unused_variables))]
     pub(super) fn open(
         world: &World,
@@ -94,8 +93,8 @@ impl Session {
         options: &RecordOptions,
         oracle: Option<&[OracleTarget]>,
         fallback: &Path,
-    ) -> Session {
-        let mut failed = None;
+    ) -> Result<Session> {
+        let mut failed: Option<String> = None;
         #[cfg(feature = "viewer")]
         let recorder = sink.and_then(|sink| {
             let open = |s: &Sink| {
@@ -117,14 +116,10 @@ impl Session {
                         fallback.display()
                     );
                     open(&Sink::Save(fallback.to_path_buf()))
-                        .map_err(|e| {
-                            eprintln!("warning: not recording: {e}");
-                            failed = Some(e.to_string());
-                        })
+                        .map_err(|e| failed = Some(e.to_string()))
                         .ok()
                 }
                 Err(e) => {
-                    eprintln!("warning: not recording: {e}");
                     failed = Some(e.to_string());
                     None
                 }
@@ -132,12 +127,16 @@ impl Session {
         });
         #[cfg(not(feature = "viewer"))]
         let _ = &mut failed;
-        Session {
+        if let Some(why) = failed {
+            bail!(
+                "cannot record: {why}; nothing was run (allowed: a recording file that can be created, or --no-record)"
+            );
+        }
+        Ok(Session {
             #[cfg(feature = "viewer")]
             recorder,
-            failed,
             none: NoObserver,
-        }
+        })
     }
 
     /// The observer to run with.
@@ -151,14 +150,6 @@ impl Session {
 
     /// Closes the recording; the line to print about it, and whether it is a warning.
     pub(super) fn finish(self) -> Option<(String, bool)> {
-        if let Some(why) = self.failed {
-            return Some((
-                format!(
-                    "warning: the recording asked for was not written ({why}); the results are kept"
-                ),
-                true,
-            ));
-        }
         #[cfg(feature = "viewer")]
         if let Some(r) = self.recorder {
             return Some(match r.finish() {
