@@ -15,6 +15,9 @@ mod determinism;
 /// Bad world files and flags give errors that name the file, the field and what is allowed.
 mod bad_input;
 
+/// A reader that goes away (a closed pipe) changes no status and costs no work.
+mod pipes;
+
 /// The authors' marching, the outcomes that are not landings, and the CLI's documented shot.
 mod backends;
 

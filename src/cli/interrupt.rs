@@ -10,12 +10,10 @@ pub const INTERRUPTED_EXIT: i32 = 130;
 pub fn remove_unfinished_files_on_interrupt() {
     let installed = ctrlc::set_handler(|| {
         let removed = crate::temporaries::remove_all();
-        eprintln!("interrupted: removed {removed} unfinished file(s); finished results are kept");
+        say!("interrupted: removed {removed} unfinished file(s); finished results are kept");
         std::process::exit(INTERRUPTED_EXIT);
     });
     if let Err(e) = installed {
-        eprintln!(
-            "warning: no interrupt handler ({e}): an interrupted run leaves its unfinished files"
-        );
+        say!("warning: no interrupt handler ({e}): an interrupted run leaves its unfinished files");
     }
 }

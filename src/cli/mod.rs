@@ -1,5 +1,15 @@
 //! The command line: clap flags ([`args`]) → checked world and launch → the library → text or JSON.
 
+/// `eprintln!` that cannot panic: a message to standard error that cannot be written (its reader
+/// gone, `fcps … 2>&1 | head`) is dropped, and the command goes on (a warning mid-experiment once
+/// ended it with a panic, the runs in flight lost).
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 pub mod args;
 mod interrupt;
 mod physics;
@@ -100,7 +110,7 @@ fn load(a: &WorldArgs) -> Result<World> {
     let world =
         World::load(&a.world, a.seed).with_context(|| format!("loading world `{}`", a.world))?;
     if let Some(note) = under_resolved(&world) {
-        eprintln!("note: {note}");
+        say!("note: {note}");
     }
     Ok(world)
 }
@@ -136,7 +146,7 @@ fn note_under_resolved(spec: &crate::experiment::runner::ExperimentSpec) {
         }
     }
     if let Some((seed, note)) = found.first() {
-        eprintln!(
+        say!(
             "note: worlds with a hill the heightfield cannot follow: {} of {checked} checked (the experiment has {}); world seed {seed}: {note}",
             found.len(),
             spec.seeds.len() * points.len()
@@ -217,7 +227,7 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
     } else {
         let announce = |path: &std::path::Path| {
             if !a.quiet {
-                eprintln!(
+                say!(
                     "computing the oracle for {} grid targets (cached in {})",
                     config.grid * config.grid,
                     path.display()
@@ -328,7 +338,7 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
             // A recording was asked for and not delivered: the run's results are kept, and the
             // exit status says it.
             drop(out);
-            eprintln!("{line}");
+            say!("{line}");
             return Ok(ExitCode::from(1));
         }
         writeln!(out, "{line}")?;
@@ -443,9 +453,7 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
                     Some(oracle),
                 ) {
                     Ok(r) => return Box::new(r),
-                    Err(e) => self
-                        .bar
-                        .suspend(|| eprintln!("warning: not recording: {e}")),
+                    Err(e) => self.bar.suspend(|| say!("warning: not recording: {e}")),
                 }
             }
             #[cfg(not(feature = "viewer"))]
@@ -485,7 +493,7 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
     let outcome = pool.install(|| run_experiment(registry, &spec, &a.out, a.shard, &progress))?;
     progress.bar.finish_and_clear();
     if !a.quiet {
-        eprintln!(
+        say!(
             "{} runs done, {} already complete, in {:.1} s ({} worlds{} × {} arms × {} episodes, {} physics)",
             outcome.ran,
             outcome.skipped,
@@ -502,7 +510,7 @@ fn experiment(registry: &Registry, a: &ExperimentArgs) -> Result<ExitCode> {
         );
     }
     for p in &outcome.problems {
-        eprintln!("warning: {p}");
+        say!("warning: {p}");
     }
     let code = report(registry, std::slice::from_ref(&a.out), &a.out)?;
     if let Some(dir) = &a.record {
@@ -570,7 +578,7 @@ fn report(
     writable_dir(out, "--out")?;
     let loaded = crate::report::load(dirs);
     for p in &loaded.problems {
-        eprintln!("warning: not used: {p}");
+        say!("warning: not used: {p}");
     }
     if loaded.curves.is_empty() {
         bail!(

@@ -150,7 +150,7 @@ pub(super) fn parity(a: &ParityArgs) -> Result<ExitCode> {
         .check(&a.world.world, a.world.seed)
         .context("applying --dt-secs / --cell-m")?;
     if let Some(note) = super::under_resolved(&world) {
-        eprintln!("note: {note}");
+        say!("note: {note}");
     }
     limits::PARITY_LAUNCHES.check("--launches", a.launches)?;
     let launches = random_launches(&world.launch, a.launches, a.launch_seed);

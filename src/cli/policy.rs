@@ -105,7 +105,7 @@ pub(super) fn run(registry: &Registry, a: &PolicyArgs) -> Result<ExitCode> {
     }
     drop(out);
     if answer.differing_from_checkpoint.unwrap_or(0) > 0 {
-        eprintln!(
+        say!(
             "warning: {} of the grid's launches differ from the run's last checkpoint",
             answer.differing_from_checkpoint.unwrap_or(0)
         );

@@ -23,7 +23,7 @@ pub(super) fn options(
     let imaged =
         posterior_every > 0 && (initial + 1..=episodes).any(|e| e.is_multiple_of(posterior_every));
     if records && posterior_every > 0 && !imaged {
-        eprintln!(
+        say!(
             "warning: --posterior-every {posterior_every}: no posterior images, no learner-chosen episode of the {episodes} is a multiple of it"
         );
     }
@@ -66,7 +66,7 @@ pub(super) fn check(sink: Option<&Sink>, named: bool) -> Result<()> {
             .filter(|d| !d.as_os_str().is_empty() && !d.exists())
             && named
         {
-            eprintln!("note: creating {} for the recording", dir.display());
+            say!("note: creating {} for the recording", dir.display());
         }
     }
     Ok(())
@@ -111,7 +111,7 @@ impl Session {
                     } else {
                         e.to_string()
                     };
-                    eprintln!(
+                    say!(
                         "warning: {why}; saving the recording to {} instead",
                         fallback.display()
                     );
