@@ -146,8 +146,10 @@ impl ExperimentSpec {
             (Some(_), Some(_)) => return Err(FileProblem::WorldsAndSeeds),
             (Some(n), None) => spec.seeds = (1..=WORLDS.check("worlds =", n)?).collect(),
             (None, Some(s)) if !s.is_empty() => {
-                if let Some(k) = (1..s.len()).find(|&k| s[..k].contains(&s[k])) {
-                    return Err(FileProblem::RepeatedSeed(s[k]));
+                // A set, not a scan of the earlier seeds: a file can list millions.
+                let mut seen = std::collections::BTreeSet::new();
+                if let Some(&k) = s.iter().find(|&&k| !seen.insert(k)) {
+                    return Err(FileProblem::RepeatedSeed(k));
                 }
                 spec.seeds = s
             }
