@@ -1,7 +1,7 @@
-//! A text file a user names on the command line (a world file, an experiment file), read with a
-//! bound on its length: a device or an endless stream (`--world /dev/zero`) is refused once the
-//! bound is passed instead of read until memory runs out. A pipe (`--world <(fcps world …)`)
-//! still works: only its length is bounded.
+//! What a user names on the command line: a text file (a world file, an experiment file), read
+//! with a bound on its length — a device or an endless stream (`--world /dev/zero`) is refused once
+//! the bound is passed instead of read until memory runs out; a pipe (`--world <(fcps world …)`)
+//! still works — and an output path, checked for where it would have to be made from.
 
 use std::io::{self, Read};
 use std::path::Path;
@@ -36,6 +36,13 @@ pub fn read_text(path: &Path, limit: u64) -> io::Result<String> {
             ),
         )
     })
+}
+
+/// The nearest part of `path` that exists — itself or its closest ancestor (a symlink counts as
+/// existing, dangling or not) — where anything missing below it would have to be made from.
+pub fn nearest_existing(path: &Path) -> Option<&Path> {
+    path.ancestors()
+        .find(|a| !a.as_os_str().is_empty() && std::fs::symlink_metadata(a).is_ok())
 }
 
 /// A byte count as people read it: `16 MiB`, `512 bytes`.

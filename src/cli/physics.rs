@@ -149,7 +149,7 @@ pub(super) fn parity(a: &ParityArgs) -> Result<ExitCode> {
     let world = spec
         .check(&a.world.world, a.world.seed)
         .context("applying --dt-secs / --cell-m")?;
-    if let Some(note) = super::under_resolved(&world) {
+    if let Some(note) = super::notes::under_resolved(&world) {
         say!("note: {note}");
     }
     limits::PARITY_LAUNCHES.check("--launches", a.launches)?;

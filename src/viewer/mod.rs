@@ -123,10 +123,7 @@ pub fn save_mode(path: &Path) -> Result<SaveMode, SavePathError> {
         return Err(refuse("a path ending in `/` names a directory"));
     }
     let Ok(meta) = std::fs::metadata(path) else {
-        let existing = path
-            .ancestors()
-            .skip(1)
-            .find(|a| !a.as_os_str().is_empty() && std::fs::symlink_metadata(a).is_ok());
+        let existing = path.parent().and_then(crate::input::nearest_existing);
         if existing.is_some_and(|a| !a.is_dir()) {
             return Err(refuse("a parent on its path exists and is not a directory"));
         }
