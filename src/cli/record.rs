@@ -94,44 +94,38 @@ impl Session {
         oracle: Option<&[OracleTarget]>,
         fallback: &Path,
     ) -> Result<Session> {
-        let mut failed: Option<String> = None;
         #[cfg(feature = "viewer")]
-        let recorder = sink.and_then(|sink| {
-            let open = |s: &Sink| {
-                viewer::Recorder::open(world, config, surfaces, s, options.clone(), oracle)
-            };
-            match open(&sink) {
-                Ok(r) => Some(r),
-                Err(e)
-                    if matches!(sink, Sink::Spawn { .. })
-                        || matches!(e, viewer::OpenError::NoViewer(_)) =>
-                {
-                    let why = if matches!(sink, Sink::Spawn { .. }) {
-                        format!("could not start a viewer ({e})")
-                    } else {
-                        e.to_string()
-                    };
-                    say!(
-                        "warning: {why}; saving the recording to {} instead",
-                        fallback.display()
-                    );
-                    open(&Sink::Save(fallback.to_path_buf()))
-                        .map_err(|e| failed = Some(e.to_string()))
-                        .ok()
-                }
-                Err(e) => {
-                    failed = Some(e.to_string());
-                    None
-                }
+        let recorder = match sink {
+            None => None,
+            Some(sink) => {
+                let open = |s: &Sink| {
+                    viewer::Recorder::open(world, config, surfaces, s, options.clone(), oracle)
+                };
+                let opened = match open(&sink) {
+                    Err(e)
+                        if matches!(sink, Sink::Spawn { .. })
+                            || matches!(e, viewer::OpenError::NoViewer(_)) =>
+                    {
+                        let why = if matches!(sink, Sink::Spawn { .. }) {
+                            format!("could not start a viewer ({e})")
+                        } else {
+                            e.to_string()
+                        };
+                        say!(
+                            "warning: {why}; saving the recording to {} instead",
+                            fallback.display()
+                        );
+                        open(&Sink::Save(fallback.to_path_buf()))
+                    }
+                    other => other,
+                };
+                Some(opened.map_err(|e| {
+                    anyhow::anyhow!(
+                        "cannot record: {e}; nothing was run (allowed: a recording file that can be created, or --no-record)"
+                    )
+                })?)
             }
-        });
-        #[cfg(not(feature = "viewer"))]
-        let _ = &mut failed;
-        if let Some(why) = failed {
-            bail!(
-                "cannot record: {why}; nothing was run (allowed: a recording file that can be created, or --no-record)"
-            );
-        }
+        };
         Ok(Session {
             #[cfg(feature = "viewer")]
             recorder,
