@@ -37,6 +37,27 @@ pub fn fcps(args: &[&str]) -> Output {
     }
 }
 
+/// Runs the binary with `args`, its standard output and error pipes, the reading ends of those
+/// asked for (`closed`: stdout, stderr) closed at once, before it writes anything.
+pub fn fcps_closed(args: &[&str], closed: (bool, bool)) -> Output {
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_fcps"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot run fcps: {e}"));
+    if closed.0 {
+        drop(child.stdout.take());
+    }
+    if closed.1 {
+        drop(child.stderr.take());
+    }
+    child
+        .wait_with_output()
+        .unwrap_or_else(|e| panic!("fcps: {e}"))
+}
+
 /// Writes `text` to a fresh file under cargo's test scratch directory.
 pub fn scratch_file(name: &str, text: &str) -> PathBuf {
     let path = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);

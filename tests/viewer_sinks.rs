@@ -340,21 +340,9 @@ fn recording_summary_refuses_a_truncated_file_and_leaves_out_the_layout() {
 /// reading end is closed before the run prints anything.
 #[test]
 fn a_closed_output_pipe_ends_quietly_and_keeps_the_recording() {
-    use std::process::{Command, Stdio};
     let dir = scratch_dir("closed-pipe");
     let out = dir.to_str().expect("utf-8 path").to_string();
-    let spawn = |args: &[&str]| {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_fcps"))
-            .args(args)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap_or_else(|e| panic!("cannot run fcps: {e}"));
-        drop(child.stdout.take());
-        child
-            .wait_with_output()
-            .unwrap_or_else(|e| panic!("fcps: {e}"))
-    };
+    let spawn = |args: &[&str]| crate::common::fcps_closed(args, (true, false));
     for args in [
         flat_run("20", &out, &[]),
         vec![

@@ -231,51 +231,58 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
     } else {
         Box::new(std::io::stdout().lock())
     };
-    writeln!(
-        out,
-        "{} ({} settings) in world {} seed {seed}, {} physics, {} episodes in {:.1} s",
-        config.method,
-        settings.name(),
-        world.name,
-        a.physics.name(),
-        a.episodes,
-        result.wall_secs
-    )?;
-    writeln!(
-        out,
-        "{:>8}  {:>16}  {:>12}",
-        "episode", "mean grid reward", "mean regret"
-    )?;
-    for c in &result.checkpoints {
-        let regret = c.mean_regret.map_or("-".to_string(), |r| format!("{r:.4}"));
+    // The table's write may fail (its reader gone); a recording not delivered still decides the
+    // status, so it is looked at first.
+    let table = |out: &mut dyn Write| -> std::io::Result<()> {
         writeln!(
             out,
-            "{:>8}  {:>16.4}  {:>12}",
-            c.episode, c.mean_reward, regret
+            "{} ({} settings) in world {} seed {seed}, {} physics, {} episodes in {:.1} s",
+            config.method,
+            settings.name(),
+            world.name,
+            a.physics.name(),
+            a.episodes,
+            result.wall_secs
         )?;
-    }
-    if let Some(o) = &result.oracle {
-        let mean = o.iter().map(|t| t.reward).sum::<f64>() / o.len().max(1) as f64;
-        writeln!(out, "oracle mean grid reward {mean:.4}")?;
-        let flat: Option<Vec<f64>> = o.iter().map(|t| t.flat_ground_reward).collect();
-        if let Some(flat) = flat {
-            let f = flat.iter().sum::<f64>() / flat.len().max(1) as f64;
+        writeln!(
+            out,
+            "{:>8}  {:>16}  {:>12}",
+            "episode", "mean grid reward", "mean regret"
+        )?;
+        for c in &result.checkpoints {
+            let regret = c.mean_regret.map_or("-".to_string(), |r| format!("{r:.4}"));
             writeln!(
                 out,
-                "flat-ground physics (best flat-ground launches, flown here) mean grid reward {f:.4}, regret {:.4}",
-                mean - f
+                "{:>8}  {:>16.4}  {:>12}",
+                c.episode, c.mean_reward, regret
             )?;
         }
-    }
-    writeln!(out, "results: {}", dir.display())?;
-    if let Some((line, warning)) = finished {
-        if warning {
-            // A recording was asked for and not delivered: the run's results are kept, and the
-            // exit status says it.
-            drop(out);
-            say!("{line}");
-            return Ok(ExitCode::from(1));
+        if let Some(o) = &result.oracle {
+            let mean = o.iter().map(|t| t.reward).sum::<f64>() / o.len().max(1) as f64;
+            writeln!(out, "oracle mean grid reward {mean:.4}")?;
+            let flat: Option<Vec<f64>> = o.iter().map(|t| t.flat_ground_reward).collect();
+            if let Some(flat) = flat {
+                let f = flat.iter().sum::<f64>() / flat.len().max(1) as f64;
+                writeln!(
+                    out,
+                    "flat-ground physics (best flat-ground launches, flown here) mean grid reward {f:.4}, regret {:.4}",
+                    mean - f
+                )?;
+            }
         }
+        writeln!(out, "results: {}", dir.display())?;
+        Ok(())
+    };
+    let written = table(&mut *out);
+    if let Some((line, true)) = &finished {
+        // A recording was asked for and not delivered: the run's results are kept, and the exit
+        // status says it.
+        drop(out);
+        say!("{line}");
+        return Ok(ExitCode::from(1));
+    }
+    written?;
+    if let Some((line, _)) = finished {
         writeln!(out, "{line}")?;
     }
     Ok(ExitCode::SUCCESS)
