@@ -16,8 +16,8 @@
 //! (Matheron) update F' = F + c (y − f̃_q − ε)/(s_q² + σ_n²), where c is the posterior
 //! cross-covariance of the representers with the query and f̃_q the query's latent drawn jointly
 //! with F — no refactorisation, the same distribution as conditioning and resampling. A sample
-//! whose best representer leads the runner-up by more than any shift can close keeps its argmax
-//! without a scan. The loss is the mean over fantasies of H' − H, summed over the contexts (ACES:
+//! whose best representer stays above every representer within reach, at both ends of the
+//! fantasies' shifts, keeps its argmax without the upper-envelope walk. The loss is the mean over fantasies of H' − H, summed over the contexts (ACES:
 //! the nearest ones to the query); lower is better.
 
 use nalgebra::DMatrix;
@@ -132,10 +132,6 @@ pub struct ContextBelief {
     /// Per sample, its representers by value, best first (row-major S × R).
     order: Vec<u16>,
 }
-
-/// Runners-up per sample whose lines the fast test of a query checks one by one (the leader
-/// included in the count).
-const LEADERS: usize = 5;
 
 /// The pathwise update of a context's samples for one query: sample s moves by g·(y − ỹ_s).
 struct Update {
@@ -272,18 +268,21 @@ impl<'a> EntropySearch<'a> {
                 continue;
             }
             let cc = self.gp.cross_cov(&belief.whitened, &wq);
+            // W c for every query of the batch (the product's rounding depends on its width),
+            // (W c)ᵀ z_s only for the queries this context enters (ACES: 8 of 20 contexts).
             let a = &belief.w * &cc;
-            let az = a.tr_mul(&self.z.rows(0, belief.w.nrows()));
+            let z = self.z.rows(0, belief.w.nrows());
             for j in 0..q {
                 if !members[j].contains(&c) {
                     continue;
                 }
+                let a_j = a.column(j);
                 loss[j] += self.context_loss(
                     belief,
                     s2[j],
                     cc.column(j).as_slice(),
-                    a.column(j).norm_squared(),
-                    az.row(j).iter().copied(),
+                    a_j.norm_squared(),
+                    z.column_iter().map(|z_s| a_j.dot(&z_s)),
                 );
             }
         }
@@ -403,36 +402,37 @@ impl<'a> EntropySearch<'a> {
             let reach = lo.abs().max(hi.abs());
             let cutoff = reach * (gmax - g[w0]).max(g[w0] - gmin);
             let col = &f_all[s * r..(s + 1) * r];
-            let rest_ok = order
-                .get(LEADERS)
-                .is_none_or(|&k| col[w0] - col[k as usize] > cutoff);
-            // The runners-up checked at both ends, the rest bounded.
-            let stays = rest_ok
-                && order[1..LEADERS.min(r)].iter().all(|&k| {
-                    let k = k as usize;
-                    let gap = col[w0] - col[k];
-                    let e = g[w0] - g[k];
-                    gap + e * lo >= 0.0 && gap + e * hi >= 0.0
-                });
-            if stays {
+            // Those within reach, a prefix of the order; none of them above the leader at either
+            // end of the shifts: the leader stays for every fantasy (the lines are linear in the
+            // shift), no envelope needed.
+            let mut within = 0;
+            let mut below = true;
+            for &k in order {
+                let k = k as usize;
+                let gap = col[w0] - col[k];
+                if gap > cutoff {
+                    break;
+                }
+                let e = g[w0] - g[k];
+                below &= gap + e * lo >= 0.0 && gap + e * hi >= 0.0;
+                within += 1;
+            }
+            if below {
                 stay[w0] += 1;
                 continue;
             }
-            for (d, zj) in deltas.iter_mut().zip(&self.fantasy_z) {
-                *d = zj * u.sd_f - base;
-            }
-            // The envelope among those within reach of the leader only, best first.
+            // The envelope among those within reach only, best first.
             sub_f.clear();
             sub_g.clear();
             sub_i.clear();
-            for &k in order {
+            for &k in &order[..within] {
                 let k = k as usize;
-                if col[w0] - col[k] > cutoff {
-                    break;
-                }
                 sub_f.push(col[k]);
                 sub_g.push(g[k]);
                 sub_i.push(k);
+            }
+            for (d, zj) in deltas.iter_mut().zip(&self.fantasy_z) {
+                *d = zj * u.sd_f - base;
             }
             envelope_winners(&sub_f, &sub_g, 0, &deltas, &mut winners);
             for (j, w) in winners.iter().enumerate() {
