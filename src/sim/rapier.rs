@@ -37,6 +37,8 @@ use rapier3d::prelude::{
 
 mod blocks;
 mod contact;
+#[cfg(test)]
+mod tests;
 
 use self::blocks::HeightBlocks;
 use self::contact::{check_landing, gap, refine_contact, signed_distance, touching_after};
