@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 
 mod sampling;
 
-use sampling::{add_to_rows, by_value, envelope_winners, joint_samples, normals};
+use sampling::{add_to_rows, by_value, envelope_winners, joint_argmax_frequencies, normals};
 pub use sampling::{argmax_frequencies, entropy, pivoted_cholesky, weighted_without_replacement};
 
 use super::Settings;
@@ -216,8 +216,7 @@ impl<'a> EntropySearch<'a> {
                 .flat_map(|&k| prefix.iter().chain(&pool[td * k..td * (k + 1)]).copied())
                 .collect();
             let pre_w = gp.whiten(&pre_points)?;
-            let pre_f = joint_samples(gp, &outputs, *column, &pre_w, &pre_z)?;
-            let pre_p = argmax_frequencies(&pre_f);
+            let pre_p = joint_argmax_frequencies(gp, &outputs, *column, &pre_w, &pre_z)?;
             let picked = weighted_without_replacement(&pre_p, spec.representers, rng);
             let d = prefix.len() + td;
             let points: Vec<f64> = picked

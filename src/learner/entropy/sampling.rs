@@ -2,7 +2,7 @@
 //! entropy of p_opt, the weighted draw of representers, and the upper envelope a sample's argmax is
 //! read from after a shift.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DMatrixView};
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
@@ -85,8 +85,10 @@ pub(super) fn normals(rows: usize, cols: usize, rng: &mut dyn Rng) -> DMatrix<f6
 
 /// Joint posterior samples of output column `column` at whitened points: μ + L Z with L the
 /// pivoted Cholesky factor of the covariance (relative tolerance 1e-10 of the prior variance) and
-/// Z the first rows of `z` (at least as many columns as samples wanted).
-pub(super) fn joint_samples(
+/// Z the first rows of `z` (at least as many columns as samples wanted). The reference
+/// [`joint_argmax_frequencies`] is held to.
+#[cfg(test)]
+fn joint_samples(
     gp: &Gp,
     outputs: &Outputs,
     column: usize,
@@ -103,6 +105,66 @@ pub(super) fn joint_samples(
     add_to_rows(&mut f, &offsets);
     Ok(f)
 }
+
+/// p_opt at whitened points from joint samples, as [`argmax_frequencies`] of [`joint_samples`]
+/// would give it, without holding the samples: they are made and counted a block of
+/// [`SAMPLE_BLOCK`] at a time, so each block is counted while it is in cache. Each sample is the
+/// same sum as in the whole product (a product's entry does not depend on which columns are
+/// multiplied with it, so long as the block is wider than nalgebra's small-matrix cut of 5).
+pub(super) fn joint_argmax_frequencies(
+    gp: &Gp,
+    outputs: &Outputs,
+    column: usize,
+    w: &Whitened,
+    z: &DMatrix<f64>,
+) -> Result<Vec<f64>, GpError> {
+    let mean = gp.mean_whitened(outputs, w)?;
+    let cov = gp.cross_cov(w, w);
+    let tol = 1e-10 * gp.spec().kernel.signal_sd.powi(2);
+    let l = pivoted_cholesky(&cov, tol);
+    let r = l.ncols().min(z.nrows());
+    let (m, s) = (l.nrows(), z.ncols());
+    let offsets: Vec<f64> = mean.row(column).iter().copied().collect();
+    let mut counts = vec![0usize; m];
+    by_sample_blocks(&l.columns(0, r), &z.rows(0, r), |f| {
+        for col in f.column_iter() {
+            let v = |i: usize| col[i] + offsets[i];
+            let mut best = (0, v(0));
+            for i in 1..m {
+                let x = v(i);
+                if x > best.1 {
+                    best = (i, x);
+                }
+            }
+            counts[best.0] += 1;
+        }
+    });
+    Ok(counts.iter().map(|&c| c as f64 / s.max(1) as f64).collect())
+}
+
+/// L Z a block of [`SAMPLE_BLOCK`] columns at a time, in order, each handed to `each`: every
+/// entry the same sum as in the whole product (a last block of at most 5 columns, which nalgebra
+/// would multiply another way, joins the one before it).
+fn by_sample_blocks(
+    l: &DMatrixView<'_, f64>,
+    z: &DMatrixView<'_, f64>,
+    mut each: impl FnMut(&DMatrix<f64>),
+) {
+    let s = z.ncols();
+    let mut start = 0;
+    while start < s {
+        let mut width = SAMPLE_BLOCK.min(s - start);
+        if s - start - width <= 5 {
+            width = s - start;
+        }
+        each(&(l * z.columns(start, width)));
+        start += width;
+    }
+}
+
+/// Samples a block of [`joint_argmax_frequencies`] makes at once (200 points × 256 samples:
+/// 400 kB).
+const SAMPLE_BLOCK: usize = 256;
 
 /// Adds `offsets[i]` to every entry of row i, column by column (the matrix is column-major: a
 /// row at a time strides through memory).
@@ -195,4 +257,60 @@ pub fn weighted_without_replacement(w: &[f64], k: usize, rng: &mut dyn Rng) -> V
         .collect();
     keys.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
     keys.into_iter().take(k).map(|(_, i)| i).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::DMatrix;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::{argmax_frequencies, joint_argmax_frequencies, joint_samples, normals};
+    use crate::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
+
+    /// The blocked count equals the count of the whole product to the bit, for sample counts
+    /// around the block's width and the small-matrix cut (a last block of ≤ 5 columns would be
+    /// multiplied another way, and its rounding with it).
+    #[test]
+    fn blocked_counts_equal_the_whole_products() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let spec = GpSpec {
+            kernel: Stationary::new(Profile::SquaredExp, vec![0.3, 0.5], 1.0),
+            noise_sd: 0.1,
+            mean: PriorMean::Zero,
+            scaling: InputScaling::identity(2),
+        };
+        let x: Vec<f64> = (0..40).map(|_| rng.random::<f64>()).collect();
+        let y = DMatrix::from_fn(20, 1, |i, _| (3.0 * x[2 * i]).sin() + x[2 * i + 1]);
+        let gp = Gp::new(spec, &x, y).unwrap_or_else(|e| panic!("{e}"));
+        let points: Vec<f64> = (0..2 * 200).map(|_| rng.random::<f64>()).collect();
+        let w = gp.whiten(&points).unwrap_or_else(|e| panic!("{e}"));
+        let outputs = gp.outputs_ref();
+        for samples in [1, 5, 6, 255, 256, 257, 261, 262, 517, 1_000] {
+            let z = normals(200, samples, &mut rng);
+            let whole = joint_samples(&gp, outputs, 0, &w, &z).unwrap_or_else(|e| panic!("{e}"));
+            let want = argmax_frequencies(&whole);
+            let got =
+                joint_argmax_frequencies(&gp, outputs, 0, &w, &z).unwrap_or_else(|e| panic!("{e}"));
+            // The blocks' entries, on a factor of rank 150 of random entries.
+            let l = normals(200, 150, &mut rng);
+            let whole_lz = &l * z.rows(0, 150);
+            let mut blocks = Vec::new();
+            super::by_sample_blocks(&l.columns(0, 150), &z.rows(0, 150), |b| {
+                blocks.extend(b.iter().map(|v| v.to_bits()))
+            });
+            assert_eq!(
+                blocks,
+                whole_lz.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                "{samples} samples: the blocks' entries"
+            );
+            assert_eq!(
+                got.iter().map(|p| p.to_bits()).collect::<Vec<_>>(),
+                want.iter().map(|p| p.to_bits()).collect::<Vec<_>>(),
+                "{samples} samples"
+            );
+            // Not a degenerate case where one point wins every sample.
+            assert!(samples < 6 || want.iter().filter(|&&p| p > 0.0).count() > 1);
+        }
+    }
 }
