@@ -251,6 +251,33 @@ fn same_seeds_same_run() {
     assert_eq!(a.checkpoints, b.checkpoints);
 }
 
+/// A run whose length is not a multiple of the checkpoint interval ends on its final policy (a
+/// 15-episode run is evaluated at 10 and 15), the evaluation after its last episode changes
+/// nothing before it, and a multiple gets no second checkpoint at its end; 0 means none.
+#[test]
+fn a_run_ends_on_a_checkpoint_of_its_final_policy() {
+    let w = world("random", 4);
+    let run = |episodes: usize, every: usize| {
+        let c = RunConfig {
+            eval_every: every,
+            grid: 3,
+            ..config("fcps", episodes, 4)
+        };
+        run_builtin(&w, &c, None, &mut NoObserver).unwrap_or_else(|e| panic!("{e}"))
+    };
+    let at = |r: &fcps::experiment::RunResult| -> Vec<usize> {
+        r.checkpoints.iter().map(|c| c.episode).collect()
+    };
+    let (r15, r20) = (run(15, 10), run(20, 10));
+    assert_eq!(at(&r15), [10, 15]);
+    assert_eq!(at(&r20), [10, 20]);
+    assert_eq!(r15.checkpoints[0], r20.checkpoints[0]);
+    assert_eq!(r15.episodes[..], r20.episodes[..15]);
+    assert_eq!(at(&run(5, 10)), [5]);
+    assert_eq!(at(&run(12, 4)), [4, 8, 12]);
+    assert!(run(12, 0).checkpoints.is_empty());
+}
+
 #[test]
 fn environment_context_reaches_the_learners() {
     // `powder`: the flown speed is the commanded one times s^e ~ U[0.8, 1.2], known to the learner.

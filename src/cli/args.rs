@@ -109,7 +109,8 @@ pub struct RunArgs {
     /// `authors` for the paper's methods).
     #[arg(long, value_parser = settings())]
     pub settings: Option<Settings>,
-    /// Episodes in all, the 9 random initial ones included (1 to 100000).
+    /// Episodes in all, the 9 random initial ones included (1 to 100000); the greedy policy is
+    /// evaluated every 10 and after the last.
     #[arg(long, default_value_t = 100, allow_negative_numbers = true, value_parser = limit(RUN_EPISODES))]
     pub episodes: usize,
     /// Simulator of training and evaluation shots.

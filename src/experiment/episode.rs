@@ -33,7 +33,8 @@ pub struct RunConfig {
     pub episodes: usize,
     /// Random initial launches (authors: 9).
     pub initial: usize,
-    /// Evaluate every this many episodes (paper: 10).
+    /// Evaluate every this many episodes (paper: 10), and after the last episode when it is not
+    /// one of those ([`RunConfig::checkpoint_after`]); 0: never.
     pub eval_every: usize,
     /// Evaluation grid side (paper: 8).
     pub grid: usize,
@@ -53,6 +54,13 @@ pub struct RunConfig {
 }
 
 impl RunConfig {
+    /// Whether the greedy policy is evaluated after `episode` (1-based): at the multiples of
+    /// `eval_every` (the paper's every 10), and after the last episode, so that a run whose length
+    /// is not a multiple still ends on its final policy; never with `eval_every` = 0.
+    pub fn checkpoint_after(&self, episode: usize) -> bool {
+        self.eval_every > 0 && (episode.is_multiple_of(self.eval_every) || episode == self.episodes)
+    }
+
     /// A fresh learner for this run from `registry`, its `learner.*` overrides applied.
     pub fn learner(
         &self,
@@ -391,7 +399,7 @@ pub fn run(
         };
         observer.on_shot(&record, learner.as_ref());
         episodes.push(record);
-        if config.eval_every > 0 && episode % config.eval_every == 0 {
+        if config.checkpoint_after(episode) {
             let t = Instant::now();
             last_eval_pos = Some(eval_rng.get_word_pos());
             let greedy = cpu.time(|| learner.greedy_many(&contexts, &mut eval_rng));

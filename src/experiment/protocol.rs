@@ -1,4 +1,5 @@
-//! The paper's evaluation protocol (Figure 1b): every `eval_every` episodes, for each target of
+//! The paper's evaluation protocol (Figure 1b): every `eval_every` episodes (and after a run's
+//! last episode when its length is not a multiple of it), for each target of
 //! the grid (in every evaluation environment), the greedy launch (argmax of the posterior mean),
 //! one noise-free shot and its reward; regret against the oracle where one is known.
 

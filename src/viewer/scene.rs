@@ -221,7 +221,7 @@ fn info(world: &World, config: &RunConfig, grid: &super::PosteriorGrid, every: u
     };
     format!(
         "**{}** (seed {}) · **{}** ({}) · {}\n\n\
-         {} episodes ({} random first) · checkpoints every {} on {}×{} targets · posterior images: {}\n\n\
+         {} episodes ({} random first) · checkpoints every {} and after the last, on {}×{} targets · posterior images: {}\n\n\
          **Key**: white ring, cannon · red ring, target · orange, flight · dashed blue, \
          noise-free flight · pink, impact · rings by reward (−2 to 0), grid targets · cyan, \
          their greedy impacts · white lines, misses · violet, predicted impacts.\n",
