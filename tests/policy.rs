@@ -177,6 +177,34 @@ fn the_policy_command_answers_and_refuses_clearly() {
     assert_eq!(v["advice"].as_array().map(Vec::len), Some(192));
     assert_eq!(v["checkpoint_episode"], 30);
 
+    // A reward GP after few shots: its posterior mean is above 0 — which no reward can be — at
+    // some grid targets, and the text says how many (the count read from the JSON).
+    let few = saved_run("fcps", Settings::Authors, 12, &out);
+    let f = few.to_string_lossy().into_owned();
+    let o = fcps(&["policy", &f, "--grid", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+    let positive = v["advice"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter(|x| x["expected_reward"].as_f64().is_some_and(|r| r > 0.0))
+                .count()
+        })
+        .unwrap_or_default();
+    assert!(
+        positive > 0,
+        "no positive E[reward]: the case is not tested"
+    );
+    let o = fcps(&["policy", &f, "--grid"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains(&format!("{positive} of the 192 E[reward] are above 0")),
+        "{text}"
+    );
+    // The outcome model's E[reward] is −w·(miss² + sd² + …): never above 0, never the note.
+    let o = fcps(&["policy", &d, "--grid"]);
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("are above 0"));
+
     let refused = |args: &[&str], says: &str| {
         let o = fcps(args);
         let e = stderr(&o);

@@ -189,6 +189,14 @@ fn write_text(out: &mut dyn Write, a: &Answer<'_>) -> std::io::Result<()> {
         }
         writeln!(out, "{row}")?;
     }
+    let positive = a.advice.iter().filter(|v| v.expected_reward > 0.0).count();
+    if positive > 0 {
+        writeln!(
+            out,
+            "{positive} of the {} E[reward] are above 0, which no shot can score (every reward term is a penalty): E[reward] is the model's posterior mean, and there it is more prior than data (see its sd)",
+            a.advice.len()
+        )?;
+    }
     if let (Some(ep), None) = (a.checkpoint_episode, a.differing_from_checkpoint) {
         writeln!(
             out,
