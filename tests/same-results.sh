@@ -102,9 +102,23 @@ def norm(path, root):
         # Floats keep their text: compare the re-serialised values with Python's shortest repr.
         return json.dumps(strip(obj), sort_keys=True).encode()
     text = data.decode(errors="replace")
+    if path.endswith("curves.csv"):
+        # The learner's CPU-seconds at each checkpoint: measured, not computed.
+        rows = [l.split(",") for l in text.splitlines()]
+        if rows and "learner_cpu_secs" in rows[0]:
+            c = rows[0].index("learner_cpu_secs")
+            text = "\n".join(",".join(r[:c] + ["-"] + r[c + 1:]) for r in rows)
     if path.endswith(("summary.md", ".txt")):
-        # The last column of the summary table (printed too) is summed wall time.
-        text = "\n".join(re.sub(r"\| [0-9.]+ \|$", "| - |", l) for l in text.splitlines())
+        # The last column of the summary table (printed too) is summed wall time; the sections on
+        # where the time went and on regret against compute are measured times throughout.
+        kept, timed = [], False
+        for l in text.splitlines():
+            if l.startswith("## "):
+                timed = l.startswith(("## Where the time goes", "## Regret against compute"))
+                kept.append(l)
+            elif not timed:
+                kept.append(re.sub(r"\| [0-9.]+ \|$", "| - |", l))
+        text = "\n".join(kept)
     if path.endswith(".txt"):
         text = re.sub(r"in [0-9.]+ s", "in - s", text)
     return text.encode()
