@@ -17,8 +17,9 @@
 //! cross-covariance of the representers with the query and f̃_q the query's latent drawn jointly
 //! with F — no refactorisation, the same distribution as conditioning and resampling. A sample
 //! whose best representer stays above every representer within reach, at both ends of the
-//! fantasies' shifts, keeps its argmax without the upper-envelope walk. The loss is the mean over fantasies of H' − H, summed over the contexts (ACES:
-//! the nearest ones to the query); lower is better.
+//! fantasies' shifts, keeps its argmax without the upper-envelope walk. The loss is the mean over
+//! fantasies of H' − H, summed over the contexts (ACES: the nearest ones to the query); lower is
+//! better.
 
 use nalgebra::DMatrix;
 use rand::Rng;

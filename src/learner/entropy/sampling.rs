@@ -31,10 +31,21 @@ pub fn argmax_frequencies(f: &DMatrix<f64>) -> Vec<f64> {
     let (r, s) = f.shape();
     let mut counts = vec![0usize; r];
     for col in f.column_iter() {
-        let best = (1..r).fold(0, |b, i| if col[i] > col[b] { i } else { b });
-        counts[best] += 1;
+        counts[first_argmax(r, |i| col[i])] += 1;
     }
     counts.iter().map(|&c| c as f64 / s.max(1) as f64).collect()
+}
+
+/// Where the largest of v(0), …, v(m − 1) is, the lowest index among ties (0 when m = 0).
+fn first_argmax(m: usize, v: impl Fn(usize) -> f64) -> usize {
+    let mut best = (0, if m > 0 { v(0) } else { f64::NAN });
+    for i in 1..m {
+        let x = v(i);
+        if x > best.1 {
+            best = (i, x);
+        }
+    }
+    best.0
 }
 
 /// Pivoted (incomplete) Cholesky factor of a positive semi-definite matrix: L (m × r) with
@@ -83,10 +94,27 @@ pub(super) fn normals(rows: usize, cols: usize, rng: &mut dyn Rng) -> DMatrix<f6
     DMatrix::from_fn(rows, cols, |_, _| StandardNormal.sample(rng))
 }
 
-/// Joint posterior samples of output column `column` at whitened points: μ + L Z with L the
-/// pivoted Cholesky factor of the covariance (relative tolerance 1e-10 of the prior variance) and
-/// Z the first rows of `z` (at least as many columns as samples wanted). The reference
-/// [`joint_argmax_frequencies`] is held to.
+/// What joint samples at whitened points are made from: the pivoted Cholesky factor L of the
+/// posterior covariance (relative tolerance 1e-10 of the prior variance) and, per point, the
+/// posterior mean of output column `column`.
+fn sample_factor(
+    gp: &Gp,
+    outputs: &Outputs,
+    column: usize,
+    w: &Whitened,
+) -> Result<(DMatrix<f64>, Vec<f64>), GpError> {
+    let mean = gp.mean_whitened(outputs, w)?;
+    let cov = gp.cross_cov(w, w);
+    let tol = 1e-10 * gp.spec().kernel.signal_sd.powi(2);
+    Ok((
+        pivoted_cholesky(&cov, tol),
+        mean.row(column).iter().copied().collect(),
+    ))
+}
+
+/// Joint posterior samples of output column `column` at whitened points: μ + L Z
+/// ([`sample_factor`]) with Z the first rows of `z` (at least as many columns as samples wanted).
+/// The reference [`joint_argmax_frequencies`] is held to.
 #[cfg(test)]
 fn joint_samples(
     gp: &Gp,
@@ -95,13 +123,9 @@ fn joint_samples(
     w: &Whitened,
     z: &DMatrix<f64>,
 ) -> Result<DMatrix<f64>, GpError> {
-    let mean = gp.mean_whitened(outputs, w)?;
-    let cov = gp.cross_cov(w, w);
-    let tol = 1e-10 * gp.spec().kernel.signal_sd.powi(2);
-    let l = pivoted_cholesky(&cov, tol);
+    let (l, offsets) = sample_factor(gp, outputs, column, w)?;
     let r = l.ncols().min(z.nrows());
     let mut f = l.columns(0, r) * z.rows(0, r);
-    let offsets: Vec<f64> = mean.row(column).iter().copied().collect();
     add_to_rows(&mut f, &offsets);
     Ok(f)
 }
@@ -118,25 +142,13 @@ pub(super) fn joint_argmax_frequencies(
     w: &Whitened,
     z: &DMatrix<f64>,
 ) -> Result<Vec<f64>, GpError> {
-    let mean = gp.mean_whitened(outputs, w)?;
-    let cov = gp.cross_cov(w, w);
-    let tol = 1e-10 * gp.spec().kernel.signal_sd.powi(2);
-    let l = pivoted_cholesky(&cov, tol);
+    let (l, offsets) = sample_factor(gp, outputs, column, w)?;
     let r = l.ncols().min(z.nrows());
     let (m, s) = (l.nrows(), z.ncols());
-    let offsets: Vec<f64> = mean.row(column).iter().copied().collect();
     let mut counts = vec![0usize; m];
     by_sample_blocks(&l.columns(0, r), &z.rows(0, r), |f| {
         for col in f.column_iter() {
-            let v = |i: usize| col[i] + offsets[i];
-            let mut best = (0, v(0));
-            for i in 1..m {
-                let x = v(i);
-                if x > best.1 {
-                    best = (i, x);
-                }
-            }
-            counts[best.0] += 1;
+            counts[first_argmax(m, |i| col[i] + offsets[i])] += 1;
         }
     });
     Ok(counts.iter().map(|&c| c as f64 / s.max(1) as f64).collect())
