@@ -182,6 +182,7 @@ fn the_policy_command_answers_and_refuses_clearly() {
     let few = saved_run("fcps", Settings::Authors, 12, &out);
     let f = few.to_string_lossy().into_owned();
     let o = fcps(&["policy", &f, "--grid", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
     let positive = v["advice"]
         .as_array()
@@ -196,6 +197,7 @@ fn the_policy_command_answers_and_refuses_clearly() {
         "no positive E[reward]: the case is not tested"
     );
     let o = fcps(&["policy", &f, "--grid"]);
+    assert!(o.status.success(), "{}", stderr(&o));
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(
         text.contains(&format!("{positive} of the 192 E[reward] are above 0")),
@@ -203,7 +205,12 @@ fn the_policy_command_answers_and_refuses_clearly() {
     );
     // The outcome model's E[reward] is −w·(miss² + sd² + …): never above 0, never the note.
     let o = fcps(&["policy", &d, "--grid"]);
-    assert!(!String::from_utf8_lossy(&o.stdout).contains("are above 0"));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("192 launches") && !text.contains("are above 0"),
+        "{text}"
+    );
 
     let refused = |args: &[&str], says: &str| {
         let o = fcps(args);

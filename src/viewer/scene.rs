@@ -219,9 +219,13 @@ fn info(world: &World, config: &RunConfig, grid: &super::PosteriorGrid, every: u
     } else {
         format!("every {every} episodes, {}×{} px", grid.width, grid.height)
     };
+    let checkpoints = match config.eval_every {
+        0 => "no checkpoints".to_string(),
+        n => format!("checkpoints every {n} and after the last"),
+    };
     format!(
         "**{}** (seed {}) · **{}** ({}) · {}\n\n\
-         {} episodes ({} random first) · checkpoints every {} and after the last, on {}×{} targets · posterior images: {}\n\n\
+         {} episodes ({} random first) · {} on {}×{} targets · posterior images: {}\n\n\
          **Key**: white ring, cannon · red ring, target · orange, flight · dashed blue, \
          noise-free flight · pink, impact · rings by reward (−2 to 0), grid targets · cyan, \
          their greedy impacts · white lines, misses · violet, predicted impacts.\n",
@@ -232,7 +236,7 @@ fn info(world: &World, config: &RunConfig, grid: &super::PosteriorGrid, every: u
         config.physics.name(),
         config.episodes,
         config.initial,
-        config.eval_every,
+        checkpoints,
         config.grid,
         config.grid,
         images,
