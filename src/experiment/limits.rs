@@ -91,7 +91,8 @@ pub const PARITY_LAUNCHES: Limit = Limit {
 
 /// Resident memory of a run beyond its GP matrices (the world, the binary, buffers), bytes: a
 /// whole 20-episode run peaked at 9–41 MB (analytic physics without the oracle, rapier with the
-/// oracle and the recording), and this leaves room (README, "Memory").
+/// oracle and the recording), and this leaves room (README, "Memory") — for FCPS-BO's
+/// checkpoint kernel columns too (at most 16 MiB a run).
 pub const RUN_BASE_BYTES: f64 = 64e6;
 
 /// Peak resident memory of one run of `episodes` episodes, bytes, for a method whose matrices

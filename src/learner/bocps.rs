@@ -186,6 +186,7 @@ impl Bocps {
             prefix: context_input(&target, env),
             acq,
             noise_var: self.config.gp.noise_sd.powi(2),
+            shared: None,
         }
     }
 }

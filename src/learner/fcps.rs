@@ -19,8 +19,8 @@ use super::{
     check_env, prefixed, search_box, tuned_fit,
 };
 use crate::gp::{
-    Gp, GpSpec, Hyperparameters, InputScaling, Outputs, PriorMean, Profile, RefitSchedule,
-    Stationary,
+    CrossCache, Gp, GpSpec, Hyperparameters, InputScaling, Outputs, PriorMean, Profile,
+    RefitSchedule, Stationary,
 };
 use crate::sim::Shot;
 use crate::task::{Launch, LaunchBounds, RewardWeights, TargetContext};
@@ -107,6 +107,12 @@ impl FcpsConfig {
         }
     }
 }
+
+/// The kernel columns a checkpoint's DIRECT searches share, at most (16 MiB, within the room
+/// [`crate::experiment::limits::RUN_BASE_BYTES`] leaves a run beyond its matrices): about 5,000
+/// distinct points at n = 400, all of them; fewer at larger n, the first ones (DIRECT's coarse
+/// lattice, where most searches meet).
+const SHARED_CROSS_BYTES: usize = 16 << 20;
 
 /// FCPS-BO in the registry: paired with BO-CPS in the report.
 pub const ENTRY: MethodEntry = MethodEntry {
@@ -233,6 +239,7 @@ impl Fcps {
             prefix: env.to_vec(),
             acq,
             noise_var: self.config.gp.noise_sd.powi(2),
+            shared: None,
         }
     }
 
@@ -241,6 +248,7 @@ impl Fcps {
         &self,
         env: &[f64],
         targets: &[TargetContext],
+        shared_bytes: usize,
         rng: &mut dyn Rng,
     ) -> Vec<Launch> {
         let outputs = self.outputs_for(targets);
@@ -268,13 +276,19 @@ impl Fcps {
                     })
                     .collect()
             }
-            search => (0..targets.len())
-                .map(|c| {
-                    let single = column(c);
-                    let acq = self.acq(&single, 0, env, Acquisition::Mean);
-                    to_launch(&maximise(&acq, &self.sbox, &search, &[], rng).0)
-                })
-                .collect(),
+            // The authors' DIRECT searches: the targets' searches meet at many points of DIRECT's
+            // lattice, whose kernel columns are computed once for all of them.
+            search => {
+                let shared = CrossCache::new(&self.gp, shared_bytes);
+                (0..targets.len())
+                    .map(|c| {
+                        let single = column(c);
+                        let mut acq = self.acq(&single, 0, env, Acquisition::Mean);
+                        acq.shared = Some(&shared);
+                        to_launch(&maximise(&acq, &self.sbox, &search, &[], rng).0)
+                    })
+                    .collect()
+            }
         }
     }
 }
@@ -317,7 +331,9 @@ impl Learner for Fcps {
     }
 
     fn greedy_many(&self, ctxs: &[Context], rng: &mut dyn Rng) -> Vec<Launch> {
-        super::by_environment(ctxs, |env, targets| self.greedy_in_env(env, targets, rng))
+        super::by_environment(ctxs, |env, targets| {
+            self.greedy_in_env(env, targets, SHARED_CROSS_BYTES, rng)
+        })
     }
 
     fn surfaces(&self) -> &'static [SurfaceSpec] {
@@ -352,5 +368,72 @@ impl Learner for Fcps {
 
     fn snapshot(&self) -> Box<dyn Learner> {
         Box::new(self.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    use super::{Fcps, FcpsConfig, SHARED_CROSS_BYTES};
+    use crate::learner::{Context, Learner, Settings, by_environment};
+    use crate::sim::{Physics, Record, Shot};
+    use crate::task::{EnvContext, TargetContext};
+    use crate::world::World;
+
+    /// The authors' greedy DIRECT searches of a checkpoint share the kernel columns of the points
+    /// where they meet, and end where searches computing every column end, bit for bit: in paper
+    /// world 2 after 30 and 120 shots, in `powder` for the grid in three environments at once, and
+    /// with a budget that keeps only some of the columns. Fails if a shared column were another
+    /// point's or another environment's, or sharing moved a value.
+    #[test]
+    fn shared_kernel_columns_change_no_greedy_search() {
+        let check = |learner: &Fcps, grid: &[Context], what: &str| {
+            let kept = learner.gp.len() * 8 * 300;
+            for bytes in [SHARED_CROSS_BYTES, kept] {
+                let run = |bytes: usize| {
+                    let mut rng = ChaCha8Rng::seed_from_u64(5);
+                    by_environment(grid, |env, targets| {
+                        learner.greedy_in_env(env, targets, bytes, &mut rng)
+                    })
+                };
+                assert_eq!(run(bytes), run(0), "{what}, {bytes} bytes");
+            }
+        };
+        for (name, shots) in [("paper", 30), ("paper", 120), ("powder", 60)] {
+            let w = World::load(name, 2).unwrap_or_else(|e| panic!("{e}"));
+            let config = FcpsConfig::new(Settings::Authors, &w.env_length_scales());
+            let mut learner =
+                Fcps::new(config, w.launch, w.targets, w.reward).unwrap_or_else(|e| panic!("{e}"));
+            let sim = Physics::Analytic.backend(&w);
+            for (k, l) in crate::sim::parity::random_launches(&w.launch, shots, 8)
+                .iter()
+                .enumerate()
+            {
+                let env = match &w.environment {
+                    Some(_) => EnvContext(vec![0.8 + 0.1 * (k % 5) as f64]),
+                    None => EnvContext::default(),
+                };
+                let realised = match &w.environment {
+                    Some(model) => model.act(l, &env),
+                    None => *l,
+                };
+                let flight = sim
+                    .fly(&realised, Record::ImpactOnly)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                let shot = Shot {
+                    commanded: *l,
+                    realised,
+                    flight,
+                };
+                let target = TargetContext { x_m: 1.0, y_m: 2.0 };
+                learner
+                    .observe(&Context { target, env }, &shot, 0.0)
+                    .unwrap_or_else(|e| panic!("{e}"));
+            }
+            let grid = w.evaluation_contexts(if name == "powder" { 4 } else { 8 });
+            check(&learner, &grid, &format!("{name}, {shots} shots"));
+        }
     }
 }

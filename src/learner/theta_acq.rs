@@ -7,7 +7,7 @@
 use super::acquisition::Acquisition;
 use super::optimise::Objective;
 use super::prefixed;
-use crate::gp::{Gp, Outputs, PointPrediction};
+use crate::gp::{CrossCache, Gp, Outputs, PointPrediction};
 
 /// An acquisition of output column `column` of `outputs` (against `gp`'s factor) over θ at the
 /// inputs `prefix` ++ θ.
@@ -19,6 +19,9 @@ pub(crate) struct ThetaAcquisition<'a> {
     pub acq: Acquisition,
     /// The observation noise variance (for an acquisition on the noisy output).
     pub noise_var: f64,
+    /// Kernel columns shared with other searches over `gp` (FCPS-BO's greedy DIRECT searches of
+    /// one checkpoint), for the mean-only batch values: the same values, computed once a point.
+    pub shared: Option<&'a CrossCache<'a>>,
 }
 
 impl ThetaAcquisition<'_> {
@@ -50,7 +53,13 @@ impl Objective for ThetaAcquisition<'_> {
         let xs = self.input(thetas);
         let failed = || vec![f64::NEG_INFINITY; thetas.len() / 3];
         if !self.acq.needs_variance() {
-            return match self.gp.mean_for(self.outputs, &xs) {
+            let means = match self.shared {
+                Some(cache) => cache
+                    .cross_raw(&xs)
+                    .and_then(|kt| self.gp.means_for_cross(self.outputs, &kt)),
+                None => self.gp.mean_for(self.outputs, &xs),
+            };
+            return match means {
                 Ok(m) => m.row(self.column).iter().copied().collect(),
                 Err(_) => failed(),
             };

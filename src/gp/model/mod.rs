@@ -6,12 +6,15 @@
 //! m candidates. Rasmussen & Williams Alg. 2.1 throughout, with the inverse factor W = L⁻¹:
 //! α = K⁻¹(y − m) = Wᵀ W (y − m); μ* = m + K*α; v = W k*; σ²* = k** − vᵀv.
 
+mod cross_cache;
 mod kept;
 mod predict;
 mod self_cross;
 
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
+
+pub use cross_cache::CrossCache;
 
 use super::GpError;
 use super::factor::Factor;
