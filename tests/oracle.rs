@@ -196,3 +196,48 @@ fn flat_ground_policy_is_the_oracle_without_hills_and_worse_with_them() {
         }
     }
 }
+
+/// The main job says how many contexts its oracle solves: the grid's 64 targets in a world
+/// without environments, and 64 in each of `powder`'s three (192 contexts, as its oracle file
+/// holds) — "64 grid targets" there undercounted the work threefold.
+#[test]
+fn the_main_job_announces_the_oracles_contexts() {
+    for (name, said, contexts) in [
+        ("flat", "oracle for 64 grid targets (", 64),
+        (
+            "powder",
+            "oracle for 64 grid targets in 3 environments (192 contexts)",
+            192,
+        ),
+    ] {
+        let out = std::env::temp_dir().join(format!("fcps-oracle-announce-{name}"));
+        let _ = std::fs::remove_dir_all(&out);
+        let dir = out.to_string_lossy().to_string();
+        let o = crate::common::fcps(&[
+            "--world",
+            name,
+            "--episodes",
+            "10",
+            "--physics",
+            "analytic",
+            "--no-record",
+            "--out",
+            &dir,
+        ]);
+        let text =
+            String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{name}: {text}");
+        assert!(text.contains(said), "{name}: {text}");
+        let files: Vec<_> = std::fs::read_dir(out.join("oracle"))
+            .unwrap_or_else(|e| panic!("{e}"))
+            .flatten()
+            .collect();
+        assert_eq!(files.len(), 1, "{name}: one oracle file");
+        let held: Vec<serde_json::Value> = serde_json::from_str(
+            &std::fs::read_to_string(files[0].path()).unwrap_or_else(|e| panic!("{e}")),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(held.len(), contexts, "{name}: the file's contexts");
+        let _ = std::fs::remove_dir_all(&out);
+    }
+}
