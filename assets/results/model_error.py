@@ -12,21 +12,28 @@ predicted impact point and its latent sd per coordinate; the run file gives the 
 noise-free evaluation shot made and its reward, and the run's oracle the best reward. Printed:
 the mean regret; how much of it the targets whose impact the model got wrong by more than 1, 2,
 3 and 5 m carry; how the errors compare with the predicted sd (for a calibrated isotropic
-Gaussian the error is beyond 1.18, 2 and 3 sd for 50 %, 13.5 % and 1.1 % of the targets).
+Gaussian the error is beyond 1.18, 2 and 3 sd for 50 %, 13.5 % and 1.1 % of the targets); and the
+mean regret by a target's distance from the nearest hill centre, in units of that hill's
+sqrt(spread) (the hills from `fcps world --world NAME --seed K`).
 """
 
 import glob
 import json
 import math
 import os
+import signal
 import statistics
 import subprocess
 import sys
+import tomllib
 
 
 def main() -> int:
+    # Quietly stop when the reader goes away (`| head`).
+    signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     if len(sys.argv) not in (3, 4):
-        print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)
+        usage = next(line for line in __doc__.splitlines() if "model_error.py" in line)
+        print(f"usage: {usage.strip()}", file=sys.stderr)
         return 2
     fcps, out = sys.argv[1], sys.argv[2]
     method, _, settings = (sys.argv[3] if len(sys.argv) == 4 else "outcome:tuned").partition(":")
@@ -48,6 +55,15 @@ def main() -> int:
         if advice["differing_from_checkpoint"] != 0:
             print(f"{path}: the loaded learner's launches differ from the run's", file=sys.stderr)
             return 1
+        world = subprocess.run(
+            [fcps, "world", "--world", ident["world"], "--seed", str(ident["world_seed"])],
+            capture_output=True,
+            text=True,
+        )
+        if world.returncode != 0:
+            print(f"{path}: fcps world failed: {world.stderr.strip()}", file=sys.stderr)
+            return 1
+        hills = tomllib.loads(world.stdout)["hills"].get("hill", [])
         result = run["result"]
         last = result["checkpoints"][-1]
         for a, impact, reward, best in zip(
@@ -57,7 +73,15 @@ def main() -> int:
                 print(f"{path}: no predicted impact for {a['target']}", file=sys.stderr)
                 return 1
             error = math.hypot(impact[0] - a["impact_m"][0], impact[1] - a["impact_m"][1])
-            rows.append((best["reward"] - reward, error, a["impact_sd_m"]))
+            t = a["target"]
+            near = min(
+                (
+                    math.hypot(t["x_m"] - h["x_m"], t["y_m"] - h["y_m"]) / math.sqrt(h["spread_m2"])
+                    for h in hills
+                ),
+                default=math.inf,
+            )
+            rows.append((best["reward"] - reward, error, a["impact_sd_m"], near))
     if not rows:
         print(f"no {method}:{settings} runs under {out}/runs", file=sys.stderr)
         return 1
@@ -80,6 +104,13 @@ def main() -> int:
     )
     rest = sum(r[0] for r in rows if r[1] <= 2) / n
     print(f"mean regret with the targets of error > 2 m counted as 0: {rest:.4f}")
+    for lo, hi in ((0, 1), (1, 2), (2, math.inf)):
+        sel = [r[0] for r in rows if lo <= r[3] < hi]
+        if sel:
+            print(
+                f"targets {lo} to {hi} sqrt(spread) from the nearest hill centre: {len(sel)}, "
+                f"mean regret {sum(sel) / len(sel):.4f}"
+            )
     return 0
 
 
