@@ -311,23 +311,14 @@ fn environment_context_reaches_the_learners() {
     )
     .unwrap_or_else(|e| panic!("{e}"));
     let sim = Physics::Analytic.backend(&w);
-    let env_model = w
-        .environment
-        .unwrap_or_else(|| panic!("powder has an environment"));
     for (k, l) in fcps::sim::parity::random_launches(&w.launch, 150, 4)
         .iter()
         .enumerate()
     {
         let env = EnvContext(vec![0.8 + 0.4 * (k % 11) as f64 / 10.0]);
-        let flown = env_model.act(l, &env);
-        let flight = sim
-            .fly(&flown, Record::ImpactOnly)
+        let shot = sim
+            .shoot_noise_free(&w, l, &env)
             .unwrap_or_else(|e| panic!("{e}"));
-        let shot = fcps::sim::Shot {
-            commanded: *l,
-            realised: flown,
-            flight,
-        };
         let ctx = Context {
             target: TargetContext { x_m: 0.0, y_m: 0.0 },
             env,

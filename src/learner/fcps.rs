@@ -378,7 +378,7 @@ mod tests {
 
     use super::{Fcps, FcpsConfig, SHARED_CROSS_BYTES};
     use crate::learner::{Context, Learner, Settings, by_environment};
-    use crate::sim::{Physics, Record, Shot};
+    use crate::sim::Physics;
     use crate::task::{EnvContext, TargetContext};
     use crate::world::World;
 
@@ -415,18 +415,9 @@ mod tests {
                     Some(_) => EnvContext(vec![0.8 + 0.1 * (k % 5) as f64]),
                     None => EnvContext::default(),
                 };
-                let realised = match &w.environment {
-                    Some(model) => model.act(l, &env),
-                    None => *l,
-                };
-                let flight = sim
-                    .fly(&realised, Record::ImpactOnly)
+                let shot = sim
+                    .shoot_noise_free(&w, l, &env)
                     .unwrap_or_else(|e| panic!("{e}"));
-                let shot = Shot {
-                    commanded: *l,
-                    realised,
-                    flight,
-                };
                 let target = TargetContext { x_m: 1.0, y_m: 2.0 };
                 learner
                     .observe(&Context { target, env }, &shot, 0.0)

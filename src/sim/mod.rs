@@ -22,7 +22,7 @@ pub mod rapier;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::task::{Launch, LaunchNoise};
+use crate::task::{EnvContext, Launch, LaunchNoise};
 use crate::world::World;
 
 /// How a flight ended.
@@ -208,6 +208,22 @@ pub trait Ballistics: Send + Sync {
             commanded: *commanded,
             realised,
             flight: self.fly(&realised, record)?,
+        })
+    }
+
+    /// A shot without launch noise: `commanded` as `world` flies it in `env` (its environment
+    /// acts, if it has one), impact only.
+    fn shoot_noise_free(
+        &self,
+        world: &World,
+        commanded: &Launch,
+        env: &EnvContext,
+    ) -> Result<Shot, SimError> {
+        let realised = world.flown(commanded, env);
+        Ok(Shot {
+            commanded: *commanded,
+            realised,
+            flight: self.impact(&realised)?,
         })
     }
 }

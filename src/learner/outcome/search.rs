@@ -324,7 +324,7 @@ mod tests {
     use super::super::{OutcomeConfig, OutcomeLearner};
     use crate::learner::optimise::to_array;
     use crate::learner::{Context, Learner, Settings, prefixed};
-    use crate::sim::{Physics, Record, Shot};
+    use crate::sim::Physics;
     use crate::task::{EnvContext, TargetContext};
     use crate::world::World;
 
@@ -339,7 +339,7 @@ mod tests {
         let mut learner =
             OutcomeLearner::new(config, w.launch, w.reward).unwrap_or_else(|e| panic!("{e}"));
         let sim = Physics::Analytic.backend(&w);
-        let env_model = w.environment.unwrap_or_else(|| panic!("powder has one"));
+        assert!(w.environment.is_some(), "powder has one");
         let env_of = |k: usize| EnvContext(vec![0.8 + 0.1 * (k % 5) as f64]);
         let target = TargetContext { x_m: 6.0, y_m: 4.0 };
         for (k, l) in crate::sim::parity::random_launches(&w.launch, 27, 5)
@@ -347,15 +347,9 @@ mod tests {
             .enumerate()
         {
             let env = env_of(k);
-            let realised = env_model.act(l, &env);
-            let flight = sim
-                .fly(&realised, Record::ImpactOnly)
+            let shot = sim
+                .shoot_noise_free(&w, l, &env)
                 .unwrap_or_else(|e| panic!("{e}"));
-            let shot = Shot {
-                commanded: *l,
-                realised,
-                flight,
-            };
             let ctx = Context { target, env };
             learner
                 .observe(&ctx, &shot, 0.0)
