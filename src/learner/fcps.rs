@@ -276,15 +276,20 @@ impl Fcps {
                     })
                     .collect()
             }
-            // The authors' DIRECT searches: the targets' searches meet at many points of DIRECT's
-            // lattice, whose kernel columns are computed once for all of them.
+            // The authors' DIRECT searches meet at many points of DIRECT's lattice, whose kernel
+            // columns are computed once for all targets; random points (the random-budget
+            // comparison) would never meet, and are not kept.
             search => {
-                let shared = CrossCache::new(&self.gp, shared_bytes);
+                let on_lattice = matches!(
+                    search,
+                    Search::DirectPolished { .. } | Search::DirectTwice { .. }
+                );
+                let shared = on_lattice.then(|| CrossCache::new(&self.gp, shared_bytes));
                 (0..targets.len())
                     .map(|c| {
                         let single = column(c);
                         let mut acq = self.acq(&single, 0, env, Acquisition::Mean);
-                        acq.shared = Some(&shared);
+                        acq.shared = shared.as_ref();
                         to_launch(&maximise(&acq, &self.sbox, &search, &[], rng).0)
                     })
                     .collect()

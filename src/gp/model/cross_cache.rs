@@ -47,11 +47,6 @@ impl<'a> CrossCache<'a> {
         }
     }
 
-    /// The GP whose columns these are.
-    pub fn gp(&self) -> &'a Gp {
-        self.gp
-    }
-
     /// K(X, X*) (n × m) at m raw points (row-major m × d): [`Gp::cross_raw`] at those points, bit
     /// for bit, the points not kept computed in one batch and kept while the budget lasts.
     pub fn cross_raw(&self, xs_raw: &[f64]) -> Result<DMatrix<f64>, GpError> {
@@ -62,15 +57,18 @@ impl<'a> CrossCache<'a> {
         }
         let n = self.gp.len();
         let m = xs_raw.len() / d;
-        let key = |j: usize| -> Key {
-            let mut k = [0; MAX_DIM];
-            for (b, v) in k.iter_mut().zip(&xs_raw[j * d..(j + 1) * d]) {
-                *b = v.to_bits();
-            }
-            k
-        };
+        let keys: Vec<Key> = xs_raw
+            .chunks_exact(d)
+            .map(|x| {
+                let mut k = [0; MAX_DIM];
+                for (b, v) in k.iter_mut().zip(x) {
+                    *b = v.to_bits();
+                }
+                k
+            })
+            .collect();
         let mut kept = self.kept.borrow_mut();
-        let found: Vec<Option<usize>> = (0..m).map(|j| kept.slots.get(&key(j)).copied()).collect();
+        let found: Vec<Option<usize>> = keys.iter().map(|k| kept.slots.get(k).copied()).collect();
         let missing: Vec<usize> = (0..m).filter(|&j| found[j].is_none()).collect();
         let fresh = if missing.is_empty() {
             DMatrix::zeros(n, 0)
@@ -92,9 +90,9 @@ impl<'a> CrossCache<'a> {
             let col = fresh.column(f);
             kt.set_column(j, &col);
             let slots = kept.slots.len();
-            if slots < self.max_columns && !kept.slots.contains_key(&key(j)) {
+            if slots < self.max_columns && !kept.slots.contains_key(&keys[j]) {
                 kept.columns.extend(col.iter());
-                kept.slots.insert(key(j), slots);
+                kept.slots.insert(keys[j], slots);
             }
         }
         Ok(kt)
