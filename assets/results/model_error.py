@@ -38,6 +38,7 @@ def main() -> int:
     fcps, out = sys.argv[1], sys.argv[2]
     method, _, settings = (sys.argv[3] if len(sys.argv) == 4 else "outcome:tuned").partition(":")
     rows = []
+    read = 0
     runs = sorted(glob.glob(os.path.join(out, "runs", "*.json")))
     for path in runs:
         with open(path) as f:
@@ -65,7 +66,20 @@ def main() -> int:
             return 1
         hills = tomllib.loads(world.stdout)["hills"].get("hill", [])
         result = run["result"]
+        if not result["checkpoints"]:
+            print(f"{path}: no checkpoint", file=sys.stderr)
+            return 1
         last = result["checkpoints"][-1]
+        sizes = {
+            len(advice["advice"]),
+            len(last["impacts_in_world"]),
+            len(last["rewards"]),
+            len(result["oracle"]),
+        }
+        if len(sizes) != 1:
+            print(f"{path}: the grid, its impacts, rewards and oracle differ in length", file=sys.stderr)
+            return 1
+        read += 1
         for a, impact, reward, best in zip(
             advice["advice"], last["impacts_in_world"], last["rewards"], result["oracle"]
         ):
@@ -87,7 +101,7 @@ def main() -> int:
         return 1
     total = sum(r[0] for r in rows)
     n = len(rows)
-    print(f"{n} grid targets in {n // 64} runs, mean regret {total / n:.4f}")
+    print(f"{n} grid targets in {read} runs, mean regret {total / n:.4f}")
     print("| model error | targets | share of the regret | of them beyond 3 sd |")
     print("|---|---|---|---|")
     for m in (1, 2, 3, 5):

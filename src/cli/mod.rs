@@ -160,26 +160,28 @@ fn main_run(registry: &Registry, w: &WorldArgs, a: &RunArgs) -> Result<ExitCode>
     let oracle = if a.no_oracle {
         None
     } else {
-        // The grid in each evaluation environment (`powder`: three).
-        let (targets, contexts) = (
-            config.grid * config.grid,
-            world.evaluation_contexts(config.grid).len(),
-        );
-        let what = if contexts == targets {
-            format!("{targets} grid targets")
-        } else {
-            format!(
-                "{targets} grid targets in {} environments ({contexts} contexts)",
-                contexts / targets.max(1)
-            )
-        };
+        // Said only when the oracle is computed: the grid in each evaluation environment
+        // (`powder`: three).
         let announce = |path: &std::path::Path| {
-            if !a.quiet {
-                say!(
-                    "computing the oracle for {what} (cached in {})",
-                    path.display()
-                );
+            if a.quiet {
+                return;
             }
+            let (targets, contexts) = (
+                config.grid * config.grid,
+                world.evaluation_contexts(config.grid).len(),
+            );
+            let what = if contexts == targets {
+                format!("{targets} grid targets")
+            } else {
+                format!(
+                    "{targets} grid targets in {} environments ({contexts} contexts)",
+                    contexts / targets.max(1)
+                )
+            };
+            say!(
+                "computing the oracle for {what} (cached in {})",
+                path.display()
+            );
         };
         Some(
             runner::cached_oracle(&world, config.grid, a.physics, seed, &a.out, &announce)
