@@ -419,6 +419,14 @@ fn experiment_file_sweeps_parameters() {
     for (bad, needle) in [
         ("[sweep]\n\"learner.bogus\" = [1.0]\n", "learner.bogus"),
         ("[set]\n\"learner.kappa\" = -1.0\n", "learner.kappa"),
+        (
+            "[set]\n\"learner.frame\" = \"polar\"\n",
+            "`learner.frame` = \"polar\": allowed \"azimuth\" or \"world\"",
+        ),
+        (
+            "methods = [\"outcome:tuned\", \"fcps:authors\"]\n[set]\n\"learner.frame\" = \"world\"\n",
+            "`learner.frame` applies to the outcome model only, not to method `fcps`",
+        ),
         ("[set]\n\"world.terrain.nope\" = 1.0\n", "nope"),
         ("[set]\n\"kappa\" = 1.0\n", "must start with"),
         ("worlds = 0\n", "worlds = 0"),

@@ -1,7 +1,8 @@
 //! Contract of the outcome learner (`--method outcome`):
 //! - the closed-form mean and variance of the reward equal a Monte Carlo estimate over a Gaussian
 //!   impact, and the objective's gradient equals finite differences;
-//! - on `flat` the learned impact model converges to the textbook range;
+//! - on `flat` the learned impact model converges to the textbook range, faster along the
+//!   azimuth than in world coordinates, and as well with every impact turned from the azimuth;
 //! - the greedy launches of the 64 grid targets (one shared prediction, then a polish) reach the
 //!   best E[R] of a dense grid over the launch box, to 1e-3;
 //! - it stores what FCPS-BO stores, and a blocked shot or one that leaves the terrain enters at the
@@ -11,7 +12,7 @@
 
 use fcps::experiment::{NoObserver, RunConfig};
 use fcps::learner::optimise::{Objective, to_array};
-use fcps::learner::outcome::{OutcomeConfig, OutcomeLearner, reward_moments};
+use fcps::learner::outcome::{ImpactFrame, OutcomeConfig, OutcomeLearner, reward_moments};
 use fcps::learner::{Context, Learner, Settings};
 use fcps::sim::{Outcome, Physics, Record, Shot};
 use fcps::task::{EnvContext, Launch, TargetContext};
@@ -31,14 +32,30 @@ fn ctx(x_m: f64, y_m: f64) -> Context {
 
 /// The outcome learner (`settings`) after `n` noisy random shots in `w` (analytic physics).
 fn trained(w: &World, settings: Settings, n: usize, seed: u64) -> OutcomeLearner {
-    let mut learner = OutcomeLearner::new(OutcomeConfig::new(settings, &[]), w.launch, w.reward)
-        .unwrap_or_else(|e| panic!("{e}"));
+    trained_with(w, OutcomeConfig::new(settings, &[]), n, seed, 0.0)
+}
+
+/// The outcome learner (`config`) after `n` noisy random shots in `w` (analytic physics), each
+/// impact point turned by `turn_rad` about the cannon (a bearing that differs from the azimuth
+/// everywhere, as a steady crosswind would make it).
+fn trained_with(
+    w: &World,
+    config: OutcomeConfig,
+    n: usize,
+    seed: u64,
+    turn_rad: f64,
+) -> OutcomeLearner {
+    let mut learner =
+        OutcomeLearner::new(config, w.launch, w.reward).unwrap_or_else(|e| panic!("{e}"));
     let sim = Physics::Analytic.backend(w);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     for l in fcps::sim::parity::random_launches(&w.launch, n, seed) {
-        let shot = sim
+        let mut shot = sim
             .shoot(&l, &w.noise, &mut rng, Record::ImpactOnly)
             .unwrap_or_else(|e| panic!("{e}"));
+        let [x, y, _] = shot.flight.impact_in_world;
+        let (s, c) = turn_rad.sin_cos();
+        shot.flight.impact_in_world[..2].copy_from_slice(&[c * x - s * y, s * x + c * y]);
         let reward = w
             .reward
             .reward(&ctx(0.0, 0.0).target, shot.flight.impact_xy(), &l);
@@ -122,22 +139,65 @@ fn objective_gradient_equals_finite_differences() {
 }
 
 /// Random noisy shots over the whole box (most far beyond the target square); the error of the
-/// predicted range at 200 fresh launches that land 1–11 m out. Measured: median 0.39, 0.21, 0.12 m
-/// and largest 4.0, 2.3, 1.2 m after 50, 100, 200 shots (the elevation noise spreads impacts by up
-/// to ~0.9 m at long range; the one fitted noise sd averages it).
+/// predicted impact at 200 fresh launches that land 1–11 m out (the elevation noise spreads
+/// impacts by up to ~0.9 m at long range; the one fitted noise sd averages it). Measured after 50
+/// and 200 shots: median 0.13 → 0.075 m, largest 3.4 → 0.62 m along the azimuth; 0.39 → 0.12 m
+/// and 4.0 → 1.24 m in world coordinates — and the same to 1e-6 m with every impact turned by
+/// 0.3 rad from the azimuth: neither frame assumes the bearing is the azimuth.
 #[test]
 fn flat_impact_model_converges_to_the_textbook_range() {
+    for turn in [0.0, 0.3] {
+        let [(a50, _), (a200, aw200)] = flat_errors(ImpactFrame::Azimuth, turn);
+        let [(w50, _), (w200, ww200)] = flat_errors(ImpactFrame::World, turn);
+        let at = format!("impacts turned {turn} rad");
+        assert!(
+            a200 < 0.1,
+            "{at}, azimuth frame: median after 200 shots {a200} m"
+        );
+        assert!(
+            aw200 < 1.0,
+            "{at}, azimuth frame: largest after 200 {aw200} m"
+        );
+        assert!(
+            a50 < 0.2,
+            "{at}, azimuth frame: median after 50 shots {a50} m"
+        );
+        assert!(
+            w200 < 0.15,
+            "{at}, world frame: median after 200 shots {w200} m"
+        );
+        assert!(
+            ww200 < 1.5,
+            "{at}, world frame: largest after 200 {ww200} m"
+        );
+        assert!(
+            w200 < w50 / 2.0,
+            "{at}, world frame converging: {w50} → {w200} m"
+        );
+        assert!(
+            a50 < w50 / 2.0,
+            "{at}: after 50 shots {a50} m against {w50} m"
+        );
+    }
+}
+
+/// The median and largest error of the predicted impact after 50 and 200 shots in `flat` under
+/// `frame`, at 200 fresh launches that land 1–11 m out, each impact turned by `turn_rad`.
+fn flat_errors(frame: ImpactFrame, turn_rad: f64) -> [(f64, f64); 2] {
     let w = world("flat", 1);
     let g = w.gravity_mps2;
     let median_worst = |n: usize| -> (f64, f64) {
-        let learner = trained(&w, Settings::Tuned, n, 11);
+        let mut config = OutcomeConfig::new(Settings::Tuned, &[]);
+        config.frame = frame;
+        let learner = trained_with(&w, config, n, 11, turn_rad);
         let mut errors = Vec::new();
         for l in fcps::sim::parity::random_launches(&w.launch, 2000, 12) {
             let range = l.speed_mps.powi(2) * (2.0 * l.elevation_rad).sin() / g;
             if !(1.0..=11.0).contains(&range) {
                 continue;
             }
-            let want = [range * l.azimuth_rad.cos(), range * l.azimuth_rad.sin()];
+            let bearing = l.azimuth_rad + turn_rad;
+            let want = [range * bearing.cos(), range * bearing.sin()];
             let (got, _) = learner
                 .predict_impact(&[], &l)
                 .unwrap_or_else(|e| panic!("{e}"));
@@ -149,11 +209,7 @@ fn flat_impact_model_converges_to_the_textbook_range() {
         errors.sort_by(f64::total_cmp);
         (errors[errors.len() / 2], errors[errors.len() - 1])
     };
-    let (m50, _) = median_worst(50);
-    let (m200, w200) = median_worst(200);
-    assert!(m200 < 0.15, "median error after 200 shots {m200} m");
-    assert!(w200 < 1.5, "largest error after 200 shots {w200} m");
-    assert!(m200 < m50 / 2.0, "converging: {m50} → {m200} m");
+    [median_worst(50), median_worst(200)]
 }
 
 #[test]
@@ -179,8 +235,7 @@ fn greedy_for_the_grid_reaches_the_dense_grid_optimum() {
         }
     }
     let p = learner
-        .gp()
-        .predict(&grid)
+        .predict_many(&[], &grid)
         .unwrap_or_else(|e| panic!("{e}"));
     let mut short = Vec::new();
     for (c, l) in contexts.iter().zip(&greedy) {
@@ -269,25 +324,35 @@ fn config(name: &str, settings: Settings, episodes: usize, seed: u64) -> RunConf
 }
 
 /// Azimuth noise of 0.1 rad: the impact bearing scatters about the azimuth. Measured: mean grid
-/// reward −1.42 at episode 10, −0.081 at 50.
+/// reward −0.170 at episode 10 and −0.051 at 50 along the azimuth; −1.42 and −0.081 in world
+/// coordinates (`learner.frame = "world"`).
 #[test]
 fn learns_where_the_bearing_is_not_the_azimuth() {
     let noisy = [("noise.azimuth_sd_rad".to_string(), toml::Value::Float(0.1))];
     let w = World::load_with("flat", 1, &noisy).unwrap_or_else(|e| panic!("{e}"));
-    let r = run_builtin(
-        &w,
-        &config("outcome", Settings::Tuned, 50, 1),
-        None,
-        &mut NoObserver,
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
-    let (first, last) = (r.checkpoints[0].mean_reward, r.checkpoints[4].mean_reward);
-    assert!(
-        r.episodes
-            .iter()
-            .any(|e| (e.realised.azimuth_rad - e.commanded.azimuth_rad).abs() > 0.05)
+    let mut in_world = config("outcome", Settings::Tuned, 50, 1);
+    in_world.overrides.insert(
+        "learner.frame".to_string(),
+        toml::Value::String("world".to_string()),
     );
-    assert!(last > -0.2 && last > first + 1.0, "{first} → {last}");
+    let mut finals = Vec::new();
+    for c in [config("outcome", Settings::Tuned, 50, 1), in_world] {
+        let r = run_builtin(&w, &c, None, &mut NoObserver).unwrap_or_else(|e| panic!("{e}"));
+        let (first, last) = (r.checkpoints[0].mean_reward, r.checkpoints[4].mean_reward);
+        assert!(
+            r.episodes
+                .iter()
+                .any(|e| (e.realised.azimuth_rad - e.commanded.azimuth_rad).abs() > 0.05)
+        );
+        assert!(last > first, "{:?}: {first} → {last}", c.overrides);
+        finals.push((first, last));
+    }
+    let [(a10, a50), (w10, w50)] = finals[..] else {
+        panic!("two runs")
+    };
+    assert!(a50 > -0.1, "along the azimuth: {a10} → {a50}");
+    assert!(w50 > -0.2 && w50 > w10 + 1.0, "world frame: {w10} → {w50}");
+    assert!(a10 > w10 + 0.5, "at episode 10: {a10} against {w10}");
 }
 
 #[test]
@@ -301,8 +366,8 @@ fn same_seeds_same_run() {
 }
 
 /// Mean grid reward at episode 50, analytic physics, against the authors' FCPS-BO. Measured:
-/// outcome −0.062 / −0.061 / −0.098 against FCPS-BO −0.489 / −0.265 / −0.884 on worlds 1–3 (the
-/// same worlds as the FCPS-BO against BO-CPS test), margins 0.43, 0.20, 0.79.
+/// outcome −0.050 / −0.062 / −0.061 against FCPS-BO −0.489 / −0.265 / −0.884 on worlds 1–3 (the
+/// same worlds as the FCPS-BO against BO-CPS test), margins 0.44, 0.20, 0.82.
 #[test]
 fn beats_fcps_at_episode_50_on_three_worlds() {
     for seed in [1, 2, 3] {

@@ -103,6 +103,7 @@ const CENTRE: MethodEntry = MethodEntry {
     chooses: Chooses::Nothing,
     build,
     bytes_per_point2: 1.0,
+    own_params: &[],
 };
 
 fn registry() -> Registry {

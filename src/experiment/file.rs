@@ -199,7 +199,10 @@ impl ExperimentSpec {
             {
                 return Err(FileProblem::Prefix(k.clone()));
             }
-            LearnerOverrides::from_overrides(p)?;
+            let o = LearnerOverrides::from_overrides(p)?;
+            for arm in &spec.arms {
+                o.check_for(registry.get(arm.method.as_str())?)?;
+            }
             let seed = spec.seeds.first().copied().unwrap_or(1);
             World::load_with(&spec.world, seed, &world_overrides(p))?;
         }

@@ -26,6 +26,7 @@ pub const ENTRY: MethodEntry = MethodEntry {
     // representers × 2 × 8 bytes per training point: 64 B per n² at 1,000 episodes, less beyond;
     // measured: a 300-episode tuned run peaks at 57.8 MB, 21 MB above a 20-episode one).
     bytes_per_point2: 170.0,
+    own_params: &[],
 };
 
 /// The entropy search of each settings ([`EsSpec::of`]): 20 representer contexts, the 8 nearest

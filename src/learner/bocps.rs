@@ -108,6 +108,7 @@ pub const ENTRY: MethodEntry = MethodEntry {
     // Peak RSS over 1,500 episodes (paper world, analytic physics) less a 20-episode run: 31.5
     // (authors) and 64 (tuned) bytes per n²; half again for the factor's capacity step.
     bytes_per_point2: 100.0,
+    own_params: &[],
 };
 
 fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {

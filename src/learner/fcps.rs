@@ -127,6 +127,7 @@ pub const ENTRY: MethodEntry = MethodEntry {
     // (authors) and 66 (tuned: a refit builds its own kernel matrix and factor) bytes per n²; half
     // again for the factor's capacity step.
     bytes_per_point2: 100.0,
+    own_params: &[],
 };
 
 fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {

@@ -27,6 +27,7 @@ pub const ENTRY: MethodEntry = MethodEntry {
     // representers × 2 × 8 bytes per training point: 32 B per n² at 1,000 episodes, less beyond;
     // measured: a 300-episode tuned run peaks at 51.5 MB).
     bytes_per_point2: 140.0,
+    own_params: &[],
 };
 
 /// The entropy search of each settings ([`EsSpec::of`]): 10 representer targets, all in each

@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use super::acquisition::AcquisitionSpec;
+use super::outcome::ImpactFrame;
 use super::{Learner, LearnerError, Settings};
 use crate::gp::{GpSpec, Hyperparameters};
 use crate::world::World;
@@ -77,10 +78,14 @@ pub struct MethodEntry {
     /// n² at n episodes, under the settings that take the most: what the episode limits check
     /// before a run starts (measured, README "Memory").
     pub bytes_per_point2: f64,
+    /// The `learner.*` parameters of its own it takes beyond the common [`LEARNER_PARAMS`]
+    /// (e.g. `frame`); any other method refuses them.
+    pub own_params: &'static [&'static str],
 }
 
 /// Learner settings a sweep may replace (`learner.kappa`, `learner.noise_sd`, `learner.signal_sd`,
-/// `learner.length_scale_scale` — a factor on every length scale).
+/// `learner.length_scale_scale` — a factor on every length scale — and the outcome model's
+/// `learner.frame`, `"azimuth"` or `"world"`).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct LearnerOverrides {
     /// UCB κ.
@@ -91,10 +96,15 @@ pub struct LearnerOverrides {
     pub signal_sd: Option<f64>,
     /// Factor on every length scale.
     pub length_scale_scale: Option<f64>,
+    /// The coordinates the outcome model holds the impact point in.
+    pub frame: Option<ImpactFrame>,
 }
 
-/// The learner parameters a sweep accepts.
+/// The learner parameters a sweep accepts for every method.
 pub const LEARNER_PARAMS: [&str; 4] = ["kappa", "noise_sd", "signal_sd", "length_scale_scale"];
+
+/// Every method's own parameters, as the unknown-parameter error lists them.
+const OWN_PARAMS: &str = "frame (outcome)";
 
 /// A `learner.*` sweep parameter that is refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -108,10 +118,26 @@ pub enum OverrideError {
         value: String,
     },
     /// No such parameter.
-    #[error("unknown learner parameter `{key}`; allowed: learner.{}", LEARNER_PARAMS.join(", learner."))]
+    #[error("unknown learner parameter `{key}`; allowed: learner.{}, learner.{OWN_PARAMS}", LEARNER_PARAMS.join(", learner."))]
     Unknown {
         /// The parameter.
         key: String,
+    },
+    /// `learner.frame` not one of its names.
+    #[error("`learner.frame` = {value}: allowed \"azimuth\" or \"world\"")]
+    NotFrame {
+        /// Its value as written.
+        value: String,
+    },
+    /// A method's own parameter given for a method that does not take it.
+    #[error("`learner.{key}` applies to {owners} only, not to method `{method}`")]
+    NotFor {
+        /// The parameter.
+        key: &'static str,
+        /// The method that does not take it.
+        method: String,
+        /// The methods that do.
+        owners: &'static str,
     },
 }
 
@@ -124,6 +150,18 @@ impl LearnerOverrides {
             let Some(name) = k.strip_prefix("learner.") else {
                 continue;
             };
+            if name == "frame" {
+                out.frame = Some(match v.as_str() {
+                    Some("azimuth") => ImpactFrame::Azimuth,
+                    Some("world") => ImpactFrame::World,
+                    _ => {
+                        return Err(OverrideError::NotFrame {
+                            value: v.to_string(),
+                        });
+                    }
+                });
+                continue;
+            }
             let x = v
                 .as_float()
                 .or_else(|| v.as_integer().map(|i| i as f64))
@@ -141,6 +179,19 @@ impl LearnerOverrides {
             }
         }
         Ok(out)
+    }
+
+    /// Refuses a parameter that `entry`'s method does not take (its own parameters are
+    /// [`MethodEntry::own_params`]).
+    pub fn check_for(&self, entry: &MethodEntry) -> Result<(), OverrideError> {
+        if self.frame.is_some() && !entry.own_params.contains(&"frame") {
+            return Err(OverrideError::NotFor {
+                key: "frame",
+                method: entry.name.to_string(),
+                owners: "the outcome model",
+            });
+        }
+        Ok(())
     }
 
     /// Replaces the configured values by the overridden ones. A fitted learner's fit moves with
@@ -178,6 +229,33 @@ impl LearnerOverrides {
 mod tests {
     use super::*;
     use crate::learner::fcps::FcpsConfig;
+
+    /// `learner.frame` takes the outcome model's two frames by name, nothing else, and only the
+    /// outcome model takes it.
+    #[test]
+    fn the_frame_is_the_outcome_models_own() {
+        let parse = |v: toml::Value| {
+            LearnerOverrides::from_overrides(&BTreeMap::from([("learner.frame".to_string(), v)]))
+        };
+        let s = |t: &str| toml::Value::String(t.to_string());
+        assert_eq!(
+            parse(s("world")).map(|o| o.frame),
+            Ok(Some(ImpactFrame::World))
+        );
+        let azimuth = parse(s("azimuth")).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(azimuth.frame, Some(ImpactFrame::Azimuth));
+        for bad in [s("polar"), s("World"), toml::Value::Integer(1)] {
+            assert!(matches!(parse(bad), Err(OverrideError::NotFrame { .. })));
+        }
+        assert_eq!(azimuth.check_for(&crate::learner::outcome::ENTRY), Ok(()));
+        for e in [crate::learner::fcps::ENTRY, crate::learner::bocps::ENTRY] {
+            assert!(matches!(
+                azimuth.check_for(&e),
+                Err(OverrideError::NotFor { key: "frame", .. })
+            ));
+            assert_eq!(LearnerOverrides::default().check_for(&e), Ok(()));
+        }
+    }
 
     /// A sweep's new starting point carries the tuned fit's box and priors with it (they once
     /// stayed at the authors' values while only the start moved).

@@ -62,6 +62,9 @@ pub enum RegistryError {
     /// The learner could not be built.
     #[error(transparent)]
     Learner(#[from] LearnerError),
+    /// A `learner.*` parameter the method does not take.
+    #[error(transparent)]
+    Override(#[from] super::method::OverrideError),
 }
 
 /// The methods a program knows.
@@ -198,6 +201,7 @@ impl Registry {
     ) -> Result<Box<dyn Learner>, RegistryError> {
         let settings = self.settings_for(method, Some(settings))?;
         let e = self.get(method)?;
+        overrides.check_for(e)?;
         Ok((e.build)(&Setup {
             settings,
             world,

@@ -1,12 +1,19 @@
 //! The outcome learner: models the impact point, not the reward (composite Bayesian optimisation,
 //! Astudillo & Frazier 2019). It stores exactly what FCPS-BO stores — environment context,
 //! commanded θ, impact point, the paper's f(τ) — and conditions one GP over (s^e, θ) with two
-//! output columns, the impact's x and y, sharing one factor and one set of hyperparameters. The
-//! reward is a known quadratic of the impact point, so for a Gaussian predictive impact its mean
-//! and variance are closed-form ([`reward_moments`]) for any target and reward weights.
+//! output columns sharing one factor and one set of hyperparameters: the impact point along and
+//! across the commanded azimuth ([`ImpactFrame::Azimuth`], the default; `learner.frame = "world"`
+//! models the world's x and y instead). The reward is a known quadratic of the impact point, so
+//! for a Gaussian predictive impact its mean and variance are closed-form ([`reward_moments`])
+//! for any target and reward weights.
 //!
-//! Nothing of the ballistics is assumed: the prior mean is the mean impact, the kernel stationary
-//! (azimuth periodic), the bearing free to differ from the azimuth (wind, azimuth noise).
+//! Nothing of the ballistics is assumed: the prior mean is the mean of each column, the kernel
+//! stationary (azimuth periodic), the bearing free to differ from the azimuth (wind, azimuth
+//! noise) — the across column is learned, not set to zero. The frame is a rotation by a known
+//! function of θ: in world coordinates x ≈ r(θ) cos(azimuth) turns with the azimuth even on flat
+//! ground, which a stationary kernel learns shot by shot; along the azimuth only the hills make
+//! the range depend on it (measured on 100 paper worlds: mean regret at episode 30 0.047 against
+//! 0.18 in world coordinates, README "Outcome model").
 //!
 //! - Every outcome enters as what the episode was scored with: a `blocked` shot at the point under
 //!   the muzzle, a `left_terrain` or `timed_out` one at the point it was stopped — the reward of the
@@ -51,6 +58,87 @@ pub struct OutcomeConfig {
     pub acquisition: AcquisitionSpec,
     /// Fitted on a schedule (`tuned`) or held (`fixed`).
     pub hyper: Hyperparameters,
+    /// The coordinates the GP's two output columns hold the impact point in.
+    pub frame: ImpactFrame,
+}
+
+/// The coordinates the outcome GP models the impact point in. Either way the model's prediction
+/// of the impact is Gaussian with one variance per coordinate (a rotation keeps an isotropic
+/// covariance isotropic), so [`reward_moments`] holds as it is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImpactFrame {
+    /// The world's x and y.
+    World,
+    /// Along and across the commanded azimuth: the impact point rotated by −azimuth about the
+    /// cannon (the world origin). A rotation by a known function of θ assumes nothing of the
+    /// ballistics — the across column is learned like the along one, and is what wind and
+    /// azimuth noise make of the bearing — but it takes out of the outputs the turn they make
+    /// with the azimuth, which a stationary kernel can only learn shot by shot.
+    Azimuth,
+}
+
+impl ImpactFrame {
+    /// sin and cos of the rotation at launch θ (elevation, azimuth, speed), if any.
+    fn turn(self, theta: &[f64]) -> Option<(f64, f64)> {
+        match self {
+            Self::World => None,
+            Self::Azimuth => Some(theta[1].sin_cos()),
+        }
+    }
+
+    /// A world point (x, y) in this frame at launch θ.
+    pub fn from_world(self, theta: &[f64], xy: [f64; 2]) -> [f64; 2] {
+        match self.turn(theta) {
+            None => xy,
+            Some((s, c)) => [c * xy[0] + s * xy[1], -s * xy[0] + c * xy[1]],
+        }
+    }
+
+    /// A point of this frame at launch θ in world (x, y).
+    pub fn to_world(self, theta: &[f64], v: [f64; 2]) -> [f64; 2] {
+        match self.turn(theta) {
+            None => v,
+            Some((s, c)) => [c * v[0] - s * v[1], s * v[0] + c * v[1]],
+        }
+    }
+
+    /// Posterior means (2 × m, this frame) at the launches `thetas` (row-major, 3 per point) in
+    /// world coordinates, in place.
+    pub fn means_to_world(self, mean: &mut DMatrix<f64>, thetas: &[f64]) {
+        if self == Self::World {
+            return;
+        }
+        for (j, th) in thetas.chunks_exact(3).enumerate() {
+            let w = self.to_world(th, [mean[(0, j)], mean[(1, j)]]);
+            mean[(0, j)] = w[0];
+            mean[(1, j)] = w[1];
+        }
+    }
+
+    /// One point's means (this frame) and their Jacobian (2 × d over (s^e, θ), the azimuth at
+    /// column `e + 1`) in world coordinates, in place: x = c·a − s·q, y = s·a + c·q, so
+    /// ∂x = c ∂a − s ∂q − y ∂az and ∂y = s ∂a + c ∂q + x ∂az.
+    pub fn point_to_world(
+        self,
+        mean: &mut [f64],
+        grad: &mut DMatrix<f64>,
+        theta: &[f64],
+        e: usize,
+    ) {
+        let Some((s, c)) = self.turn(theta) else {
+            return;
+        };
+        let w = self.to_world(theta, [mean[0], mean[1]]);
+        for u in 0..grad.ncols() {
+            let (ga, gq) = (grad[(0, u)], grad[(1, u)]);
+            grad[(0, u)] = c * ga - s * gq;
+            grad[(1, u)] = s * ga + c * gq;
+        }
+        grad[(0, e + 1)] -= w[1];
+        grad[(1, e + 1)] += w[0];
+        mean[0] = w[0];
+        mean[1] = w[1];
+    }
 }
 
 /// Starting hyperparameters, raw units: length scales of elevation (rad), azimuth (rad,
@@ -60,8 +148,8 @@ const START_SIGNAL_SD: f64 = 8.0;
 const START_NOISE_SD: f64 = 0.2;
 
 impl OutcomeConfig {
-    /// `tuned` (fitted) or `fixed` (held at the starting values); environment contexts with these
-    /// length scales (empty: none). `authors` has no meaning here (the authors never built this
+    /// `tuned` (fitted) or `fixed` (held at the starting values), in the azimuth's frame;
+    /// environment contexts with these length scales (empty: none). `authors` has no meaning here (the authors never built this
     /// learner; the registry refuses it) and is built as `tuned`.
     pub fn new(settings: Settings, env_length_scales: &[f64]) -> Self {
         let env_dim = env_length_scales.len();
@@ -113,6 +201,7 @@ impl OutcomeConfig {
             env_dim,
             acquisition,
             hyper,
+            frame: ImpactFrame::Azimuth,
         }
     }
 
@@ -157,12 +246,16 @@ pub const ENTRY: MethodEntry = MethodEntry {
     // (fixed) and 92 (tuned) bytes per n² (the factor, the kept K(X, X) regrown per shot);
     // half again for the capacity step.
     bytes_per_point2: 140.0,
+    own_params: &["frame"],
 };
 
 fn build(s: &Setup<'_>) -> Result<Box<dyn Learner>, LearnerError> {
     let mut c = OutcomeConfig::new(s.settings, &s.world.env_length_scales());
     s.overrides
         .apply(&mut c.acquisition, &mut c.gp, &mut c.hyper);
+    if let Some(frame) = s.overrides.frame {
+        c.frame = frame;
+    }
     Ok(Box::new(OutcomeLearner::new(
         c,
         s.world.launch,
@@ -199,6 +292,7 @@ pub struct RewardObjective<'a> {
     target: TargetContext,
     weights: &'a RewardWeights,
     kappa: f64,
+    frame: ImpactFrame,
 }
 
 impl RewardObjective<'_> {
@@ -221,11 +315,14 @@ impl RewardObjective<'_> {
 impl Objective for RewardObjective<'_> {
     fn values(&self, thetas: &[f64]) -> Vec<f64> {
         match self.gp.predict(&prefixed(self.env, thetas, 3)) {
-            Ok(p) => thetas
-                .chunks_exact(3)
-                .enumerate()
-                .map(|(j, th)| self.value_at(&p, j, th))
-                .collect(),
+            Ok(mut p) => {
+                self.frame.means_to_world(&mut p.mean, thetas);
+                thetas
+                    .chunks_exact(3)
+                    .enumerate()
+                    .map(|(j, th)| self.value_at(&p, j, th))
+                    .collect()
+            }
             Err(_) => vec![f64::NEG_INFINITY; thetas.len() / 3],
         }
     }
@@ -240,7 +337,10 @@ impl Objective for RewardObjective<'_> {
     fn value_kept(&self, theta: &[f64]) -> (f64, Option<Vec<f64>>) {
         let x = prefixed(self.env, theta, 3);
         match self.gp.predict_kept_for(self.gp.outputs_ref(), &x) {
-            Ok((p, kept)) => (self.value_at(&p, 0, theta), Some(kept)),
+            Ok((mut p, kept)) => {
+                self.frame.means_to_world(&mut p.mean, theta);
+                (self.value_at(&p, 0, theta), Some(kept))
+            }
             Err(_) => (f64::NEG_INFINITY, None),
         }
     }
@@ -260,16 +360,25 @@ impl RewardObjective<'_> {
     fn scored(&self, p: &PointPrediction, theta: &[f64]) -> (f64, Vec<f64>) {
         let e = self.env.len();
         let w = self.weights;
-        let (dx, dy) = (p.mean[0] - self.target.x_m, p.mean[1] - self.target.y_m);
+        let turned;
+        let (means, mean_grad) = if self.frame == ImpactFrame::World {
+            (&p.mean[..], &p.mean_grad)
+        } else {
+            let (mut m, mut g) = (p.mean.clone(), p.mean_grad.clone());
+            self.frame.point_to_world(&mut m, &mut g, theta, e);
+            turned = (m, g);
+            (&turned.0[..], &turned.1)
+        };
+        let (dx, dy) = (means[0] - self.target.x_m, means[1] - self.target.y_m);
         let (d2, s2) = (dx * dx + dy * dy, p.var_latent);
         let c = w.scale * w.distance_sq;
-        let (mean, var) = reward_moments(w, &self.target, [p.mean[0], p.mean[1]], s2, theta);
+        let (mean, var) = reward_moments(w, &self.target, [means[0], means[1]], s2, theta);
         let sd = var.sqrt();
         let grad = (0..3)
             .map(|k| {
                 let (gx, gy, gv) = (
-                    p.mean_grad[(0, e + k)],
-                    p.mean_grad[(1, e + k)],
+                    mean_grad[(0, e + k)],
+                    mean_grad[(1, e + k)],
                     p.var_grad[e + k],
                 );
                 let dd2 = 2.0 * (dx * gx + dy * gy);
@@ -386,11 +495,28 @@ impl OutcomeLearner {
         env: &[f64],
         launch: &Launch,
     ) -> Result<([f64; 2], f64), LearnerError> {
+        let theta = to_array(launch);
         let p = self
             .gp
-            .predict(&prefixed(env, &to_array(launch), 3))
+            .predict(&prefixed(env, &theta, 3))
             .map_err(LearnerError::Inspect)?;
-        Ok(([p.mean[(0, 0)], p.mean[(1, 0)]], p.var_latent[0].sqrt()))
+        let mu = self
+            .config
+            .frame
+            .to_world(&theta, [p.mean[(0, 0)], p.mean[(1, 0)]]);
+        Ok((mu, p.var_latent[0].sqrt()))
+    }
+
+    /// The posterior of the latent impact at the launches `thetas` (row-major, 3 per point) in
+    /// `env`: its means in world (x, y), whatever the frame it is modelled in.
+    pub fn predict_many(
+        &self,
+        env: &[f64],
+        thetas: &[f64],
+    ) -> Result<crate::gp::Prediction, crate::gp::GpError> {
+        let mut p = self.gp.predict(&prefixed(env, thetas, 3))?;
+        self.config.frame.means_to_world(&mut p.mean, thetas);
+        Ok(p)
     }
 
     /// The objective E[R] + κ·sd[R] over θ for `target` in `env` (κ = 0: what the greedy search
@@ -407,6 +533,7 @@ impl OutcomeLearner {
             target,
             weights: &self.reward,
             kappa,
+            frame: self.config.frame,
         }
     }
 
@@ -465,10 +592,10 @@ impl Learner for OutcomeLearner {
     fn observe(&mut self, ctx: &Context, shot: &Shot, _reward: f64) -> Result<(), LearnerError> {
         check_env(ctx, self.config.env_dim)?;
         let impact = shot.flight.impact_xy();
-        self.gp.append(
-            &prefixed(&ctx.env.0, &to_array(&shot.commanded), 3),
-            &impact,
-        )?;
+        let theta = to_array(&shot.commanded);
+        let modelled = self.config.frame.from_world(&theta, impact);
+        self.gp
+            .append(&prefixed(&ctx.env.0, &theta, 3), &modelled)?;
         self.shots.push(StoredShot {
             env: ctx.env.0.clone(),
             commanded: shot.commanded,
@@ -498,8 +625,7 @@ impl Learner for OutcomeLearner {
 
     fn inspect(&self, ctx: &Context, thetas: &[f64]) -> Result<Inspection, LearnerError> {
         let p = self
-            .gp
-            .predict(&prefixed(&ctx.env.0, thetas, 3))
+            .predict_many(&ctx.env.0, thetas)
             .map_err(LearnerError::Inspect)?;
         let kappa = self.config.kappa();
         let t = ctx.target;

@@ -89,9 +89,12 @@ impl OutcomeLearner {
             }
             None => self.gp.cross_raw(&prefixed(env, &pts, 3)),
         };
-        let Ok((kt, mean)) = kt.and_then(|kt| self.gp.means_of(&kt).map(|mean| (kt, mean))) else {
+        let Ok((kt, mut mean)) = kt.and_then(|kt| self.gp.means_of(&kt).map(|mean| (kt, mean)))
+        else {
             return vec![to_launch(&pts); targets.len()];
         };
+        let frame = self.config.frame;
+        frame.means_to_world(&mut mean, &pts);
         // Per target: the best screened candidates (indices into `pts`), and points on its ridge
         // (launches whose predicted impact is the target) started from the best candidate of
         // each elevation band; the posterior means and Jacobians where ridges start are computed
@@ -136,10 +139,11 @@ impl OutcomeLearner {
             both.set_column(k, &kt.column(j));
         }
         both.columns_mut(union.len(), rk.ncols()).copy_from(&rk);
-        let (Ok(ridge_mean), Ok(vars)) = (self.gp.means_of(&rk), self.gp.latent_vars_of(&both))
+        let (Ok(mut ridge_mean), Ok(vars)) = (self.gp.means_of(&rk), self.gp.latent_vars_of(&both))
         else {
             return vec![to_launch(&pts); targets.len()];
         };
+        frame.means_to_world(&mut ridge_mean, &all_ridges);
         let (kept_var, ridge_var) = vars.split_at(union.len());
         let objectives = RewardObjectives {
             per_target: targets
@@ -215,9 +219,12 @@ impl OutcomeLearner {
         }
         let mut out = Vec::with_capacity(3 * BANDS);
         let at = |x: &[f64; 3]| {
-            self.gp
+            let (mut mu, mut g) = self
+                .gp
                 .means_with_grad_for(self.gp.outputs_ref(), &prefixed(env, x, 3))
-                .ok()
+                .ok()?;
+            self.config.frame.point_to_world(&mut mu, &mut g, x, e);
+            Some((mu, g))
         };
         for j in best.into_iter().flatten() {
             let mut x = [pts[3 * j], pts[3 * j + 1], pts[3 * j + 2]];
