@@ -13,7 +13,7 @@
 //! function of θ: in world coordinates x ≈ r(θ) cos(azimuth) turns with the azimuth even on flat
 //! ground, which a stationary kernel learns shot by shot; along the azimuth only the hills make
 //! the range depend on it (measured on 100 paper worlds: mean regret at episode 30 0.047 against
-//! 0.18 in world coordinates, README "Outcome model").
+//! 0.18 in world coordinates, README "The outcome model along the azimuth").
 //!
 //! - Every outcome enters as what the episode was scored with: a `blocked` shot at the point under
 //!   the muzzle, a `left_terrain` or `timed_out` one at the point it was stopped — the reward of the
