@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use super::acquisition::AcquisitionSpec;
-use super::outcome::ImpactFrame;
+use super::outcome::frame::ImpactFrame;
 use super::{Learner, LearnerError, Settings};
 use crate::gp::{GpSpec, Hyperparameters};
 use crate::world::World;

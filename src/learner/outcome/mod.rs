@@ -30,7 +30,10 @@
 use nalgebra::DMatrix;
 use rand::Rng;
 
+pub mod frame;
 mod search;
+
+pub use frame::ImpactFrame;
 
 use super::acquisition::{Acquisition, AcquisitionSpec, Sigma};
 use super::fcps::StoredShot;
@@ -60,85 +63,6 @@ pub struct OutcomeConfig {
     pub hyper: Hyperparameters,
     /// The coordinates the GP's two output columns hold the impact point in.
     pub frame: ImpactFrame,
-}
-
-/// The coordinates the outcome GP models the impact point in. Either way the model's prediction
-/// of the impact is Gaussian with one variance per coordinate (a rotation keeps an isotropic
-/// covariance isotropic), so [`reward_moments`] holds as it is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ImpactFrame {
-    /// The world's x and y.
-    World,
-    /// Along and across the commanded azimuth: the impact point rotated by −azimuth about the
-    /// cannon (the world origin). A rotation by a known function of θ assumes nothing of the
-    /// ballistics — the across column is learned like the along one, and is what wind and
-    /// azimuth noise make of the bearing — but it takes out of the outputs the turn they make
-    /// with the azimuth, which a stationary kernel can only learn shot by shot.
-    Azimuth,
-}
-
-impl ImpactFrame {
-    /// sin and cos of the rotation at launch θ (elevation, azimuth, speed), if any.
-    fn turn(self, theta: &[f64]) -> Option<(f64, f64)> {
-        match self {
-            Self::World => None,
-            Self::Azimuth => Some(theta[1].sin_cos()),
-        }
-    }
-
-    /// A world point (x, y) in this frame at launch θ.
-    pub fn from_world(self, theta: &[f64], xy: [f64; 2]) -> [f64; 2] {
-        match self.turn(theta) {
-            None => xy,
-            Some((s, c)) => [c * xy[0] + s * xy[1], -s * xy[0] + c * xy[1]],
-        }
-    }
-
-    /// A point of this frame at launch θ in world (x, y).
-    pub fn to_world(self, theta: &[f64], v: [f64; 2]) -> [f64; 2] {
-        match self.turn(theta) {
-            None => v,
-            Some((s, c)) => [c * v[0] - s * v[1], s * v[0] + c * v[1]],
-        }
-    }
-
-    /// Posterior means (2 × m, this frame) at the launches `thetas` (row-major, 3 per point) in
-    /// world coordinates, in place.
-    pub fn means_to_world(self, mean: &mut DMatrix<f64>, thetas: &[f64]) {
-        if self == Self::World {
-            return;
-        }
-        for (j, th) in thetas.chunks_exact(3).enumerate() {
-            let w = self.to_world(th, [mean[(0, j)], mean[(1, j)]]);
-            mean[(0, j)] = w[0];
-            mean[(1, j)] = w[1];
-        }
-    }
-
-    /// One point's means (this frame) and their Jacobian (2 × d over (s^e, θ), the azimuth at
-    /// column `e + 1`) in world coordinates, in place: x = c·a − s·q, y = s·a + c·q, so
-    /// ∂x = c ∂a − s ∂q − y ∂az and ∂y = s ∂a + c ∂q + x ∂az.
-    pub fn point_to_world(
-        self,
-        mean: &mut [f64],
-        grad: &mut DMatrix<f64>,
-        theta: &[f64],
-        e: usize,
-    ) {
-        let Some((s, c)) = self.turn(theta) else {
-            return;
-        };
-        let w = self.to_world(theta, [mean[0], mean[1]]);
-        for u in 0..grad.ncols() {
-            let (ga, gq) = (grad[(0, u)], grad[(1, u)]);
-            grad[(0, u)] = c * ga - s * gq;
-            grad[(1, u)] = s * ga + c * gq;
-        }
-        grad[(0, e + 1)] -= w[1];
-        grad[(1, e + 1)] += w[0];
-        mean[0] = w[0];
-        mean[1] = w[1];
-    }
 }
 
 /// Starting hyperparameters, raw units: length scales of elevation (rad), azimuth (rad,
