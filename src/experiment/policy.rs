@@ -415,7 +415,9 @@ fn describe_difference(saved: &[ModelState], now: &[ModelState]) -> String {
         .zip(now)
         .find(|(a, b)| a != b)
         .map(|(a, b)| {
-            if a.n != b.n {
+            if a.name != b.name {
+                format!("model `{}` saved, `{}` rebuilt", a.name, b.name)
+            } else if a.n != b.n {
                 format!(
                     "model `{}` holds {} shots saved, {} rebuilt",
                     a.name, a.n, b.n
@@ -425,4 +427,43 @@ fn describe_difference(saved: &[ModelState], now: &[ModelState]) -> String {
             }
         })
         .unwrap_or_else(|| "the models differ".to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::describe_difference;
+    use crate::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
+    use crate::learner::ModelState;
+
+    /// A rebuilt learner whose model differs says how: its name (the outcome model's frame), its
+    /// shot count or its hyperparameters.
+    #[test]
+    fn a_differing_model_is_named() {
+        let spec = GpSpec {
+            kernel: Stationary::new(Profile::SquaredExp, vec![1.0], 1.0),
+            noise_sd: 0.1,
+            mean: PriorMean::OutputMean,
+            scaling: InputScaling::identity(1),
+        };
+        let gp = Gp::new(spec, &[0.5], nalgebra::DMatrix::from_element(1, 1, 2.0))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let a = ModelState::of("impact (world x, y)", &gp);
+        let b = ModelState::of("impact (along, across the azimuth)", &gp);
+        assert_eq!(
+            describe_difference(std::slice::from_ref(&a), &[b]),
+            "model `impact (world x, y)` saved, `impact (along, across the azimuth)` rebuilt"
+        );
+        let mut fewer = a.clone();
+        fewer.n = 0;
+        assert_eq!(
+            describe_difference(std::slice::from_ref(&a), &[fewer]),
+            "model `impact (world x, y)` holds 1 shots saved, 0 rebuilt"
+        );
+        let mut refit = a.clone();
+        refit.spec.noise_sd = 0.2;
+        assert_eq!(
+            describe_difference(&[a], &[refit]),
+            "model `impact (world x, y)`'s hyperparameters differ"
+        );
+    }
 }

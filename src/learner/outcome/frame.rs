@@ -27,6 +27,15 @@ impl ImpactFrame {
         }
     }
 
+    /// The name of the outcome model's GP in this frame, as run files record it (so a run
+    /// says which frame it learned in, and a learner rebuilt in the other one is told apart).
+    pub fn model_name(self) -> &'static str {
+        match self {
+            Self::World => "impact (world x, y)",
+            Self::Azimuth => "impact (along, across the azimuth)",
+        }
+    }
+
     /// A world point (x, y) in this frame at launch θ.
     pub fn from_world(self, theta: &[f64], xy: [f64; 2]) -> [f64; 2] {
         match self.turn(theta) {

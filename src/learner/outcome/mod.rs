@@ -578,7 +578,10 @@ impl Learner for OutcomeLearner {
     }
 
     fn models(&self) -> Vec<super::ModelState> {
-        vec![super::ModelState::of("impact", &self.gp)]
+        vec![super::ModelState::of(
+            self.config.frame.model_name(),
+            &self.gp,
+        )]
     }
 
     fn n_observed(&self) -> usize {
