@@ -73,8 +73,9 @@ const START_NOISE_SD: f64 = 0.2;
 
 impl OutcomeConfig {
     /// `tuned` (fitted) or `fixed` (held at the starting values), in the azimuth's frame;
-    /// environment contexts with these length scales (empty: none). `authors` has no meaning here (the authors never built this
-    /// learner; the registry refuses it) and is built as `tuned`.
+    /// environment contexts with these length scales (empty: none). `authors` has no meaning
+    /// here (the authors never built this learner; the registry refuses it) and is built as
+    /// `tuned`.
     pub fn new(settings: Settings, env_length_scales: &[f64]) -> Self {
         let env_dim = env_length_scales.len();
         let length_scales: Vec<f64> = env_length_scales
