@@ -203,6 +203,45 @@ enum Dim {
     Periodic { w: f64, coef: f64 },
 }
 
+/// Points laid out by dimension (each dimension's values for all points together, then each
+/// periodic dimension's sines and cosines): the layout [`Prepared::r2_many`] reads.
+#[derive(Debug, Clone)]
+pub struct Columns {
+    n: usize,
+    x: Vec<f64>,
+    phases: Vec<f64>,
+}
+
+impl Columns {
+    /// Points `x` (row-major, d values a point) and their phases (row-major, `np` a point:
+    /// [`Stationary::phases_into`]) laid out by dimension.
+    pub fn new(x: &[f64], d: usize, phases: &[f64], np: usize) -> Self {
+        let by_dim = |v: &[f64], w: usize| -> Vec<f64> {
+            if w == 0 {
+                return Vec::new();
+            }
+            (0..w)
+                .flat_map(|c| v.chunks_exact(w).map(move |row| row[c]))
+                .collect()
+        };
+        Self {
+            n: x.len() / d.max(1),
+            x: by_dim(x, d),
+            phases: by_dim(phases, np),
+        }
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Whether there is none.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+}
+
 /// A [`Stationary`] kernel's constants computed once (reciprocal squared length scales, the
 /// periodic dimensions' frequencies), for the many evaluations of one cross-covariance: no
 /// division or trigonometry per pair of points — a periodic dimension's sin and cos of π(a − b)/p
@@ -246,6 +285,78 @@ impl Prepared {
             }
         }
         r2
+    }
+
+    /// r²(a, b_i) against every point of `cols` into `r2` (length n) and, when given, ∂r_c²/∂a_c
+    /// into `slopes` (dimension-major, d × n): [`Prepared::eval_grad_a`]'s r² and slopes for each
+    /// pair bit for bit (the same operations in the same order, a dimension at a time over all
+    /// points, which the compiler can vectorise; r² is symmetric in its rounding, so the
+    /// arguments' order does not matter for it).
+    pub fn r2_many(
+        &self,
+        a: &[f64],
+        pa: &[f64],
+        cols: &Columns,
+        r2: &mut [f64],
+        mut slopes: Option<&mut [f64]>,
+    ) {
+        let n = cols.n;
+        let r2 = &mut r2[..n];
+        r2.fill(0.0);
+        let mut k = 0;
+        for (i, dim) in self.dims.iter().enumerate() {
+            let sl: &mut [f64] = match slopes.as_deref_mut() {
+                Some(s) => &mut s[i * n..(i + 1) * n],
+                None => &mut [],
+            };
+            let with = !sl.is_empty();
+            match *dim {
+                Dim::Plain { inv_l2 } => {
+                    let (av, col) = (a[i], &cols.x[i * n..(i + 1) * n]);
+                    if with {
+                        for ((r, b), s) in r2.iter_mut().zip(col).zip(sl.iter_mut()) {
+                            let d = av - b;
+                            *r += d * d * inv_l2;
+                            *s = 2.0 * d * inv_l2;
+                        }
+                    } else {
+                        for (r, b) in r2.iter_mut().zip(col) {
+                            let d = av - b;
+                            *r += d * d * inv_l2;
+                        }
+                    }
+                }
+                Dim::Periodic { w, coef } => {
+                    let (sa, ca) = (pa[k], pa[k + 1]);
+                    let sbs = &cols.phases[k * n..(k + 1) * n];
+                    let cbs = &cols.phases[(k + 1) * n..(k + 2) * n];
+                    k += 2;
+                    for (j, r) in r2.iter_mut().enumerate() {
+                        let (sb, cb) = (sbs[j], cbs[j]);
+                        let s = sa * cb - ca * sb;
+                        *r += s * s * coef;
+                        if with {
+                            let c = ca * cb + sa * sb;
+                            sl[j] = 2.0 * s * c * w * coef;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// k from r² ([`Prepared::r2_many`]): [`Prepared::eval`]'s value bit for bit.
+    #[inline]
+    pub fn value_of(&self, r2: f64) -> f64 {
+        self.s2 * self.profile.value_and_slope(r2).0
+    }
+
+    /// k and the factor s²·f′(r²) by which the slopes of [`Prepared::r2_many`] scale to ∂k/∂a:
+    /// [`Prepared::eval_grad_a`]'s value and gradient bit for bit.
+    #[inline]
+    pub fn value_and_factor(&self, r2: f64) -> (f64, f64) {
+        let (f, slope) = self.profile.value_and_slope(r2);
+        (self.s2 * f, self.s2 * slope)
     }
 
     /// k(a, b) from the points and their phases; equal to [`Kernel::eval`] to rounding.

@@ -18,5 +18,6 @@ pub use error::GpError;
 pub use fit::{FitOutcome, FitSpec, Hyperparameters, LogNormalPrior, RefitSchedule};
 pub use kernel::{Kernel, Profile, Stationary};
 pub use model::{
-    CrossCache, Gp, GpSpec, InputScaling, Outputs, PointPrediction, Prediction, PriorMean, Whitened,
+    CrossCache, Gp, GpSpec, InputScaling, MeanGrad, Outputs, PointPrediction, Prediction,
+    PriorMean, Whitened,
 };

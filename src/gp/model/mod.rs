@@ -8,6 +8,7 @@
 
 mod cross_cache;
 mod kept;
+mod mean_grad;
 mod predict;
 mod self_cross;
 
@@ -15,10 +16,11 @@ use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
 pub use cross_cache::CrossCache;
+pub use mean_grad::MeanGrad;
 
 use super::GpError;
 use super::factor::Factor;
-use super::kernel::{Kernel, Stationary};
+use super::kernel::{Columns, Kernel, Stationary};
 
 /// The prior mean of every output column.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -143,6 +145,9 @@ pub struct Gp {
     /// Their phases for the kernel's periodic dimensions ([`Stationary::phases_into`]), row-major
     /// n × 2·(periodic dimensions): the cross-covariances need no trigonometry per pair.
     phases: Vec<f64>,
+    /// The inputs and phases laid out by dimension for the batched kernel evaluations, made
+    /// when first asked for after the inputs change.
+    columns: std::sync::OnceLock<Columns>,
     /// Outputs, n × t.
     y: DMatrix<f64>,
     factor: Factor,
@@ -215,6 +220,7 @@ impl Gp {
             dim,
             x: xs,
             phases,
+            columns: std::sync::OnceLock::new(),
             alpha_y_t: DMatrix::zeros(y.ncols(), 0),
             k_inv_ones: Vec::new(),
             current: Outputs {
@@ -394,6 +400,7 @@ impl Gp {
         let k_self = self.spec.kernel.diag() + noise_var;
         let w_row = self.factor.append(k_col.as_slice(), k_self);
         self.x.extend_from_slice(&xs);
+        self.columns = std::sync::OnceLock::new();
         let n = self.y.nrows();
         let y_old = std::mem::replace(&mut self.y, DMatrix::zeros(0, 0));
         let mut y_new = y_old.insert_row(n, 0.0);
@@ -429,6 +436,14 @@ impl Gp {
                 &self.x[i * d..(i + 1) * d],
                 &self.phases[i * np..(i + 1) * np],
             )
+        })
+    }
+
+    /// The training points by dimension ([`Columns`]).
+    fn columns(&self) -> &Columns {
+        self.columns.get_or_init(|| {
+            let np = 2 * self.spec.kernel.n_periodic();
+            Columns::new(&self.x, self.dim, &self.phases, np)
         })
     }
 
@@ -478,11 +493,12 @@ impl Gp {
         let d = self.dim.max(1);
         let px = self.phases_of(xs);
         let kp = self.spec.kernel.prepared();
+        let cols = self.columns();
+        let mut r2 = vec![0.0; cols.len()];
         for (j, xj) in xs.chunks_exact(d).enumerate() {
-            let pj = &px[self.phase(j)];
-            let col = kt.column_mut(j);
-            for (v, (xi, pi)) in col.into_iter().zip(self.training()) {
-                *v = kp.eval(xi, pi, xj, pj);
+            kp.r2_many(xj, &px[self.phase(j)], cols, &mut r2, None);
+            for (v, r) in kt.column_mut(j).iter_mut().zip(&r2) {
+                *v = kp.value_of(*r);
             }
         }
     }

@@ -8,7 +8,7 @@ use rand_distr::{Distribution, StandardNormal};
 use super::{Gp, Outputs, PointPrediction, Prediction, Whitened, gram};
 use crate::gp::GpError;
 use crate::gp::factor::Factor;
-use crate::gp::kernel::Kernel;
+use crate::gp::kernel::{Kernel, Prepared};
 use crate::gp::product::product;
 
 impl Gp {
@@ -100,15 +100,9 @@ impl Gp {
         let (n, d) = (self.len(), self.dim);
         let mut k = DMatrix::zeros(n, 1);
         let mut dk = DMatrix::zeros(n, d);
-        let mut g = vec![0.0; d];
         let px = self.phases_of(&xs);
         let kp = self.spec.kernel.prepared();
-        for (i, (xi, pi)) in self.training().enumerate() {
-            k[(i, 0)] = kp.eval_grad_a(&xs, &px, xi, pi, &mut g);
-            for (c, gc) in g.iter().enumerate() {
-                dk[(i, c)] = *gc;
-            }
-        }
+        self.cross_with_grad_into(&kp, &xs, &px, k.as_mut_slice(), dk.as_mut_slice());
         let v = self.factor.w_mul(&k);
         Ok(self.point_prediction(&k, &dk, &v, means, alpha_t))
     }
@@ -166,17 +160,18 @@ impl Gp {
         // j, scaled units).
         let mut k = DMatrix::zeros(n, m);
         let mut dk = DMatrix::zeros(n, m * d);
-        let mut g = vec![0.0; d];
         let px = self.phases_of(&xs);
         let kp = self.spec.kernel.prepared();
-        for (j, xj) in xs.chunks_exact(d).enumerate() {
-            let pj = &px[self.phase(j)];
-            for (i, (xi, pi)) in self.training().enumerate() {
-                k[(i, j)] = kp.eval_grad_a(xj, pj, xi, pi, &mut g);
-                for (c, gc) in g.iter().enumerate() {
-                    dk[(i, j * d + c)] = *gc;
-                }
-            }
+        // Column j of k and columns j·d.. of dk are contiguous (column-major).
+        let dks = dk.as_mut_slice().chunks_exact_mut((n * d).max(1));
+        for (((j, xj), kj), dkj) in xs
+            .chunks_exact(d)
+            .enumerate()
+            .zip(k.column_iter_mut())
+            .zip(dks)
+        {
+            let kj = kj.data.into_slice_mut();
+            self.cross_with_grad_into(&kp, xj, &px[self.phase(j)], kj, dkj);
         }
         let mean = product(&outputs.alpha_t, &k);
         let mean_grad = product(&outputs.alpha_t, &dk);
@@ -267,6 +262,32 @@ impl Gp {
         Ok((mean, grad))
     }
 
+    /// k(x, X) into `k` (n) and its gradient in x (scaled units) into `dk` (dimension-major,
+    /// d × n: an n × d column-major matrix) at one scaled point and its phases: the values of
+    /// [`Prepared::eval_grad_a`] for each training point bit for bit, a dimension at a time over
+    /// all of them.
+    pub(super) fn cross_with_grad_into(
+        &self,
+        kp: &Prepared,
+        x: &[f64],
+        px: &[f64],
+        k: &mut [f64],
+        dk: &mut [f64],
+    ) {
+        let cols = self.columns();
+        let n = cols.len();
+        kp.r2_many(x, px, cols, k, Some(dk));
+        let mut factor = vec![0.0; n];
+        for (v, f) in k.iter_mut().zip(factor.iter_mut()) {
+            (*v, *f) = kp.value_and_factor(*v);
+        }
+        for dkc in dk.chunks_exact_mut(n.max(1)) {
+            for (g, f) in dkc.iter_mut().zip(&factor) {
+                *g *= f;
+            }
+        }
+    }
+
     /// One raw point, scaled; anything but d values is an error.
     pub(super) fn one_point(&self, x_raw: &[f64]) -> Result<Vec<f64>, GpError> {
         let xs = self.scale_points(x_raw)?;
@@ -278,40 +299,6 @@ impl Gp {
             });
         }
         Ok(xs)
-    }
-
-    /// Means of every output column (t) and their gradients in the raw inputs (t × d) at one
-    /// point: O(n d t), no variance work.
-    pub fn means_with_grad_for(
-        &self,
-        outputs: &Outputs,
-        x_raw: &[f64],
-    ) -> Result<(Vec<f64>, DMatrix<f64>), GpError> {
-        self.check_alpha(&outputs.alpha_t)?;
-        let xs = self.one_point(x_raw)?;
-        let (d, t) = (self.dim, outputs.alpha_t.nrows());
-        let mut g = vec![0.0; d];
-        // Per output column: the mean, then its d gradient entries (slices, not matrix indexing,
-        // in the loop over the training points).
-        let mut acc = vec![0.0; t * (d + 1)];
-        let px = self.phases_of(&xs);
-        let kp = self.spec.kernel.prepared();
-        let alphas = outputs.alpha_t.as_slice().chunks_exact(t.max(1));
-        for ((xi, pi), a) in self.training().zip(alphas) {
-            let k = kp.eval_grad_a(&xs, &px, xi, pi, &mut g);
-            for (row, ac) in acc.chunks_exact_mut(d + 1).zip(a) {
-                row[0] += ac * k;
-                for (r, gk) in row[1..].iter_mut().zip(&g) {
-                    *r += ac * gk;
-                }
-            }
-        }
-        let scale = &self.spec.scaling.scale;
-        let mean = (0..t)
-            .map(|c| outputs.means[c] + acc[c * (d + 1)])
-            .collect();
-        let grad = DMatrix::from_fn(t, d, |c, col| acc[c * (d + 1) + 1 + col] * scale[col]);
-        Ok((mean, grad))
     }
 
     /// Posterior means of each context's column of `outputs` over a pool of trailing inputs
