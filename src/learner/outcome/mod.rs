@@ -31,6 +31,7 @@ use nalgebra::DMatrix;
 use rand::Rng;
 
 pub mod frame;
+mod ridge;
 mod search;
 
 pub use frame::ImpactFrame;

@@ -1,15 +1,13 @@
 //! The outcome learner's search over θ for many targets at once: a shared screen of candidates
-//! by the mean part of E[R], per target its best candidates and points on its ridge, all scored
-//! in full in one batch, and the polishes of all targets in lockstep.
+//! by the mean part of E[R], per target its best candidates and points on its ridge
+//! ([`super::ridge`]) scored in full in batches, and the polishes of all targets in lockstep.
 
 use nalgebra::DMatrix;
 use rand::Rng;
 
 use super::{OutcomeLearner, RewardObjective, reward_moments};
 use crate::learner::lockstep::{ManyObjective, Start, polish_lockstep};
-use crate::learner::optimise::{
-    Search, SearchBox, maximise, to_array, to_launch, uniform_points, wrap,
-};
+use crate::learner::optimise::{Search, SearchBox, maximise, to_array, to_launch, uniform_points};
 use crate::learner::prefixed;
 use crate::task::{Launch, TargetContext};
 
@@ -46,8 +44,10 @@ impl OutcomeLearner {
     /// that landed near a target is a good start), scored first by the mean part of E[R] alone
     /// (one kernel matrix, means only); each target's [`KEEP`] best are then scored in full —
     /// their variances from the same kernel matrix, once per candidate however many targets keep
-    /// it — with its ridge points (one batched prediction for all targets), and the best `polish`
-    /// of those polished with gradients. A search other than `Polished` runs per target.
+    /// it — with its ridge points (one batched prediction for all targets; a greedy search with one
+    /// polish makes only the variances that can decide a target's best,
+    /// [`OutcomeLearner::candidate_vars`]), and the best `polish` of those polished with gradients.
+    /// A search other than `Polished` runs per target.
     pub(super) fn best_in_env(
         &self,
         env: &[f64],
@@ -55,6 +55,20 @@ impl OutcomeLearner {
         kappa: f64,
         search: Search,
         rng: &mut dyn Rng,
+    ) -> Vec<Launch> {
+        self.best_in_env_with(env, targets, kappa, search, rng, Pruning::Bound)
+    }
+
+    /// [`OutcomeLearner::best_in_env`] with the variances of the scored candidates pruned by
+    /// their bound or all made (the tests hold the two to the same launches).
+    fn best_in_env_with(
+        &self,
+        env: &[f64],
+        targets: &[TargetContext],
+        kappa: f64,
+        search: Search,
+        rng: &mut dyn Rng,
+        pruning: Pruning,
     ) -> Vec<Launch> {
         let Search::Polished {
             candidates,
@@ -99,9 +113,8 @@ impl OutcomeLearner {
         // (launches whose predicted impact is the target) started from the best candidate of
         // each elevation band; the posterior means and Jacobians where ridges start are computed
         // once however many targets start there.
-        let mut starts_at: Vec<Option<MeanGrad>> = vec![None; m];
         let mut kept: Vec<Vec<usize>> = Vec::with_capacity(targets.len());
-        let mut ridges: Vec<Vec<f64>> = Vec::with_capacity(targets.len());
+        let mut ridge_starts: Vec<Vec<usize>> = Vec::with_capacity(targets.len());
         for t in targets {
             let v: Vec<f64> = (0..m)
                 .map(|j| {
@@ -117,34 +130,42 @@ impl OutcomeLearner {
                 idx.truncate(KEEP);
             }
             idx.sort_by(by_value);
-            ridges.push(self.ridge_points(env, t, &pts, &v, &mut starts_at));
+            ridge_starts.push(self.band_starts(&pts, &v));
             kept.push(idx);
         }
-        // The kept candidates' variances, each once however many targets keep it (its mean is
-        // the screen's), and the ridge points' in the same product with the factor, as one
-        // `predict` took them before (never the few-column path: the union alone has KEEP).
-        let mut union: Vec<usize> = kept.iter().flatten().copied().collect();
-        union.sort_unstable();
-        union.dedup();
-        let mut slot = vec![usize::MAX; m];
-        for (k, &j) in union.iter().enumerate() {
-            slot[j] = k;
-        }
+        let ridges = self.ridge_points(env, targets, &pts, &ridge_starts);
         let all_ridges: Vec<f64> = ridges.iter().flatten().copied().collect();
         let Ok(rk) = self.gp.cross_raw(&prefixed(env, &all_ridges, 3)) else {
             return vec![to_launch(&pts); targets.len()];
         };
-        let mut both = DMatrix::zeros(kt.nrows(), union.len() + rk.ncols());
-        for (k, &j) in union.iter().enumerate() {
-            both.set_column(k, &kt.column(j));
-        }
-        both.columns_mut(union.len(), rk.ncols()).copy_from(&rk);
-        let (Ok(mut ridge_mean), Ok(vars)) = (self.gp.means_of(&rk), self.gp.latent_vars_of(&both))
-        else {
+        let Ok(mut ridge_mean) = self.gp.means_of(&rk) else {
             return vec![to_launch(&pts); targets.len()];
         };
         frame.means_to_world(&mut ridge_mean, &all_ridges);
-        let (kept_var, ridge_var) = vars.split_at(union.len());
+        // Per target its scored candidates: its kept ones (columns of `kt`), then its ridge points
+        // (columns of `rk`), each with its posterior mean and launch.
+        let mut offset = 0;
+        let cands_of: Vec<Vec<Cand>> = (kept.iter().zip(&ridges))
+            .map(|(idx, ridge)| {
+                let kept_ones = idx.iter().map(|&j| Cand {
+                    col: Col::Kept(j),
+                    mu: [mean[(0, j)], mean[(1, j)]],
+                    th: &pts[3 * j..3 * j + 3],
+                });
+                let first = offset;
+                offset += ridge.len() / 3;
+                let ridge_ones = ridge.chunks_exact(3).enumerate().map(|(k, th)| Cand {
+                    col: Col::Ridge(first + k),
+                    mu: [ridge_mean[(0, first + k)], ridge_mean[(1, first + k)]],
+                    th,
+                });
+                kept_ones.chain(ridge_ones).collect()
+            })
+            .collect();
+        let prune = pruning == Pruning::Bound && polish <= 1 && kappa == 0.0;
+        let Some(vars) = self.candidate_vars(targets, &cands_of, &kt, &rk, prune) else {
+            return vec![to_launch(&pts); targets.len()];
+        };
         let objectives = RewardObjectives {
             per_target: targets
                 .iter()
@@ -152,29 +173,21 @@ impl OutcomeLearner {
                 .collect(),
         };
         // Per target: its best scored candidate, and its spread-out starts for the polish.
-        let mut offset = 0;
         let mut best: Vec<(Vec<f64>, f64)> = Vec::with_capacity(targets.len());
         let mut starts: Vec<Start> = Vec::new();
-        for (ti, ((t, idx), ridge)) in targets.iter().zip(&kept).zip(&ridges).enumerate() {
+        for (ti, (t, cands)) in targets.iter().zip(&cands_of).enumerate() {
             let obj = &objectives.per_target[ti];
-            let score = |mu: [f64; 2], var: f64, th: &[f64]| {
-                let (mean, var) = reward_moments(&self.reward, t, mu, var, th);
-                obj.combine(mean, var)
-            };
-            let mut cands: Vec<f64> = Vec::with_capacity(3 * idx.len() + ridge.len());
-            let mut values: Vec<f64> = Vec::with_capacity(idx.len() + ridge.len() / 3);
-            for &j in idx {
-                let th = &pts[3 * j..3 * j + 3];
-                cands.extend_from_slice(th);
-                values.push(score([mean[(0, j)], mean[(1, j)]], kept_var[slot[j]], th));
-            }
-            for (k, th) in ridge.chunks_exact(3).enumerate() {
-                let u = offset + k;
-                cands.extend_from_slice(th);
-                let mu = [ridge_mean[(0, u)], ridge_mean[(1, u)]];
-                values.push(score(mu, ridge_var[u], th));
-            }
-            offset += ridge.len() / 3;
+            let cs: Vec<f64> = cands.iter().flat_map(|c| c.th.iter().copied()).collect();
+            let values: Vec<f64> = (cands.iter())
+                .map(|c| match vars.get(c.col) {
+                    Some(var) => {
+                        let (mean, var) = reward_moments(&self.reward, t, c.mu, var, c.th);
+                        obj.combine(mean, var)
+                    }
+                    None => f64::NEG_INFINITY,
+                })
+                .collect();
+            let cands = cs;
             let (values, points) = spread_out(&self.sbox, &values, &cands, polish.max(1));
             best.push((points[..3].to_vec(), values[0]));
             let pairs = values.iter().zip(points.chunks_exact(3)).take(polish);
@@ -193,86 +206,154 @@ impl OutcomeLearner {
         best.into_iter().map(|(x, _)| to_launch(&x)).collect()
     }
 
-    /// Points on the ridge of `target` (row-major, 3 per point): from the best of `pts` (by
-    /// `values`) in each of [`BANDS`] elevation bands, Gauss–Newton steps in (azimuth, speed) at
-    /// that elevation towards a predicted impact on the target (the posterior mean's Jacobian,
-    /// steps capped, speed kept in the box). The ridge is thin in θ (two equations in three
-    /// unknowns), so random candidates seldom lie on it; along it the penalties and the variance
-    /// decide, and the polish takes over.
-    fn ridge_points(
+    /// The latent variances of the targets' scored candidates, each candidate's once however
+    /// many targets score it, in products with the factor of more than five columns (the
+    /// blocked path, whose values do not depend on which other columns it is given: those of
+    /// one `predict` of all of them, bit for bit). With `prune` — each target's best scored
+    /// candidate is all that is kept (one greedy polish: κ = 0) — only the variances that can
+    /// decide it are made: E[R] falls with the variance, so its value without it bounds a candidate from
+    /// above; first each target's candidate of the highest bound, then those whose bound reaches
+    /// the best value found (on 64 targets at 400 shots, about one more a target of its 40).
+    fn candidate_vars(
         &self,
-        env: &[f64],
-        target: &TargetContext,
-        pts: &[f64],
-        values: &[f64],
-        starts_at: &mut [Option<MeanGrad>],
-    ) -> Vec<f64> {
-        let (lo, width) = (self.sbox.lo[0], self.sbox.width(0));
-        let e = env.len();
-        let mut best: Vec<Option<usize>> = vec![None; BANDS];
-        for (j, th) in pts.chunks_exact(3).enumerate() {
-            let band = (((th[0] - lo) / width.max(1e-300)) * BANDS as f64) as usize;
-            let slot = &mut best[band.min(BANDS - 1)];
-            if slot.is_none_or(|b| values[j] > values[b]) {
-                *slot = Some(j);
-            }
-        }
-        let mut out = Vec::with_capacity(3 * BANDS);
-        let at = |x: &[f64; 3]| {
-            let (mut mu, mut g) = self
-                .gp
-                .means_with_grad_for(self.gp.outputs_ref(), &prefixed(env, x, 3))
-                .ok()?;
-            self.config.frame.point_to_world(&mut mu, &mut g, x, e);
-            Some((mu, g))
+        targets: &[TargetContext],
+        cands_of: &[Vec<Cand>],
+        kt: &DMatrix<f64>,
+        rk: &DMatrix<f64>,
+        prune: bool,
+    ) -> Option<CandidateVars> {
+        let mut vars = CandidateVars {
+            kept: vec![None; kt.ncols()],
+            ridge: vec![None; rk.ncols()],
         };
-        for j in best.into_iter().flatten() {
-            let mut x = [pts[3 * j], pts[3 * j + 1], pts[3 * j + 2]];
-            for step in 0..RIDGE_STEPS {
-                let found = if step == 0 {
-                    if starts_at[j].is_none() {
-                        starts_at[j] = at(&x);
-                    }
-                    starts_at[j].clone()
-                } else {
-                    at(&x)
-                };
-                let Some((mu, g)) = found else {
-                    break;
-                };
-                let r = [mu[0] - target.x_m, mu[1] - target.y_m];
-                if r[0].hypot(r[1]) < RIDGE_TOL_M {
-                    break;
-                }
-                let (j00, j01, j10, j11) =
-                    (g[(0, e + 1)], g[(0, e + 2)], g[(1, e + 1)], g[(1, e + 2)]);
-                let det = j00 * j11 - j01 * j10;
-                if !det.is_finite() || det.abs() < 1e-12 {
-                    break;
-                }
-                let da = (-(j11 * r[0] - j01 * r[1]) / det).clamp(-0.5, 0.5);
-                let dv = (-(-j10 * r[0] + j00 * r[1]) / det).clamp(-1.0, 1.0);
-                x[1] = if self.sbox.periodic[1] {
-                    wrap(x[1] + da, self.sbox.lo[1], self.sbox.width(1))
-                } else {
-                    (x[1] + da).clamp(self.sbox.lo[1], self.sbox.hi[1])
-                };
-                x[2] = (x[2] + dv).clamp(self.sbox.lo[2], self.sbox.hi[2]);
-            }
-            out.extend(x);
+        let mut all: Vec<Col> = cands_of.iter().flatten().map(|c| c.col).collect();
+        all.sort_unstable();
+        all.dedup();
+        let bound =
+            |t: &TargetContext, c: &Cand| reward_moments(&self.reward, t, c.mu, 0.0, c.th).0;
+        let bounds: Vec<Vec<f64>> = (targets.iter().zip(cands_of))
+            .map(|(t, cs)| cs.iter().map(|c| bound(t, c)).collect())
+            .collect();
+        let prune = prune
+            && self.reward.scale * self.reward.distance_sq >= 0.0
+            && all.len() > FEW_COLUMNS
+            && bounds.iter().flatten().all(|b| b.is_finite());
+        if !prune {
+            self.fill_vars(&all, &all, kt, rk, &mut vars)?;
+            return Some(vars);
         }
-        out
+        let mut first: Vec<Col> = (cands_of.iter().zip(&bounds))
+            .filter_map(|(cs, bs)| {
+                let top = (0..bs.len()).reduce(|a, b| if bs[b] > bs[a] { b } else { a })?;
+                Some(cs[top].col)
+            })
+            .collect();
+        first.sort_unstable();
+        first.dedup();
+        self.fill_vars(&first, &all, kt, rk, &mut vars)?;
+        let mut second: Vec<Col> = Vec::new();
+        for ((t, cs), bs) in targets.iter().zip(cands_of).zip(&bounds) {
+            let best = (cs.iter())
+                .filter_map(|c| {
+                    let var = vars.get(c.col)?;
+                    Some(reward_moments(&self.reward, t, c.mu, var, c.th).0)
+                })
+                .fold(f64::NEG_INFINITY, f64::max);
+            second.extend(
+                (cs.iter().zip(bs))
+                    .filter(|(c, b)| **b >= best && vars.get(c.col).is_none())
+                    .map(|(c, _)| c.col),
+            );
+        }
+        second.sort_unstable();
+        second.dedup();
+        if !second.is_empty() {
+            self.fill_vars(&second, &all, kt, rk, &mut vars)?;
+        }
+        Some(vars)
+    }
+
+    /// The variances of the candidates `cols` into `vars`, in one product with the factor;
+    /// topped up from `all` (which has more than [`FEW_COLUMNS`] when pruning) to more than
+    /// [`FEW_COLUMNS`] columns, so that it takes the blocked path.
+    fn fill_vars(
+        &self,
+        cols: &[Col],
+        all: &[Col],
+        kt: &DMatrix<f64>,
+        rk: &DMatrix<f64>,
+        vars: &mut CandidateVars,
+    ) -> Option<()> {
+        let mut cols = cols.to_vec();
+        for c in all {
+            if cols.len() > FEW_COLUMNS {
+                break;
+            }
+            if !cols.contains(c) {
+                cols.push(*c);
+            }
+        }
+        let mut both = DMatrix::zeros(kt.nrows(), cols.len());
+        for (k, c) in cols.iter().enumerate() {
+            match *c {
+                Col::Kept(j) => both.set_column(k, &kt.column(j)),
+                Col::Ridge(u) => both.set_column(k, &rk.column(u)),
+            }
+        }
+        let got = self.gp.latent_vars_of(&both).ok()?;
+        for (c, v) in cols.iter().zip(got) {
+            match *c {
+                Col::Kept(j) => vars.kept[j] = Some(v),
+                Col::Ridge(u) => vars.ridge[u] = Some(v),
+            }
+        }
+        Some(())
     }
 }
 
-/// The posterior means of the impact and their Jacobian at one point.
-type MeanGrad = (Vec<f64>, DMatrix<f64>);
+/// A scored candidate's kernel column: the screen's (`kt`, by candidate) or a ridge point's
+/// (`rk`, in the order of all targets' ridge points).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Col {
+    Kept(usize),
+    Ridge(usize),
+}
 
-/// Elevation bands of the ridge search, and its Gauss–Newton steps.
-const BANDS: usize = 16;
-const RIDGE_STEPS: usize = 4;
-/// A ridge point closer than this to its target (predicted impact, m) takes no further step.
-const RIDGE_TOL_M: f64 = 1e-3;
+/// One target's scored candidate: its column, posterior mean (world x, y) and launch.
+struct Cand<'a> {
+    col: Col,
+    mu: [f64; 2],
+    th: &'a [f64],
+}
+
+/// Whether [`OutcomeLearner::best_in_env_with`] makes only the variances that can decide a
+/// greedy target's best candidate ([`OutcomeLearner::candidate_vars`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Pruning {
+    Bound,
+    /// Every variance made: what the tests hold the pruned search to.
+    #[cfg(test)]
+    Off,
+}
+
+/// The latent variances made so far, by column.
+struct CandidateVars {
+    kept: Vec<Option<f64>>,
+    ridge: Vec<Option<f64>>,
+}
+
+impl CandidateVars {
+    fn get(&self, c: Col) -> Option<f64> {
+        match c {
+            Col::Kept(j) => self.kept[j],
+            Col::Ridge(u) => self.ridge[u],
+        }
+    }
+}
+
+/// Up to this many columns the product with the factor takes its few-column path, whose sums
+/// run in another order: the variance searches compare are never made there.
+const FEW_COLUMNS: usize = 5;
 
 /// Candidates per target scored in full (with the variance) after the mean-only screen.
 const KEEP: usize = 24;
@@ -392,6 +473,66 @@ mod tests {
                 c.map(|c| c.launch).unwrap_or_else(|e| panic!("{e}"))
             };
             assert_eq!(launch(chosen), launch(chosen_without), "training, {e}");
+        }
+    }
+    /// The greedy search that makes only the variances that can decide each target's best
+    /// candidate ends where the one that makes all of them ends, bit for bit: on three paper
+    /// worlds at 30 and 200 noisy shots, and in `powder`'s environments, for the 64 grid targets.
+    /// A bound that is not one (a candidate left out that would have been best) moves a launch.
+    #[test]
+    fn pruned_variances_change_no_greedy_search() {
+        use crate::learner::optimise::Search;
+        use crate::sim::Record;
+        let search = Search::Polished {
+            candidates: 512,
+            polish: 1,
+            iters: 15,
+        };
+        for (name, seed) in [("paper", 1), ("paper", 2), ("paper", 3), ("powder", 1)] {
+            let w = World::load(name, seed).unwrap_or_else(|e| panic!("{e}"));
+            let config = OutcomeConfig::new(Settings::Tuned, &w.env_length_scales());
+            let mut learner =
+                OutcomeLearner::new(config, w.launch, w.reward).unwrap_or_else(|e| panic!("{e}"));
+            let sim = Physics::Analytic.backend(&w);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let env_of = |k: usize| match w.environment {
+                Some(_) => EnvContext(vec![0.8 + 0.1 * (k % 5) as f64]),
+                None => EnvContext::default(),
+            };
+            let launches = crate::sim::parity::random_launches(&w.launch, 200, seed + 10);
+            let grid: Vec<TargetContext> =
+                w.evaluation_contexts(8).iter().map(|c| c.target).collect();
+            for (k, l) in launches.iter().enumerate() {
+                let env = env_of(k);
+                // Noise on the launch as the environment flies it, stored under the command.
+                let mut shot = sim
+                    .shoot(&w.flown(l, &env), &w.noise, &mut rng, Record::ImpactOnly)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                shot.commanded = *l;
+                let ctx = Context {
+                    target: grid[k % grid.len()],
+                    env,
+                };
+                learner
+                    .observe(&ctx, &shot, 0.0)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                if k + 1 != 30 && k + 1 != 200 {
+                    continue;
+                }
+                for env in [env_of(0), env_of(3)] {
+                    let run = |pruning| {
+                        let mut r = ChaCha8Rng::seed_from_u64(5);
+                        learner.best_in_env_with(&env.0, &grid, 0.0, search, &mut r, pruning)
+                    };
+                    assert_eq!(
+                        run(super::Pruning::Bound),
+                        run(super::Pruning::Off),
+                        "{name} {seed}, {} shots, environment {:?}",
+                        k + 1,
+                        env.0
+                    );
+                }
+            }
         }
     }
 }
