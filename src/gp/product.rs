@@ -11,7 +11,7 @@
 use nalgebra::DMatrix;
 
 /// Output columns computed together.
-const LANES: usize = 4;
+const LANES: usize = 8;
 
 /// Above this in every dimension nalgebra takes its blocked kernel ([`product`] then defers to it).
 const SMALL_DIM: usize = 5;
