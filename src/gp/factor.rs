@@ -16,7 +16,7 @@ const BLOCK: usize = 64;
 /// vector by vector with no packing of W's blocks: for so few vectors the packing costs more than
 /// the product (measured at n = 400: W·b 21 µs, c·W 29 µs; blocked, 2 to 5 rows of C took
 /// 200–260 µs, 6 to 8 about 55 µs).
-const FEW: usize = 5;
+pub const FEW: usize = 5;
 
 /// The dot product of each row's tail `row[from..]` with `b`, into `out`: per row four partial
 /// sums over the whole chunks of four (they vectorise; one sum is a chain of dependent

@@ -10,21 +10,10 @@ use crate::gp::GpError;
 pub type MeanGrad = (Vec<f64>, DMatrix<f64>);
 
 impl Gp {
-    /// Means of every output column and their gradients in the raw inputs at one point:
-    /// O(n d t), no variance work.
-    pub fn means_with_grad_for(
-        &self,
-        outputs: &Outputs,
-        x_raw: &[f64],
-    ) -> Result<MeanGrad, GpError> {
-        self.one_point(x_raw)?;
-        let mut all = self.means_with_grad_many(outputs, x_raw)?;
-        Ok(all.remove(0))
-    }
-
-    /// [`Gp::means_with_grad_for`] at each of m raw points (row-major m × d), each point's values
-    /// bit for bit those of the one-point call: one kernel row and its gradient a point, every
-    /// sum over the training points in their order.
+    /// Means of every output column and their gradients in the raw inputs (t × d) at each of m
+    /// raw points (row-major m × d), with no variance work: one kernel row and its gradient a
+    /// point (O(n d)), every sum over the training points in their order — a point's values do
+    /// not depend on the other points asked with it.
     pub fn means_with_grad_many(
         &self,
         outputs: &Outputs,

@@ -177,7 +177,7 @@ impl OutcomeLearner {
         let mut starts: Vec<Start> = Vec::new();
         for (ti, (t, cands)) in targets.iter().zip(&cands_of).enumerate() {
             let obj = &objectives.per_target[ti];
-            let cs: Vec<f64> = cands.iter().flat_map(|c| c.th.iter().copied()).collect();
+            let points: Vec<f64> = cands.iter().flat_map(|c| c.th.iter().copied()).collect();
             let values: Vec<f64> = (cands.iter())
                 .map(|c| match vars.get(c.col) {
                     Some(var) => {
@@ -187,8 +187,7 @@ impl OutcomeLearner {
                     None => f64::NEG_INFINITY,
                 })
                 .collect();
-            let cands = cs;
-            let (values, points) = spread_out(&self.sbox, &values, &cands, polish.max(1));
+            let (values, points) = spread_out(&self.sbox, &values, &points, polish.max(1));
             best.push((points[..3].to_vec(), values[0]));
             let pairs = values.iter().zip(points.chunks_exact(3)).take(polish);
             starts.extend(pairs.map(|(v, x)| Start {
@@ -211,9 +210,10 @@ impl OutcomeLearner {
     /// blocked path, whose values do not depend on which other columns it is given: those of
     /// one `predict` of all of them, bit for bit). With `prune` — each target's best scored
     /// candidate is all that is kept (one greedy polish: κ = 0) — only the variances that can
-    /// decide it are made: E[R] falls with the variance, so its value without it bounds a candidate from
-    /// above; first each target's candidate of the highest bound, then those whose bound reaches
-    /// the best value found (on 64 targets at 400 shots, about one more a target of its 40).
+    /// decide it are made: E[R] falls with the variance, so its value without it bounds a
+    /// candidate from above; first each target's candidate of the highest bound, then those whose
+    /// bound reaches the best value found (on 64 targets at 400 shots, about one more a target of
+    /// its 40).
     fn candidate_vars(
         &self,
         targets: &[TargetContext],
@@ -229,16 +229,21 @@ impl OutcomeLearner {
         let mut all: Vec<Col> = cands_of.iter().flatten().map(|c| c.col).collect();
         all.sort_unstable();
         all.dedup();
-        let bound =
-            |t: &TargetContext, c: &Cand| reward_moments(&self.reward, t, c.mu, 0.0, c.th).0;
-        let bounds: Vec<Vec<f64>> = (targets.iter().zip(cands_of))
-            .map(|(t, cs)| cs.iter().map(|c| bound(t, c)).collect())
-            .collect();
-        let prune = prune
+        let bounds: Vec<Vec<f64>> = if prune
             && self.reward.scale * self.reward.distance_sq >= 0.0
             && all.len() > FEW_COLUMNS
-            && bounds.iter().flatten().all(|b| b.is_finite());
-        if !prune {
+        {
+            (targets.iter().zip(cands_of))
+                .map(|(t, cs)| {
+                    (cs.iter())
+                        .map(|c| reward_moments(&self.reward, t, c.mu, 0.0, c.th).0)
+                        .collect()
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        if bounds.is_empty() || !bounds.iter().flatten().all(|b| b.is_finite()) {
             self.fill_vars(&all, &all, kt, rk, &mut vars)?;
             return Some(vars);
         }
@@ -352,8 +357,8 @@ impl CandidateVars {
 }
 
 /// Up to this many columns the product with the factor takes its few-column path, whose sums
-/// run in another order: the variance searches compare are never made there.
-const FEW_COLUMNS: usize = 5;
+/// run in another order: the variances a pruned search compares are never made there.
+const FEW_COLUMNS: usize = crate::gp::factor::FEW;
 
 /// Candidates per target scored in full (with the variance) after the mean-only screen.
 const KEEP: usize = 24;
