@@ -2,7 +2,9 @@
 //! azimuth (periodic), speed), squared-exponential ARD. Inputs are seeded and built in memory.
 //! Groups: append one point; refactor from scratch; solve 64 right-hand sides against the factor;
 //! predict mean and variance at 1024 candidates; one log-marginal-likelihood evaluation with its
-//! gradient; a full multi-start fit (n ≤ 400; 2 starts × 15 iterations).
+//! gradient; a full multi-start fit (n ≤ 400; 2 starts × 15 iterations); the few-vector products a
+//! polish and a screen make (two-output means at 912 points, W·B and C·W with two vectors, the
+//! prediction with gradients at two points).
 
 use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -141,8 +143,38 @@ fn full_fit(c: &mut Criterion) {
     g.finish();
 }
 
+fn few_vectors(c: &mut Criterion) {
+    let mut g = c.benchmark_group("few-vector products");
+    for n in [100, 400] {
+        let (x, y) = data(n, 2);
+        let gp = Gp::new(spec(), &x, y).unwrap_or_else(|e| panic!("{e}"));
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let alpha_t = DMatrix::from_fn(2, n, |_, _| rng.random::<f64>() - 0.5);
+        let kt = DMatrix::from_fn(n, 912, |_, _| rng.random::<f64>());
+        let b2 = DMatrix::from_fn(n, 2, |_, _| rng.random::<f64>() - 0.5);
+        let c2 = b2.transpose();
+        let two = points(&mut rng, 2);
+        g.bench_with_input(BenchmarkId::new("means (2 x n)(n x 912)", n), &n, |b, _| {
+            b.iter(|| fcps::gp::product::product(black_box(&alpha_t), black_box(&kt)))
+        });
+        g.bench_with_input(BenchmarkId::new("W B, 2 columns", n), &n, |b, _| {
+            b.iter(|| gp.factor().w_mul(black_box(&b2)))
+        });
+        g.bench_with_input(BenchmarkId::new("C W, 2 rows", n), &n, |b, _| {
+            b.iter(|| gp.factor().mul_w(black_box(&c2)))
+        });
+        g.bench_with_input(
+            BenchmarkId::new("predict with gradients, 2 points", n),
+            &n,
+            |b, _| b.iter(|| gp.predict_with_grad_many(black_box(&two))),
+        );
+    }
+    g.finish();
+}
+
 criterion_group!(
     benches,
+    few_vectors,
     append,
     refactor,
     solve64,

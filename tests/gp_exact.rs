@@ -162,7 +162,9 @@ fn triangular_products_with_few_vectors_sum_as_one_vector_at_a_time() {
     // the sum of one vector alone: W·b by axpy down W's columns in order, c·W by the
     // four-partial-sum dot of c's tail with W's column.
     let mut rng = ChaCha8Rng::seed_from_u64(8);
-    for n in [1, 3, 4, 7, 61] {
+    // n around the four columns a pass takes (the triangle, the last columns alone) and a
+    // column's chunks of four.
+    for n in [1, 2, 3, 4, 5, 7, 8, 9, 11, 61, 64, 130] {
         let x: Vec<f64> = (0..3 * n).map(|_| rng.random_range(-2.0..2.0)).collect();
         let k = fcps::gp::model::gram(
             &Stationary::new(Profile::Matern52, vec![0.7, 0.9, 1.2], 1.1),

@@ -7,6 +7,7 @@
 //! W is lower triangular, so products with it are computed block by block over its non-zero part.
 
 use nalgebra::{DMatrix, DVector};
+use wide::f64x4;
 
 use super::GpError;
 
@@ -35,24 +36,87 @@ fn dot_rows(rows: &[&[f64]], from: usize, b: &[f64], out: &mut [f64; FEW]) {
 
 fn dots<const R: usize>(rows: &[&[f64]], from: usize, b: &[f64], out: &mut [f64; FEW]) {
     let a: [&[f64]; R] = std::array::from_fn(|r| &rows[r][from..]);
-    let mut acc = [[0.0; 4]; R];
+    let mut acc = [f64x4::ZERO; R];
     let whole = b.len() / 4 * 4;
     for (i, y) in b[..whole].chunks_exact(4).enumerate() {
+        let y = four(y);
         for (ar, acc) in a.iter().zip(acc.iter_mut()) {
-            let x = &ar[4 * i..4 * i + 4];
-            for k in 0..4 {
-                acc[k] += x[k] * y[k];
-            }
+            *acc += four(&ar[4 * i..4 * i + 4]) * y;
         }
     }
     for r in 0..R {
-        let tail: f64 = a[r][whole..]
-            .iter()
-            .zip(&b[whole..])
-            .map(|(x, y)| x * y)
-            .sum();
-        let acc = &acc[r];
-        out[r] = (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail;
+        out[r] = finish(acc[r], &a[r][whole..], &b[whole..]);
+    }
+}
+
+/// Four values as one vector (`x` has four).
+fn four(x: &[f64]) -> f64x4 {
+    f64x4::new(std::array::from_fn(|k| x[k]))
+}
+
+/// A dot product from its four partial sums and the tail past the whole chunks:
+/// (s₀ + s₁) + (s₂ + s₃) + Σ tail.
+fn finish(acc: f64x4, a: &[f64], b: &[f64]) -> f64 {
+    let tail: f64 = a.iter().zip(b).map(|(x, y)| x * y).sum();
+    let s = acc.to_array();
+    (s[0] + s[1]) + (s[2] + s[3]) + tail
+}
+
+/// Columns of W the few-vector product W·B takes in one pass.
+const TRI: usize = 4;
+/// Columns of W whose dots with the rows of C the few-vector product C·W makes side by side.
+const TRI_DOTS: usize = 2;
+
+/// [`dot_rows`] for the columns j0 and j0 + 4 at once (`wc[q]` = W[j0 + 4q.., j0 + 4q]), into
+/// `out[q]`: each column's dots with the same partial sums in the same order as [`dot_rows`]
+/// gives them alone, their chains side by side.
+fn dot_rows_tri(
+    rows: &[&[f64]],
+    j0: usize,
+    wc: &[&[f64]; TRI_DOTS],
+    out: &mut [[f64; FEW]; TRI_DOTS],
+) {
+    match rows.len() {
+        0 => {}
+        1 => dots_tri::<1>(rows, j0, wc, out),
+        2 => dots_tri::<2>(rows, j0, wc, out),
+        3 => dots_tri::<3>(rows, j0, wc, out),
+        4 => dots_tri::<4>(rows, j0, wc, out),
+        _ => dots_tri::<FEW>(rows, j0, wc, out),
+    }
+}
+
+fn dots_tri<const R: usize>(
+    rows: &[&[f64]],
+    j0: usize,
+    wc: &[&[f64]; TRI_DOTS],
+    out: &mut [[f64; FEW]; TRI_DOTS],
+) {
+    let mut acc = [[f64x4::ZERO; R]; TRI_DOTS];
+    // Whole chunks of four every column has (the last column is the shortest).
+    let common = wc[TRI_DOTS - 1].len() / 4;
+    let a: [[&[f64]; R]; TRI_DOTS] =
+        std::array::from_fn(|q| std::array::from_fn(|r| &rows[r][j0 + 4 * q..]));
+    for i in 0..common {
+        for q in 0..TRI_DOTS {
+            let y = four(&wc[q][4 * i..4 * i + 4]);
+            for r in 0..R {
+                acc[q][r] += four(&a[q][r][4 * i..4 * i + 4]) * y;
+            }
+        }
+    }
+    for q in 0..TRI_DOTS {
+        let b = wc[q];
+        let whole = b.len() / 4 * 4;
+        for i in common..whole / 4 {
+            let y = four(&b[4 * i..4 * i + 4]);
+            for r in 0..R {
+                acc[q][r] += four(&a[q][r][4 * i..4 * i + 4]) * y;
+            }
+        }
+        for r in 0..R {
+            out[q][r] = finish(acc[q][r], &a[q][r][whole..], &b[whole..]);
+        }
     }
 }
 
@@ -180,13 +244,42 @@ impl Factor {
         let mut out = DMatrix::zeros(n, m);
         if m <= FEW {
             // Column by column of W (contiguous below the diagonal): out[.., c] += W[j.., j] ·
-            // b[j, c], each column of W read once for every right-hand side. Every output adds
-            // its terms in the order of j, as one right-hand side at a time did.
+            // b[j, c], each output adding its terms in the order of j, as one right-hand side at
+            // a time did. Four columns of W a pass: below their triangle each output takes its
+            // four terms in one read and write.
             let cap = self.w.nrows();
             let w = self.w.as_slice();
             let o = out.as_mut_slice();
-            for j in 0..n {
-                let wj = &w[j * cap + j..j * cap + n];
+            let col = |j: usize| &w[j * cap..j * cap + n];
+            let mut j0 = 0;
+            while j0 + TRI <= n {
+                let wc: [&[f64]; TRI] = std::array::from_fn(|q| col(j0 + q));
+                for c in 0..m {
+                    let bj: [f64; TRI] = std::array::from_fn(|q| b[(j0 + q, c)]);
+                    let oc = &mut o[c * n..(c + 1) * n];
+                    // The triangle: row j0 + i takes the columns up to its own.
+                    for i in 0..TRI {
+                        for q in 0..=i {
+                            oc[j0 + i] += bj[q] * wc[q][j0 + i];
+                        }
+                    }
+                    let from = j0 + TRI;
+                    let (y, w0, w1, w2, w3) = (
+                        &mut oc[from..],
+                        &wc[0][from..],
+                        &wc[1][from..],
+                        &wc[2][from..],
+                        &wc[3][from..],
+                    );
+                    for i in 0..y.len() {
+                        y[i] = (((y[i] + bj[0] * w0[i]) + bj[1] * w1[i]) + bj[2] * w2[i])
+                            + bj[3] * w3[i];
+                    }
+                }
+                j0 += TRI;
+            }
+            for j in j0..n {
+                let wj = &col(j)[j..];
                 for c in 0..m {
                     let bj = b[(j, c)];
                     for (y, x) in o[c * n + j..(c + 1) * n].iter_mut().zip(wj) {
@@ -217,15 +310,34 @@ impl Factor {
         let mut out = DMatrix::zeros(m, n);
         if m <= FEW {
             // (C W)[r, j] = C[r, j..] · W[j.., j]: dots of contiguous slices (C transposed
-            // first), every row's against one column of W read once.
+            // first), every row's against one column of W read once; four columns' dots side by
+            // side (each its own partial sums, in its own order: [`dot_rows`]).
             let ct = c.transpose();
             let cap = self.w.nrows();
             let w = self.w.as_slice();
             let rows: Vec<&[f64]> = ct.as_slice().chunks_exact(n.max(1)).take(m).collect();
-            let mut dots = [0.0; FEW];
-            for j in 0..n {
-                dot_rows(&rows, j, &w[j * cap + j..j * cap + n], &mut dots);
-                for (r, v) in dots.iter().take(m).enumerate() {
+            let mut dots = [[0.0; FEW]; TRI_DOTS];
+            // Columns j and j + 4 side by side: their chunks of four fall on the same elements
+            // of C's rows.
+            let mut j0 = 0;
+            while j0 + 8 <= n {
+                for j in j0..j0 + 4 {
+                    let wc: [&[f64]; TRI_DOTS] = std::array::from_fn(|q| {
+                        let jq = j + 4 * q;
+                        &w[jq * cap + jq..jq * cap + n]
+                    });
+                    dot_rows_tri(&rows, j, &wc, &mut dots);
+                    for (q, d) in dots.iter().enumerate() {
+                        for (r, v) in d.iter().take(m).enumerate() {
+                            out[(r, j + 4 * q)] = *v;
+                        }
+                    }
+                }
+                j0 += 8;
+            }
+            for j in j0..n {
+                dot_rows(&rows, j, &w[j * cap + j..j * cap + n], &mut dots[0]);
+                for (r, v) in dots[0].iter().take(m).enumerate() {
                     out[(r, j)] = *v;
                 }
             }

@@ -31,8 +31,67 @@ pub fn product(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
         return out;
     }
     let (a, bs) = (a.as_slice(), b.as_slice());
-    // Per block of columns: b's rows interleaved (row i of the block at i·LANES), and the running
-    // sums of each output row, LANES at a time.
+    let o = out.as_mut_slice();
+    match t {
+        1 => columns::<1>(a, bs, n, o),
+        2 => columns::<2>(a, bs, n, o),
+        _ => interleaved(a, bs, t, n, o),
+    }
+    out
+}
+
+/// One or two output rows (t = `T`): [`LANES`] columns of b read in place side by side, the
+/// running sums in registers — no copy of b.
+fn columns<const T: usize>(a: &[f64], bs: &[f64], n: usize, out: &mut [f64]) {
+    let m = bs.len() / n;
+    let mut j0 = 0;
+    while j0 + LANES <= m {
+        let cols: [&[f64]; LANES] = std::array::from_fn(|q| &bs[(j0 + q) * n..(j0 + q + 1) * n]);
+        let mut acc = [[0.0; LANES]; T];
+        for (r, sums) in acc.iter_mut().enumerate() {
+            for (s, col) in sums.iter_mut().zip(&cols) {
+                *s = a[r] * col[0];
+            }
+        }
+        for i in 1..n {
+            let bv: [f64; LANES] = std::array::from_fn(|q| cols[q][i]);
+            let ai = &a[i * T..(i + 1) * T];
+            for (sums, ar) in acc.iter_mut().zip(ai) {
+                for (s, bv) in sums.iter_mut().zip(&bv) {
+                    *s += ar * bv;
+                }
+            }
+        }
+        for (q, outs) in out[j0 * T..(j0 + LANES) * T]
+            .chunks_exact_mut(T)
+            .enumerate()
+        {
+            for (o, sums) in outs.iter_mut().zip(&acc) {
+                *o = sums[q];
+            }
+        }
+        j0 += LANES;
+    }
+    // The last columns, one at a time.
+    for j in j0..m {
+        let col = &bs[j * n..(j + 1) * n];
+        let mut acc = [0.0; T];
+        for (s, ar) in acc.iter_mut().zip(a) {
+            *s = ar * col[0];
+        }
+        for (i, bv) in col.iter().enumerate().skip(1) {
+            for (s, ar) in acc.iter_mut().zip(&a[i * T..(i + 1) * T]) {
+                *s += ar * bv;
+            }
+        }
+        out[j * T..(j + 1) * T].copy_from_slice(&acc);
+    }
+}
+
+/// Any number of output rows: per block of [`LANES`] columns, b's rows interleaved (row i of the
+/// block at i·LANES) and the running sums of each output row, LANES at a time.
+fn interleaved(a: &[f64], bs: &[f64], t: usize, n: usize, out: &mut [f64]) {
+    let m = bs.len() / n;
     let mut block = vec![0.0; n * LANES];
     let mut acc = vec![0.0; t * LANES];
     let mut j0 = 0;
@@ -60,10 +119,9 @@ pub fn product(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
         }
         for (r, sums) in acc.chunks_exact(LANES).enumerate() {
             for (q, s) in sums.iter().take(w).enumerate() {
-                out[(r, j0 + q)] = *s;
+                out[(j0 + q) * t + r] = *s;
             }
         }
         j0 += w;
     }
-    out
 }
