@@ -296,51 +296,6 @@ fn gradients_at_many_points_at_once_equal_one_point_at_a_time() {
     assert!(model_of_dim_zero_is_refused());
 }
 
-/// The means and their gradients alone, many points at once: the full one-point prediction's to
-/// rounding (for two outputs, the unrolled sums; for three, the general ones), each point's values
-/// the same bit for bit whatever points are asked with it, and a ragged batch an error.
-#[test]
-fn means_with_gradients_alone_equal_the_full_prediction() {
-    let mut rng = ChaCha8Rng::seed_from_u64(8);
-    let x = random_points(&mut rng, 150, 3, -3.0, 3.0);
-    for t in [2, 3] {
-        let y = outputs(&mut rng, 150, t);
-        for profile in [Profile::SquaredExp, Profile::Matern52] {
-            let model = gp(spec(profile, PriorMean::OutputMean), &x, y.clone());
-            let pts = random_points(&mut rng, 9, 3, -3.5, 3.5);
-            let many = model
-                .means_with_grad_many(model.outputs_ref(), &pts)
-                .unwrap_or_else(|e| panic!("{e}"));
-            assert_eq!(many.len(), 9);
-            for (j, (mean, grad)) in many.iter().enumerate() {
-                let p = &pts[3 * j..3 * j + 3];
-                let full = model.predict_with_grad(p).unwrap_or_else(|e| panic!("{e}"));
-                let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (1.0 + b.abs());
-                for c in 0..t {
-                    assert!(close(mean[c], full.mean[c]), "t {t}, mean {j},{c}");
-                    for i in 0..3 {
-                        assert!(
-                            close(grad[(c, i)], full.mean_grad[(c, i)]),
-                            "t {t}, grad {j},{c},{i}"
-                        );
-                    }
-                }
-                let alone = model
-                    .means_with_grad_many(model.outputs_ref(), p)
-                    .unwrap_or_else(|e| panic!("{e}"));
-                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(&alone[0].0), bits(mean), "t {t}, alone {j}");
-                assert_eq!(bits(alone[0].1.as_slice()), bits(grad.as_slice()));
-            }
-            assert!(
-                model
-                    .means_with_grad_many(model.outputs_ref(), &pts[..4])
-                    .is_err()
-            );
-        }
-    }
-}
-
 /// A GP over no inputs has no gradient to give: a shape error, not a panic.
 fn model_of_dim_zero_is_refused() -> bool {
     let spec = GpSpec {

@@ -5,7 +5,9 @@
 //! - [`product`] equals nalgebra's `a * b` for every shape, the few-row ones it computes itself
 //!   and the ones it leaves to nalgebra's blocked kernel;
 //! - means and variances from one kernel matrix, and the kept predictions and their gradients,
-//!   equal `predict`'s and the fresh ones.
+//!   equal `predict`'s and the fresh ones;
+//! - the means with gradients of many points equal each point's alone (and the full prediction's
+//!   to rounding).
 
 use std::f64::consts::TAU;
 
@@ -326,5 +328,54 @@ fn kept_predictions_and_their_gradients_equal_the_fresh_ones_bit_for_bit() {
         assert!(model.mean_kept_for(out, t, &x[..3]).is_err());
         assert!(model.mean_kept_for(out, 0, &x[..6]).is_err());
         assert!(model.mean_grad_with(out, 0, &x[..3], &[1.0; 4]).is_err());
+    }
+}
+
+/// The means and their gradients alone, many points at once: the full one-point prediction's to
+/// rounding (for two outputs, the unrolled sums; for three, the general ones), each point's values
+/// the same bit for bit whatever points are asked with it, and a ragged batch an error.
+#[test]
+fn means_with_gradients_alone_equal_the_full_prediction() {
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let x = random_points(&mut rng, 150, 3, -3.0, 3.0);
+    for t in [2, 3] {
+        let y = outputs(&mut rng, 150, t);
+        for profile in [Profile::SquaredExp, Profile::Matern52] {
+            let model = gp(
+                crate::gp::spec(profile, PriorMean::OutputMean),
+                &x,
+                y.clone(),
+            );
+            let pts = random_points(&mut rng, 9, 3, -3.5, 3.5);
+            let many = model
+                .means_with_grad_many(model.outputs_ref(), &pts)
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(many.len(), 9);
+            for (j, (mean, grad)) in many.iter().enumerate() {
+                let p = &pts[3 * j..3 * j + 3];
+                let full = model.predict_with_grad(p).unwrap_or_else(|e| panic!("{e}"));
+                let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (1.0 + b.abs());
+                for c in 0..t {
+                    assert!(close(mean[c], full.mean[c]), "t {t}, mean {j},{c}");
+                    for i in 0..3 {
+                        assert!(
+                            close(grad[(c, i)], full.mean_grad[(c, i)]),
+                            "t {t}, grad {j},{c},{i}"
+                        );
+                    }
+                }
+                let alone = model
+                    .means_with_grad_many(model.outputs_ref(), p)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&alone[0].0), bits(mean), "t {t}, alone {j}");
+                assert_eq!(bits(alone[0].1.as_slice()), bits(grad.as_slice()));
+            }
+            assert!(
+                model
+                    .means_with_grad_many(model.outputs_ref(), &pts[..4])
+                    .is_err()
+            );
+        }
     }
 }

@@ -19,36 +19,6 @@ const BLOCK: usize = 64;
 /// 200–260 µs, 6 to 8 about 55 µs).
 pub const FEW: usize = 5;
 
-/// The dot product of each row's tail `row[from..]` with `b`, into `out`: per row four partial
-/// sums over the whole chunks of four (they vectorise; one sum is a chain of dependent
-/// additions), then the rest, each row's in the same order whatever the number of rows — the rows'
-/// chains run side by side on one read of `b`.
-fn dot_rows(rows: &[&[f64]], from: usize, b: &[f64], out: &mut [f64; FEW]) {
-    match rows.len() {
-        0 => {}
-        1 => dots::<1>(rows, from, b, out),
-        2 => dots::<2>(rows, from, b, out),
-        3 => dots::<3>(rows, from, b, out),
-        4 => dots::<4>(rows, from, b, out),
-        _ => dots::<FEW>(rows, from, b, out),
-    }
-}
-
-fn dots<const R: usize>(rows: &[&[f64]], from: usize, b: &[f64], out: &mut [f64; FEW]) {
-    let a: [&[f64]; R] = std::array::from_fn(|r| &rows[r][from..]);
-    let mut acc = [f64x4::ZERO; R];
-    let whole = b.len() / 4 * 4;
-    for (i, y) in b[..whole].chunks_exact(4).enumerate() {
-        let y = four(y);
-        for (ar, acc) in a.iter().zip(acc.iter_mut()) {
-            *acc += four(&ar[4 * i..4 * i + 4]) * y;
-        }
-    }
-    for r in 0..R {
-        out[r] = finish(acc[r], &a[r][whole..], &b[whole..]);
-    }
-}
-
 /// Four values as one vector (`x` has four).
 fn four(x: &[f64]) -> f64x4 {
     f64x4::new(std::array::from_fn(|k| x[k]))
@@ -64,48 +34,51 @@ fn finish(acc: f64x4, a: &[f64], b: &[f64]) -> f64 {
 
 /// Columns of W the few-vector product W·B takes in one pass.
 const TRI: usize = 4;
-/// Columns of W whose dots with the rows of C the few-vector product C·W makes side by side.
-const TRI_DOTS: usize = 2;
 
-/// [`dot_rows`] for the columns j0 and j0 + 4 at once (`wc[q]` = W[j0 + 4q.., j0 + 4q]), into
-/// `out[q]`: each column's dots with the same partial sums in the same order as [`dot_rows`]
-/// gives them alone, their chains side by side.
-fn dot_rows_tri(
+/// For each of `Q` columns of W, `wc[q]` = W[j0 + 4q.., j0 + 4q], the dot product of each row's
+/// tail `row[j0 + 4q..]` with it, into `out[q]`: per row and column four partial sums over the
+/// whole chunks of four (one SIMD vector; one sum is a chain of dependent additions), then the
+/// rest — each dot's in the same order whatever the number of rows and columns, so their chains
+/// run side by side (columns four apart: their chunks fall on the same elements of the rows).
+/// Kept out of line, as the two kernels it replaces were (inlined into [`Factor::mul_w`]'s loop,
+/// C·W with two rows at n = 100 took 5.7 µs against 4.2, medians of six alternated runs).
+#[inline(never)]
+fn dot_rows<const Q: usize>(
     rows: &[&[f64]],
     j0: usize,
-    wc: &[&[f64]; TRI_DOTS],
-    out: &mut [[f64; FEW]; TRI_DOTS],
+    wc: &[&[f64]; Q],
+    out: &mut [[f64; FEW]; Q],
 ) {
     match rows.len() {
         0 => {}
-        1 => dots_tri::<1>(rows, j0, wc, out),
-        2 => dots_tri::<2>(rows, j0, wc, out),
-        3 => dots_tri::<3>(rows, j0, wc, out),
-        4 => dots_tri::<4>(rows, j0, wc, out),
-        _ => dots_tri::<FEW>(rows, j0, wc, out),
+        1 => dots::<Q, 1>(rows, j0, wc, out),
+        2 => dots::<Q, 2>(rows, j0, wc, out),
+        3 => dots::<Q, 3>(rows, j0, wc, out),
+        4 => dots::<Q, 4>(rows, j0, wc, out),
+        _ => dots::<Q, FEW>(rows, j0, wc, out),
     }
 }
 
-fn dots_tri<const R: usize>(
+fn dots<const Q: usize, const R: usize>(
     rows: &[&[f64]],
     j0: usize,
-    wc: &[&[f64]; TRI_DOTS],
-    out: &mut [[f64; FEW]; TRI_DOTS],
+    wc: &[&[f64]; Q],
+    out: &mut [[f64; FEW]; Q],
 ) {
-    let mut acc = [[f64x4::ZERO; R]; TRI_DOTS];
+    let mut acc = [[f64x4::ZERO; R]; Q];
     // Whole chunks of four every column has (the last column is the shortest).
-    let common = wc[TRI_DOTS - 1].len() / 4;
-    let a: [[&[f64]; R]; TRI_DOTS] =
+    let common = wc[Q - 1].len() / 4;
+    let a: [[&[f64]; R]; Q] =
         std::array::from_fn(|q| std::array::from_fn(|r| &rows[r][j0 + 4 * q..]));
     for i in 0..common {
-        for q in 0..TRI_DOTS {
+        for q in 0..Q {
             let y = four(&wc[q][4 * i..4 * i + 4]);
             for r in 0..R {
                 acc[q][r] += four(&a[q][r][4 * i..4 * i + 4]) * y;
             }
         }
     }
-    for q in 0..TRI_DOTS {
+    for q in 0..Q {
         let b = wc[q];
         let whole = b.len() / 4 * 4;
         for i in common..whole / 4 {
@@ -310,36 +283,32 @@ impl Factor {
         let mut out = DMatrix::zeros(m, n);
         if m <= FEW {
             // (C W)[r, j] = C[r, j..] · W[j.., j]: dots of contiguous slices (C transposed
-            // first), every row's against one column of W read once; four columns' dots side by
-            // side (each its own partial sums, in its own order: [`dot_rows`]).
+            // first), every row's against one column of W read once; the dots of columns j and
+            // j + 4 side by side ([`dot_rows`]).
             let ct = c.transpose();
             let cap = self.w.nrows();
             let w = self.w.as_slice();
             let rows: Vec<&[f64]> = ct.as_slice().chunks_exact(n.max(1)).take(m).collect();
-            let mut dots = [[0.0; FEW]; TRI_DOTS];
-            // Columns j and j + 4 side by side: their chunks of four fall on the same elements
-            // of C's rows.
+            let col = |j: usize| &w[j * cap + j..j * cap + n];
+            let mut put = |j: usize, d: &[f64; FEW]| {
+                for (r, v) in d.iter().take(m).enumerate() {
+                    out[(r, j)] = *v;
+                }
+            };
             let mut j0 = 0;
             while j0 + 8 <= n {
                 for j in j0..j0 + 4 {
-                    let wc: [&[f64]; TRI_DOTS] = std::array::from_fn(|q| {
-                        let jq = j + 4 * q;
-                        &w[jq * cap + jq..jq * cap + n]
-                    });
-                    dot_rows_tri(&rows, j, &wc, &mut dots);
-                    for (q, d) in dots.iter().enumerate() {
-                        for (r, v) in d.iter().take(m).enumerate() {
-                            out[(r, j + 4 * q)] = *v;
-                        }
-                    }
+                    let mut dots = [[0.0; FEW]; 2];
+                    dot_rows(&rows, j, &[col(j), col(j + 4)], &mut dots);
+                    put(j, &dots[0]);
+                    put(j + 4, &dots[1]);
                 }
                 j0 += 8;
             }
             for j in j0..n {
-                dot_rows(&rows, j, &w[j * cap + j..j * cap + n], &mut dots[0]);
-                for (r, v) in dots[0].iter().take(m).enumerate() {
-                    out[(r, j)] = *v;
-                }
+                let mut dots = [[0.0; FEW]; 1];
+                dot_rows(&rows, j, &[col(j)], &mut dots);
+                put(j, &dots[0]);
             }
             return out;
         }
