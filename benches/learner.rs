@@ -2,14 +2,16 @@
 //! one propose at n = 100 and 400 stored shots, and one evaluation checkpoint (64 greedy
 //! optimisations and 64 noise-free rapier shots) at n = 100 and 400. BO-CPS's propose beside it.
 //! The outcome learner (tuned): propose, and the 64 greedy searches of a checkpoint alone (the
-//! shots quoted apart, in the checkpoint bench), at n = 100 and 400. The active learners
-//! (authors' counts): one whole training episode (representers, p_opt, the DIRECT query search),
-//! the representer step alone and the query search alone, at n = 100 and 400.
+//! shots quoted apart, in the checkpoint bench), at n = 100 and 400, its propose also in the
+//! baseline instructions (no AVX2). The active learners (authors' counts): one whole training
+//! episode (representers, p_opt, the DIRECT query search), the representer step alone and the
+//! query search alone, at n = 100 and 400.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
 use fcps::experiment::evaluate;
+use fcps::gp::simd;
 use fcps::learner::active::{EsModel, query_box, random_context};
 use fcps::learner::bocps::{Bocps, BocpsConfig};
 use fcps::learner::entropy::{EntropySearch, EsSpec, NegLoss};
@@ -113,6 +115,12 @@ fn benches(c: &mut Criterion) {
         g.bench_with_input(BenchmarkId::new("propose", n), &n, |b, _| {
             b.iter(|| o.choose(black_box(&ctx), &mut rng))
         });
+        // The same in the baseline instructions (what a CPU without AVX2 runs; same values).
+        g.bench_with_input(
+            BenchmarkId::new("propose, baseline instructions", n),
+            &n,
+            |b, _| b.iter(|| simd::baseline(|| o.choose(black_box(&ctx), &mut rng))),
+        );
         g.bench_with_input(BenchmarkId::new("64 greedy searches", n), &n, |b, _| {
             b.iter(|| o.greedy_many(black_box(&grid), &mut rng))
         });

@@ -7,11 +7,14 @@
 //! - means and variances from one kernel matrix, and the kept predictions and their gradients,
 //!   equal `predict`'s and the fresh ones;
 //! - the means with gradients of many points equal each point's alone (and the full prediction's
-//!   to rounding).
+//!   to rounding);
+//! - every one of these gives the same bits in the baseline instructions as in AVX2's vectors
+//!   ([`simd`]), which a machine with AVX2 takes.
 
 use std::f64::consts::TAU;
 
 use fcps::gp::product::product;
+use fcps::gp::simd;
 use fcps::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
@@ -130,7 +133,10 @@ fn few_row_products_equal_nalgebras_bit_for_bit() {
     for (t, n, m) in shapes {
         let a = DMatrix::from_fn(t, n, |_, _| value(&mut rng));
         let b = DMatrix::from_fn(n, m, |_, _| value(&mut rng));
-        assert_eq!(bits(&product(&a, &b)), bits(&(&a * &b)), "{t} x {n} x {m}");
+        let fast = bits(&product(&a, &b));
+        assert_eq!(fast, bits(&(&a * &b)), "{t} x {n} x {m}");
+        let base = simd::baseline(|| bits(&product(&a, &b)));
+        assert_eq!(fast, base, "{t} x {n} x {m}, baseline instructions");
     }
     // A sum whose order matters: reordered, these terms round to another value, so a product
     // that summed them in another order would differ here.
@@ -187,6 +193,12 @@ fn triangular_products_with_few_vectors_sum_as_one_vector_at_a_time() {
                 }
             }
             assert_eq!(bits(&f.w_mul(&b)), bits(&reference), "W·B, n {n}, m {m}");
+            let base = simd::baseline(|| bits(&f.w_mul(&b)));
+            assert_eq!(
+                base,
+                bits(&reference),
+                "W·B, n {n}, m {m}, baseline instructions"
+            );
             let c = DMatrix::from_fn(m, n, |_, _| rng.random_range(-1.0..1.0));
             let reference = DMatrix::from_fn(m, n, |r, j| {
                 let cr: Vec<f64> = (j..n).map(|i| c[(r, i)]).collect();
@@ -194,6 +206,12 @@ fn triangular_products_with_few_vectors_sum_as_one_vector_at_a_time() {
                 dot4(&cr, &wj)
             });
             assert_eq!(bits(&f.mul_w(&c)), bits(&reference), "C·W, n {n}, m {m}");
+            let base = simd::baseline(|| bits(&f.mul_w(&c)));
+            assert_eq!(
+                base,
+                bits(&reference),
+                "C·W, n {n}, m {m}, baseline instructions"
+            );
         }
     }
 }
@@ -375,6 +393,57 @@ fn means_with_gradients_alone_equal_the_full_prediction() {
                 model
                     .means_with_grad_many(model.outputs_ref(), &pts[..4])
                     .is_err()
+            );
+        }
+    }
+}
+
+/// The kernel's r² and slopes, the products and the prediction with gradients are compiled for
+/// AVX2 and for the baseline; a machine with AVX2 runs the former, one without the latter, and
+/// every value must be the same on both (the searches' choices, and so every result file).
+#[test]
+fn the_avx2_copies_give_the_baselines_bits() {
+    if !simd::avx2() {
+        eprintln!("no AVX2 on this CPU: the baseline is the only copy that runs");
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    for (profile, n) in [
+        (Profile::SquaredExp, 1),
+        (Profile::SquaredExp, 7),
+        (Profile::Matern52, 61),
+        (Profile::SquaredExp, 130),
+    ] {
+        let x = random_points(&mut rng, n, 3, -2.0, 2.0);
+        let model = gp(
+            spec(profile, vec![0.8, 1.1, 0.6]),
+            &x,
+            outputs(&mut rng, n, 2),
+        );
+        for m in [1, 2, 3, 9] {
+            let xs = random_points(&mut rng, m, 3, -2.0, 2.0);
+            let cross = |g: &Gp| bits(&g.cross_raw(&xs).unwrap_or_else(|e| panic!("{e}")));
+            let preds = |g: &Gp| -> Vec<u64> {
+                let p = g
+                    .predict_with_grad_many(&xs)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                p.iter()
+                    .flat_map(|q| {
+                        (q.mean.iter().chain(q.mean_grad.iter()).chain(&q.var_grad))
+                            .chain([&q.var_latent])
+                            .map(|v| v.to_bits())
+                            .collect::<Vec<_>>()
+                    })
+                    .collect()
+            };
+            assert_eq!(
+                cross(&model),
+                simd::baseline(|| cross(&model)),
+                "K(X, x*), n {n}, m {m}"
+            );
+            assert_eq!(
+                preds(&model),
+                simd::baseline(|| preds(&model)),
+                "predictions, n {n}, m {m}"
             );
         }
     }

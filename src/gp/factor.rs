@@ -9,7 +9,7 @@
 use nalgebra::{DMatrix, DVector};
 use wide::f64x4;
 
-use super::GpError;
+use super::{GpError, simd};
 
 /// Rows per block in the triangular products.
 const BLOCK: usize = 64;
@@ -89,6 +89,69 @@ fn dots<const Q: usize, const R: usize>(
         }
         for r in 0..R {
             out[q][r] = finish(acc[q][r], &a[q][r][whole..], &b[whole..]);
+        }
+    }
+}
+
+/// W·B for at most [`FEW`] columns of B ([`Factor::w_mul`]) into `o` (n × m, zeros), in the
+/// vectors of AVX2 where the CPU has them ([`simd`]: the same values bit for bit).
+fn few_w_mul(w: &DMatrix<f64>, n: usize, b: &DMatrix<f64>, o: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if simd::avx2() {
+        // SAFETY: the CPU has AVX2 (`simd::avx2` checked it).
+        return unsafe { few_w_mul_avx2(w, n, b, o) };
+    }
+    few_w_mul_body(w, n, b, o)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn few_w_mul_avx2(w: &DMatrix<f64>, n: usize, b: &DMatrix<f64>, o: &mut [f64]) {
+    few_w_mul_body(w, n, b, o)
+}
+
+/// Column by column of W (contiguous below the diagonal): out[.., c] += W[j.., j] · b[j, c],
+/// each output adding its terms in the order of j, as one right-hand side at a time did. Four
+/// columns of W a pass: below their triangle each output takes its four terms in one read and
+/// write.
+#[inline(always)]
+fn few_w_mul_body(w: &DMatrix<f64>, n: usize, b: &DMatrix<f64>, o: &mut [f64]) {
+    let (cap, m) = (w.nrows(), b.ncols());
+    let w = w.as_slice();
+    let col = |j: usize| &w[j * cap..j * cap + n];
+    let mut j0 = 0;
+    while j0 + TRI <= n {
+        let wc: [&[f64]; TRI] = std::array::from_fn(|q| col(j0 + q));
+        for c in 0..m {
+            let bj: [f64; TRI] = std::array::from_fn(|q| b[(j0 + q, c)]);
+            let oc = &mut o[c * n..(c + 1) * n];
+            // The triangle: row j0 + i takes the columns up to its own.
+            for i in 0..TRI {
+                for q in 0..=i {
+                    oc[j0 + i] += bj[q] * wc[q][j0 + i];
+                }
+            }
+            let from = j0 + TRI;
+            let (y, w0, w1, w2, w3) = (
+                &mut oc[from..],
+                &wc[0][from..],
+                &wc[1][from..],
+                &wc[2][from..],
+                &wc[3][from..],
+            );
+            for i in 0..y.len() {
+                y[i] = (((y[i] + bj[0] * w0[i]) + bj[1] * w1[i]) + bj[2] * w2[i]) + bj[3] * w3[i];
+            }
+        }
+        j0 += TRI;
+    }
+    for j in j0..n {
+        let wj = &col(j)[j..];
+        for c in 0..m {
+            let bj = b[(j, c)];
+            for (y, x) in o[c * n + j..(c + 1) * n].iter_mut().zip(wj) {
+                *y += bj * x;
+            }
         }
     }
 }
@@ -216,50 +279,7 @@ impl Factor {
         let (n, m) = (self.n, b.ncols());
         let mut out = DMatrix::zeros(n, m);
         if m <= FEW {
-            // Column by column of W (contiguous below the diagonal): out[.., c] += W[j.., j] ·
-            // b[j, c], each output adding its terms in the order of j, as one right-hand side at
-            // a time did. Four columns of W a pass: below their triangle each output takes its
-            // four terms in one read and write.
-            let cap = self.w.nrows();
-            let w = self.w.as_slice();
-            let o = out.as_mut_slice();
-            let col = |j: usize| &w[j * cap..j * cap + n];
-            let mut j0 = 0;
-            while j0 + TRI <= n {
-                let wc: [&[f64]; TRI] = std::array::from_fn(|q| col(j0 + q));
-                for c in 0..m {
-                    let bj: [f64; TRI] = std::array::from_fn(|q| b[(j0 + q, c)]);
-                    let oc = &mut o[c * n..(c + 1) * n];
-                    // The triangle: row j0 + i takes the columns up to its own.
-                    for i in 0..TRI {
-                        for q in 0..=i {
-                            oc[j0 + i] += bj[q] * wc[q][j0 + i];
-                        }
-                    }
-                    let from = j0 + TRI;
-                    let (y, w0, w1, w2, w3) = (
-                        &mut oc[from..],
-                        &wc[0][from..],
-                        &wc[1][from..],
-                        &wc[2][from..],
-                        &wc[3][from..],
-                    );
-                    for i in 0..y.len() {
-                        y[i] = (((y[i] + bj[0] * w0[i]) + bj[1] * w1[i]) + bj[2] * w2[i])
-                            + bj[3] * w3[i];
-                    }
-                }
-                j0 += TRI;
-            }
-            for j in j0..n {
-                let wj = &col(j)[j..];
-                for c in 0..m {
-                    let bj = b[(j, c)];
-                    for (y, x) in o[c * n + j..(c + 1) * n].iter_mut().zip(wj) {
-                        *y += bj * x;
-                    }
-                }
-            }
+            few_w_mul(&self.w, n, b, out.as_mut_slice());
             return out;
         }
         let mut r0 = 0;

@@ -298,6 +298,37 @@ impl Prepared {
         pa: &[f64],
         cols: &Columns,
         r2: &mut [f64],
+        slopes: Option<&mut [f64]>,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if super::simd::avx2() {
+            // SAFETY: the CPU has AVX2 (`simd::avx2` checked it).
+            return unsafe { self.r2_many_avx2(a, pa, cols, r2, slopes) };
+        }
+        self.r2_many_body(a, pa, cols, r2, slopes)
+    }
+
+    /// [`Prepared::r2_many`] in AVX2's vectors.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn r2_many_avx2(
+        &self,
+        a: &[f64],
+        pa: &[f64],
+        cols: &Columns,
+        r2: &mut [f64],
+        slopes: Option<&mut [f64]>,
+    ) {
+        self.r2_many_body(a, pa, cols, r2, slopes)
+    }
+
+    #[inline(always)]
+    fn r2_many_body(
+        &self,
+        a: &[f64],
+        pa: &[f64],
+        cols: &Columns,
+        r2: &mut [f64],
         mut slopes: Option<&mut [f64]>,
     ) {
         let n = cols.n;
@@ -382,35 +413,6 @@ impl Prepared {
             *g *= self.s2 * slope;
         }
         self.s2 * f
-    }
-
-    /// k(a, b) and the factor s²·f′(r²) by which [`Prepared::eval_grad_a`] scales ∂r²/∂a:
-    /// with the factor kept, [`Prepared::grad_a_with`] gives that gradient again without the
-    /// exponential. The value is [`Prepared::eval`]'s bit for bit, and so is the factor for the
-    /// points in either order (r² is symmetric in its rounding: a − b and b − a differ only in
-    /// sign, as do the periodic sines).
-    #[inline]
-    pub fn eval_keep(&self, a: &[f64], pa: &[f64], b: &[f64], pb: &[f64]) -> (f64, f64) {
-        let (f, slope) = self.profile.value_and_slope(self.r2(a, pa, b, pb, None));
-        (self.s2 * f, self.s2 * slope)
-    }
-
-    /// ∂k/∂a (into `grad`, length d) from the factor [`Prepared::eval_keep`] kept for the pair:
-    /// [`Prepared::eval_grad_a`]'s gradient bit for bit, for the cost of r² alone.
-    #[inline]
-    pub fn grad_a_with(
-        &self,
-        a: &[f64],
-        pa: &[f64],
-        b: &[f64],
-        pb: &[f64],
-        factor: f64,
-        grad: &mut [f64],
-    ) {
-        self.r2(a, pa, b, pb, Some(grad));
-        for g in grad.iter_mut() {
-            *g *= factor;
-        }
     }
 }
 

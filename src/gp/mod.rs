@@ -13,6 +13,7 @@ pub mod fit;
 pub mod kernel;
 pub mod model;
 pub mod product;
+pub mod simd;
 
 pub use error::GpError;
 pub use fit::{FitOutcome, FitSpec, Hyperparameters, LogNormalPrior, RefitSchedule};

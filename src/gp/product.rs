@@ -10,6 +10,8 @@
 
 use nalgebra::DMatrix;
 
+use super::simd;
+
 /// Output columns computed together.
 const LANES: usize = 8;
 
@@ -32,16 +34,35 @@ pub fn product(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
     }
     let (a, bs) = (a.as_slice(), b.as_slice());
     let o = out.as_mut_slice();
+    #[cfg(target_arch = "x86_64")]
+    if simd::avx2() {
+        // SAFETY: the CPU has AVX2 (`simd::avx2` checked it).
+        unsafe { few_rows_avx2(a, bs, t, n, o) };
+        return out;
+    }
+    few_rows(a, bs, t, n, o);
+    out
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn few_rows_avx2(a: &[f64], bs: &[f64], t: usize, n: usize, o: &mut [f64]) {
+    few_rows(a, bs, t, n, o)
+}
+
+/// The products of [`product`] with few rows (t ≤ 5 or few columns), by the number of rows.
+#[inline(always)]
+fn few_rows(a: &[f64], bs: &[f64], t: usize, n: usize, o: &mut [f64]) {
     match t {
         1 => columns::<1>(a, bs, n, o),
         2 => columns::<2>(a, bs, n, o),
         _ => interleaved(a, bs, t, n, o),
     }
-    out
 }
 
 /// One or two output rows (t = `T`): [`LANES`] columns of b read in place side by side, the
 /// running sums in registers — no copy of b.
+#[inline(always)]
 fn columns<const T: usize>(a: &[f64], bs: &[f64], n: usize, out: &mut [f64]) {
     let m = bs.len() / n;
     let mut j0 = 0;
@@ -90,6 +111,7 @@ fn columns<const T: usize>(a: &[f64], bs: &[f64], n: usize, out: &mut [f64]) {
 
 /// Any number of output rows: per block of [`LANES`] columns, b's rows interleaved (row i of the
 /// block at i·LANES) and the running sums of each output row, LANES at a time.
+#[inline(always)]
 fn interleaved(a: &[f64], bs: &[f64], t: usize, n: usize, out: &mut [f64]) {
     let m = bs.len() / n;
     let mut block = vec![0.0; n * LANES];

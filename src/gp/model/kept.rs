@@ -57,16 +57,7 @@ impl Gp {
         let d = self.dim;
         let (factors, rest) = kept.split_at(n);
         let (k, v) = rest.split_at(n);
-        let mut dk = DMatrix::zeros(n, d);
-        let mut g = vec![0.0; d];
-        let px = self.phases_of(&xs);
-        let kp = self.spec.kernel.prepared();
-        for (i, ((xi, pi), &f)) in self.training().zip(factors).enumerate() {
-            kp.grad_a_with(&xs, &px, xi, pi, f, &mut g);
-            for (c, gc) in g.iter().enumerate() {
-                dk[(i, c)] = *gc;
-            }
-        }
+        let dk = DMatrix::from_vec(n, d, self.kernel_grads_with(&xs, factors));
         let k = DMatrix::from_column_slice(n, 1, k);
         let v = DMatrix::from_column_slice(n, 1, v);
         Ok(self.point_prediction(&k, &dk, &v, &outputs.means, &outputs.alpha_t))
@@ -109,18 +100,20 @@ impl Gp {
         }
         Self::check_column(outputs, column)?;
         let xs = self.one_point(x_raw)?;
-        let d = self.dim;
-        let mut g = vec![0.0; d];
-        let mut grad = vec![0.0; d];
-        let px = self.phases_of(&xs);
-        let kp = self.spec.kernel.prepared();
-        for (i, ((xi, pi), &f)) in self.training().zip(factors).enumerate() {
-            let a = outputs.alpha_t[(column, i)];
-            kp.grad_a_with(&xs, &px, xi, pi, f, &mut g);
-            for (gr, gk) in grad.iter_mut().zip(&g) {
-                *gr += a * gk;
-            }
-        }
+        let n = self.len();
+        let dk = self.kernel_grads_with(&xs, factors);
+        let alpha = outputs.alpha_t.row(column);
+        // Each sum over the training points in order, from zero.
+        let mut grad: Vec<f64> = (dk.chunks_exact(n.max(1)).take(self.dim))
+            .map(|col| {
+                let mut sum = 0.0;
+                for (a, g) in alpha.iter().zip(col) {
+                    sum += a * g;
+                }
+                sum
+            })
+            .collect();
+        grad.resize(self.dim, 0.0);
         for (gr, s) in grad.iter_mut().zip(&self.spec.scaling.scale) {
             *gr *= s;
         }
@@ -142,20 +135,38 @@ impl Gp {
 
     /// K(X, x) at one scaled point — [`Gp::cross`]'s column, bit for bit (the same kernel
     /// evaluations in the same order) — with each training point's factor s²·f′(r²) for the
-    /// gradient ([`crate::gp::kernel::Prepared::eval_keep`]).
+    /// gradient ([`crate::gp::kernel::Prepared::value_and_factor`]), a dimension at a time
+    /// ([`crate::gp::kernel::Prepared::r2_many`]).
     fn cross_kept(&self, xs: &[f64]) -> (DMatrix<f64>, Vec<f64>) {
         let px = self.phases_of(xs);
         let kp = self.spec.kernel.prepared();
-        let mut factors = Vec::with_capacity(self.len());
-        let kt = DMatrix::from_iterator(
-            self.len(),
-            1,
-            self.training().map(|(xi, pi)| {
-                let (k, f) = kp.eval_keep(xi, pi, xs, &px);
-                factors.push(f);
-                k
-            }),
-        );
-        (kt, factors)
+        let n = self.len();
+        let mut k = vec![0.0; n];
+        kp.r2_many(xs, &px, self.columns(), &mut k, None);
+        let mut factors = Vec::with_capacity(n);
+        for v in k.iter_mut() {
+            let (kv, f) = kp.value_and_factor(*v);
+            *v = kv;
+            factors.push(f);
+        }
+        (DMatrix::from_vec(n, 1, k), factors)
+    }
+
+    /// ∂k(x, x_i)/∂x (dimension-major, d × n) at one scaled point from the factors
+    /// [`Gp::cross_kept`] returned there: [`crate::gp::kernel::Prepared::eval_grad_a`]'s gradient
+    /// for every training point bit for bit (each slope times its factor), a dimension at a time.
+    fn kernel_grads_with(&self, xs: &[f64], factors: &[f64]) -> Vec<f64> {
+        let px = self.phases_of(xs);
+        let kp = self.spec.kernel.prepared();
+        let n = self.len();
+        let mut r2 = vec![0.0; n];
+        let mut dk = vec![0.0; n * self.dim];
+        kp.r2_many(xs, &px, self.columns(), &mut r2, Some(&mut dk));
+        for col in dk.chunks_exact_mut(n.max(1)) {
+            for (g, f) in col.iter_mut().zip(factors) {
+                *g *= f;
+            }
+        }
+        dk
     }
 }

@@ -1,0 +1,41 @@
+//! Which instruction set the GP's hot loops run in: AVX2 where the CPU has it (checked at run
+//! time, so one binary runs on any x86-64), the baseline (SSE2) otherwise.
+//!
+//! The loops are written once and compiled twice: a copy for AVX2 (`#[target_feature]`) and one
+//! for the baseline, the dispatch choosing at each call. Every value is the same bit for bit in
+//! either: the loops use only additions, multiplications and comparisons, which IEEE 754 rounds
+//! alike in a wide register and a narrow one, and Rust never fuses a multiply and an add unless
+//! asked (`mul_add`, which the loops do not use); only the number of lanes an instruction works
+//! on changes. `tests/gp_exact.rs` holds the two copies to each other.
+
+use std::cell::Cell;
+
+thread_local! {
+    static BASELINE: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Whether the AVX2 copies run on this thread: the CPU has AVX2 and [`baseline`] is not in force.
+#[inline]
+pub fn avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        !BASELINE.with(Cell::get) && std::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// `f` with the baseline copies on this thread (for the tests that hold the two copies to each
+/// other; what it returns is the same either way).
+pub fn baseline<R>(f: impl FnOnce() -> R) -> R {
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            BASELINE.with(|b| b.set(self.0));
+        }
+    }
+    let _restore = Restore(BASELINE.with(|b| b.replace(true)));
+    f()
+}
