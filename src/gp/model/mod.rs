@@ -482,14 +482,14 @@ impl Gp {
     /// k(X, X*)  (n × m) for scaled candidates.
     fn cross(&self, xs: &[f64]) -> DMatrix<f64> {
         let m = xs.len() / self.dim.max(1);
-        let mut kt = DMatrix::zeros(self.len(), m);
+        let mut kt = Vec::with_capacity(self.len() * m);
         self.cross_into(xs, &mut kt);
-        kt
+        DMatrix::from_vec(self.len(), m, kt)
     }
 
-    /// k(X, X*) for scaled candidates into the first m columns of `kt` (n rows, at least m
-    /// columns).
-    fn cross_into(&self, xs: &[f64], kt: &mut DMatrix<f64>) {
+    /// k(X, X*) for scaled candidates appended to `kt`, a column of n values a candidate
+    /// (column-major; nothing is written twice, so the matrix is not zeroed first).
+    fn cross_into(&self, xs: &[f64], kt: &mut Vec<f64>) {
         let d = self.dim.max(1);
         let px = self.phases_of(xs);
         let kp = self.spec.kernel.prepared();
@@ -497,9 +497,7 @@ impl Gp {
         let mut r2 = vec![0.0; cols.len()];
         for (j, xj) in xs.chunks_exact(d).enumerate() {
             kp.r2_many(xj, &px[self.phase(j)], cols, &mut r2, None);
-            for (v, r) in kt.column_mut(j).iter_mut().zip(&r2) {
-                *v = kp.value_of(*r);
-            }
+            kt.extend(r2.iter().map(|r| kp.value_of(*r)));
         }
     }
 

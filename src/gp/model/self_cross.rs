@@ -58,11 +58,11 @@ impl Gp {
         }
         let xs = self.scale_points(xs_raw)?;
         let m = xs.len() / self.dim.max(1);
-        let mut kt = DMatrix::zeros(n, m + cols.len());
+        let mut kt = Vec::with_capacity(n * (m + cols.len()));
         self.cross_into(&xs, &mut kt);
-        for (k, &c) in cols.iter().enumerate() {
-            kt.set_column(m + k, &self_cross.column(c));
+        for &c in cols {
+            kt.extend(self_cross.column(c).iter());
         }
-        Ok(kt)
+        Ok(DMatrix::from_vec(n, m + cols.len(), kt))
     }
 }
