@@ -102,17 +102,20 @@ impl Gp {
         let xs = self.one_point(x_raw)?;
         let n = self.len();
         let dk = self.kernel_grads_with(&xs, factors);
-        let alpha = outputs.alpha_t.row(column);
-        // Each sum over the training points in order, from zero.
-        let mut grad: Vec<f64> = (dk.chunks_exact(n.max(1)).take(self.dim))
-            .map(|col| {
-                let mut sum = 0.0;
-                for (a, g) in alpha.iter().zip(col) {
-                    sum += a * g;
-                }
-                sum
-            })
+        // αᵀ's row `column`: every `rows`-th value from `column` (column-major).
+        let rows = outputs.alpha_t.nrows();
+        let alpha: Vec<f64> = (outputs.alpha_t.as_slice().get(column..).unwrap_or(&[]))
+            .iter()
+            .step_by(rows.max(1))
+            .copied()
             .collect();
+        let mut grad = match self.dim {
+            3 => weighted_sums::<3>(&alpha, &dk, n).to_vec(),
+            4 => weighted_sums::<4>(&alpha, &dk, n).to_vec(),
+            _ => (dk.chunks_exact(n.max(1)).take(self.dim))
+                .map(|col| weighted_sums::<1>(&alpha, col, n)[0])
+                .collect(),
+        };
         grad.resize(self.dim, 0.0);
         for (gr, s) in grad.iter_mut().zip(&self.spec.scaling.scale) {
             *gr *= s;
@@ -169,4 +172,18 @@ impl Gp {
         }
         dk
     }
+}
+
+/// Σ_i alpha_i · dk[c n + i] for each of the `D` dimensions c (`dk` dimension-major, n a
+/// dimension), each summed over i in order from zero; the `D` sums side by side, so their chains
+/// of additions overlap.
+fn weighted_sums<const D: usize>(alpha: &[f64], dk: &[f64], n: usize) -> [f64; D] {
+    let cols: [&[f64]; D] = std::array::from_fn(|c| &dk[c * n..(c + 1) * n]);
+    let mut sums = [0.0; D];
+    for (i, a) in alpha.iter().take(n).enumerate() {
+        for c in 0..D {
+            sums[c] += a * cols[c][i];
+        }
+    }
+    sums
 }
