@@ -93,21 +93,10 @@ fn dots<const Q: usize, const R: usize>(
     }
 }
 
-/// W·B for at most [`FEW`] columns of B ([`Factor::w_mul`]) into `o` (n × m, zeros), in the
-/// vectors of AVX2 where the CPU has them ([`simd`]: the same values bit for bit).
-fn few_w_mul(w: &DMatrix<f64>, n: usize, b: &DMatrix<f64>, o: &mut [f64]) {
-    #[cfg(target_arch = "x86_64")]
-    if simd::avx2() {
-        // SAFETY: the CPU has AVX2 (`simd::avx2` checked it).
-        return unsafe { few_w_mul_avx2(w, n, b, o) };
-    }
-    few_w_mul_body(w, n, b, o)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn few_w_mul_avx2(w: &DMatrix<f64>, n: usize, b: &DMatrix<f64>, o: &mut [f64]) {
-    few_w_mul_body(w, n, b, o)
+simd::avx2_or_baseline! {
+    /// W·B for at most [`FEW`] columns of B ([`Factor::w_mul`]) into `o` (n × m, zeros), in the
+    /// vectors of AVX2 where the CPU has them ([`simd`]: the same values bit for bit).
+    fn few_w_mul(w: &DMatrix<f64>, n: usize, b: &DMatrix<f64>, o: &mut [f64]) = few_w_mul_body;
 }
 
 /// Column by column of W (contiguous below the diagonal): out[.., c] += W[j.., j] · b[j, c],

@@ -12,6 +12,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::simd;
+
 /// A covariance function with gradients, over inputs of a fixed dimension.
 pub trait Kernel: Send + Sync {
     /// Input dimension d.
@@ -300,80 +302,7 @@ impl Prepared {
         r2: &mut [f64],
         slopes: Option<&mut [f64]>,
     ) {
-        #[cfg(target_arch = "x86_64")]
-        if super::simd::avx2() {
-            // SAFETY: the CPU has AVX2 (`simd::avx2` checked it).
-            return unsafe { self.r2_many_avx2(a, pa, cols, r2, slopes) };
-        }
-        self.r2_many_body(a, pa, cols, r2, slopes)
-    }
-
-    /// [`Prepared::r2_many`] in AVX2's vectors.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fn r2_many_avx2(
-        &self,
-        a: &[f64],
-        pa: &[f64],
-        cols: &Columns,
-        r2: &mut [f64],
-        slopes: Option<&mut [f64]>,
-    ) {
-        self.r2_many_body(a, pa, cols, r2, slopes)
-    }
-
-    #[inline(always)]
-    fn r2_many_body(
-        &self,
-        a: &[f64],
-        pa: &[f64],
-        cols: &Columns,
-        r2: &mut [f64],
-        mut slopes: Option<&mut [f64]>,
-    ) {
-        let n = cols.n;
-        let r2 = &mut r2[..n];
-        r2.fill(0.0);
-        let mut k = 0;
-        for (i, dim) in self.dims.iter().enumerate() {
-            let sl: &mut [f64] = match slopes.as_deref_mut() {
-                Some(s) => &mut s[i * n..(i + 1) * n],
-                None => &mut [],
-            };
-            let with = !sl.is_empty();
-            match *dim {
-                Dim::Plain { inv_l2 } => {
-                    let (av, col) = (a[i], &cols.x[i * n..(i + 1) * n]);
-                    if with {
-                        for ((r, b), s) in r2.iter_mut().zip(col).zip(sl.iter_mut()) {
-                            let d = av - b;
-                            *r += d * d * inv_l2;
-                            *s = 2.0 * d * inv_l2;
-                        }
-                    } else {
-                        for (r, b) in r2.iter_mut().zip(col) {
-                            let d = av - b;
-                            *r += d * d * inv_l2;
-                        }
-                    }
-                }
-                Dim::Periodic { w, coef } => {
-                    let (sa, ca) = (pa[k], pa[k + 1]);
-                    let sbs = &cols.phases[k * n..(k + 1) * n];
-                    let cbs = &cols.phases[(k + 1) * n..(k + 2) * n];
-                    k += 2;
-                    for (j, r) in r2.iter_mut().enumerate() {
-                        let (sb, cb) = (sbs[j], cbs[j]);
-                        let s = sa * cb - ca * sb;
-                        *r += s * s * coef;
-                        if with {
-                            let c = ca * cb + sa * sb;
-                            sl[j] = 2.0 * s * c * w * coef;
-                        }
-                    }
-                }
-            }
-        }
+        r2_many_any(self, a, pa, cols, r2, slopes)
     }
 
     /// k from r² ([`Prepared::r2_many`]): [`Prepared::eval`]'s value bit for bit.
@@ -413,6 +342,72 @@ impl Prepared {
             *g *= self.s2 * slope;
         }
         self.s2 * f
+    }
+}
+
+simd::avx2_or_baseline! {
+    /// [`Prepared::r2_many`], in AVX2's vectors where the CPU has them ([`super::simd`]).
+    fn r2_many_any(
+        kp: &Prepared,
+        a: &[f64],
+        pa: &[f64],
+        cols: &Columns,
+        r2: &mut [f64],
+        slopes: Option<&mut [f64]>,
+    ) = r2_many_body;
+}
+
+#[inline(always)]
+fn r2_many_body(
+    kp: &Prepared,
+    a: &[f64],
+    pa: &[f64],
+    cols: &Columns,
+    r2: &mut [f64],
+    mut slopes: Option<&mut [f64]>,
+) {
+    let n = cols.n;
+    let r2 = &mut r2[..n];
+    r2.fill(0.0);
+    let mut k = 0;
+    for (i, dim) in kp.dims.iter().enumerate() {
+        let sl: &mut [f64] = match slopes.as_deref_mut() {
+            Some(s) => &mut s[i * n..(i + 1) * n],
+            None => &mut [],
+        };
+        let with = !sl.is_empty();
+        match *dim {
+            Dim::Plain { inv_l2 } => {
+                let (av, col) = (a[i], &cols.x[i * n..(i + 1) * n]);
+                if with {
+                    for ((r, b), s) in r2.iter_mut().zip(col).zip(sl.iter_mut()) {
+                        let d = av - b;
+                        *r += d * d * inv_l2;
+                        *s = 2.0 * d * inv_l2;
+                    }
+                } else {
+                    for (r, b) in r2.iter_mut().zip(col) {
+                        let d = av - b;
+                        *r += d * d * inv_l2;
+                    }
+                }
+            }
+            Dim::Periodic { w, coef } => {
+                let (sa, ca) = (pa[k], pa[k + 1]);
+                let sbs = &cols.phases[k * n..(k + 1) * n];
+                let cbs = &cols.phases[(k + 1) * n..(k + 2) * n];
+                k += 2;
+                for (j, r) in r2.iter_mut().enumerate() {
+                    let (sb, cb) = (sbs[j], cbs[j]);
+                    let s = sa * cb - ca * sb;
+                    *r += s * s * coef;
+                    if with {
+                        let c = ca * cb + sa * sb;
+                        sl[j] = 2.0 * s * c * w * coef;
+                    }
+                }
+            }
+        }
     }
 }
 

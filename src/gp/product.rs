@@ -34,25 +34,19 @@ pub fn product(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
     }
     let (a, bs) = (a.as_slice(), b.as_slice());
     let o = out.as_mut_slice();
-    #[cfg(target_arch = "x86_64")]
-    if simd::avx2() {
-        // SAFETY: the CPU has AVX2 (`simd::avx2` checked it).
-        unsafe { few_rows_avx2(a, bs, t, n, o) };
-        return out;
-    }
     few_rows(a, bs, t, n, o);
     out
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn few_rows_avx2(a: &[f64], bs: &[f64], t: usize, n: usize, o: &mut [f64]) {
-    few_rows(a, bs, t, n, o)
+simd::avx2_or_baseline! {
+    /// The products of [`product`] with few rows (t ≤ 5 or few columns), in AVX2's vectors
+    /// where the CPU has them ([`simd`]).
+    fn few_rows(a: &[f64], bs: &[f64], t: usize, n: usize, o: &mut [f64]) = by_rows;
 }
 
-/// The products of [`product`] with few rows (t ≤ 5 or few columns), by the number of rows.
+/// [`few_rows`] by the number of rows.
 #[inline(always)]
-fn few_rows(a: &[f64], bs: &[f64], t: usize, n: usize, o: &mut [f64]) {
+fn by_rows(a: &[f64], bs: &[f64], t: usize, n: usize, o: &mut [f64]) {
     match t {
         1 => columns::<1>(a, bs, n, o),
         2 => columns::<2>(a, bs, n, o),

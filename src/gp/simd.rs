@@ -1,8 +1,8 @@
 //! Which instruction set the GP's hot loops run in: AVX2 where the CPU has it (checked at run
 //! time, so one binary runs on any x86-64), the baseline (SSE2) otherwise.
 //!
-//! The loops are written once and compiled twice: a copy for AVX2 (`#[target_feature]`) and one
-//! for the baseline, the dispatch choosing at each call. Every value is the same bit for bit in
+//! The loops are written once and compiled twice ([`avx2_or_baseline`]): a copy for AVX2
+//! (`#[target_feature]`) and one for the baseline, the dispatch choosing at each call. Every value is the same bit for bit in
 //! either: the loops use only additions, multiplications and comparisons, which IEEE 754 rounds
 //! alike in a wide register and a narrow one, and Rust never fuses a multiply and an add unless
 //! asked (`mul_add`, which the loops do not use); only the number of lanes an instruction works
@@ -39,3 +39,27 @@ pub fn baseline<R>(f: impl FnOnce() -> R) -> R {
     let _restore = Restore(BASELINE.with(|b| b.replace(true)));
     f()
 }
+
+/// `fn NAME(ARGS) = BODY;` defines NAME, which runs `BODY(ARGS)` compiled for AVX2 where the
+/// CPU has it ([`avx2`]) and for the baseline otherwise. BODY must be `#[inline(always)]` (and
+/// so must what it calls in its loops), so that each copy is compiled for its own instructions.
+macro_rules! avx2_or_baseline {
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) = $body:path;) => {
+        $(#[$m])*
+        $vis fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                fn avx2($($arg: $ty),*) {
+                    $body($($arg),*)
+                }
+                if $crate::gp::simd::avx2() {
+                    // SAFETY: AVX2 is all `avx2` needs of the CPU, and `simd::avx2` found it.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $body($($arg),*)
+        }
+    };
+}
+pub(crate) use avx2_or_baseline;
