@@ -100,19 +100,23 @@ impl OutcomeConfig {
         };
         // Greedy: one polish a target, from the best of its scored starts (a second, spread-out
         // start moved the 50 paper worlds' mean regret at episodes 40–100 by 0.0007 on average).
-        // Training: two (with one, the mean regret at episodes 40–100 was 0.0046 higher).
-        let search = |polish| Search::Polished {
+        // Training: two (with one, the mean regret at episodes 40–100 was 0.0046 higher), of 15
+        // L-BFGS iterations. The greedy polish stops at 8: with the ridge's three steps, the 50
+        // paper worlds' mean regret moved by −0.0006 to +0.0001 at episodes 20, 30, 50 and 100
+        // (paired per world, every 95 % interval within ±0.0026 and holding 0) and +0.0053 at 10
+        // ([−0.0007, +0.0113]), for 0.7 of the 64 greedy searches' time.
+        let search = |polish, iters| Search::Polished {
             candidates: 512,
             polish,
-            iters: 15,
+            iters,
         };
         let acquisition = AcquisitionSpec {
             training: Acquisition::Ucb {
                 kappa: 0.5,
                 sigma: Sigma::Latent,
             },
-            training_search: search(2),
-            greedy_search: search(1),
+            training_search: search(2, 15),
+            greedy_search: search(1, 8),
             wrap_azimuth: true,
         };
         let hyper = match settings {

@@ -8,9 +8,12 @@ use crate::learner::optimise::wrap;
 use crate::learner::prefixed;
 use crate::task::TargetContext;
 
-/// Elevation bands of the ridge search, and its Gauss–Newton steps.
+/// Elevation bands of the ridge search, and its Gauss–Newton steps: three (a fourth took the
+/// best start closer to its target, which the polish after it does anyway; with four, the 50
+/// paper worlds' mean regret differed by −0.0011 to +0.0007 at episodes 10, 20, 30, 50 and
+/// 100, paired per world, every 95 % interval holding 0).
 const BANDS: usize = 16;
-const RIDGE_STEPS: usize = 4;
+const RIDGE_STEPS: usize = 3;
 /// A ridge point closer than this to its target (predicted impact, m) takes no further step.
 const RIDGE_TOL_M: f64 = 1e-3;
 
