@@ -1,7 +1,8 @@
 //! Fast paths of the GP that stand in for plain ones and must equal them in every bit, so that a
 //! search using them finds the same points:
-//! - K(X, X) grown with the training set ([`Gp::grow_self_cross`]) and the kernel matrix built
-//!   from it ([`Gp::cross_raw_and_training`]) equal [`Gp::cross_raw`] at the training inputs;
+//! - K(X, X) grown with the training set ([`Gp::grow_self_cross`]) equals [`Gp::cross_raw`] at
+//!   the training inputs, and the means taken from it ([`Gp::means_at_training`]) those of
+//!   [`Gp::means_of`] there;
 //! - [`product`] equals nalgebra's `a * b` for every shape, the few-row ones it computes itself
 //!   and the ones it leaves to nalgebra's blocked kernel;
 //! - means and variances from one kernel matrix, and the kept predictions and their gradients,
@@ -69,22 +70,27 @@ fn grown_training_kernel_equals_the_cross_covariance_at_the_training_inputs() {
             let fresh = model.cross_raw(&raw).unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(bits(&kept), bits(&fresh), "{profile:?}, append {k}");
         }
-        // Candidates, then training points picked by index (repeats and any order).
-        let cands: Vec<f64> = (0..9).flat_map(|_| point(&mut rng)).collect();
-        let cols = [54, 0, 17, 17, 3];
-        let both = model
-            .cross_raw_and_training(&cands, &kept, &cols)
-            .unwrap_or_else(|e| panic!("{e}"));
-        let mut all = cands.clone();
-        for &c in &cols {
-            all.extend_from_slice(&raw[3 * c..3 * c + 3]);
+        // Means at training points picked by index (repeats and any order), and at all of them
+        // in order (read in place).
+        let every: Vec<usize> = (0..model.len()).collect();
+        for cols in [&[54, 0, 17, 17, 3][..], &every[..], &[][..]] {
+            let got = model
+                .means_at_training(&kept, cols)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let at: Vec<f64> = cols
+                .iter()
+                .flat_map(|&c| raw[3 * c..3 * c + 3].iter().copied())
+                .collect();
+            let want = model
+                .means_of(&model.cross_raw(&at).unwrap_or_else(|e| panic!("{e}")))
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(
+                bits(&got),
+                bits(&want),
+                "{profile:?}, means at {} training points",
+                cols.len()
+            );
         }
-        let fresh = model.cross_raw(&all).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(
-            bits(&both),
-            bits(&fresh),
-            "{profile:?}, candidates and training"
-        );
         // Under other hyperparameters the kept matrix is another one: what it holds depends on
         // the spec, and the learner recomputes it after a refit.
         let other = Gp::new(
@@ -104,9 +110,9 @@ fn grown_training_kernel_equals_the_cross_covariance_at_the_training_inputs() {
                 .grow_self_cross(&DMatrix::zeros(n + 1, n + 1))
                 .is_err()
         );
-        assert!(model.cross_raw_and_training(&cands, &kept, &[n]).is_err());
+        assert!(model.means_at_training(&kept, &[n]).is_err());
         let small = kept.view((0, 0), (n - 1, n - 1)).into_owned();
-        assert!(model.cross_raw_and_training(&cands, &small, &[0]).is_err());
+        assert!(model.means_at_training(&small, &[0]).is_err());
     }
 }
 

@@ -1,6 +1,7 @@
 //! K(X, X) without noise in the orientation of [`Gp::cross_raw`]: a learner whose candidate set
 //! holds its own training inputs keeps it, grows it by a column per observation, and takes those
-//! candidates' columns from it instead of evaluating the kernel n times for each of them.
+//! candidates' columns and means from it instead of evaluating the kernel n times for each of
+//! them.
 
 use nalgebra::DMatrix;
 
@@ -37,12 +38,11 @@ impl Gp {
         Ok(k)
     }
 
-    /// K(X, X*) for raw points `xs_raw` (row-major m × d) followed by the columns `cols` of
-    /// `self_cross` ([`Gp::grow_self_cross`]): [`Gp::cross_raw`] at those points and then at the
-    /// training points `cols`, bit for bit, with no kernel evaluation for the latter.
-    pub fn cross_raw_and_training(
+    /// Posterior means (t × |cols|) at the training points `cols` from `self_cross`
+    /// ([`Gp::grow_self_cross`]): [`Gp::means_of`] of [`Gp::cross_raw`] at those points, bit for
+    /// bit, with no kernel evaluation; read in place when `cols` is every training point in order.
+    pub fn means_at_training(
         &self,
-        xs_raw: &[f64],
         self_cross: &DMatrix<f64>,
         cols: &[usize],
     ) -> Result<DMatrix<f64>, GpError> {
@@ -56,13 +56,9 @@ impl Gp {
                 got: bad,
             });
         }
-        let xs = self.scale_points(xs_raw)?;
-        let m = xs.len() / self.dim.max(1);
-        let mut kt = Vec::with_capacity(n * (m + cols.len()));
-        self.cross_into(&xs, &mut kt);
-        for &c in cols {
-            kt.extend(self_cross.column(c).iter());
+        if cols.len() == n && cols.iter().enumerate().all(|(i, &c)| i == c) {
+            return self.means_of(self_cross);
         }
-        Ok(DMatrix::from_vec(n, m + cols.len(), kt))
+        self.means_of(&self_cross.select_columns(cols))
     }
 }

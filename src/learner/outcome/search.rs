@@ -2,10 +2,11 @@
 //! by the mean part of E[R], per target its best candidates and points on its ridge
 //! ([`super::ridge`]) scored in full in batches, and the polishes of all targets in lockstep.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVectorView};
 use rand::Rng;
 
 use super::{OutcomeLearner, RewardObjective, reward_moments};
+use crate::gp::{Gp, GpError};
 use crate::learner::lockstep::{ManyObjective, Start, polish_lockstep};
 use crate::learner::optimise::{Search, SearchBox, maximise, to_array, to_launch, uniform_points};
 use crate::learner::prefixed;
@@ -95,16 +96,20 @@ impl OutcomeLearner {
         }
         let m = pts.len() / 3;
         // One kernel matrix for the screen and for the full scores of the kept candidates; the
-        // stored launches' columns from K(X, X) where it is kept.
+        // stored launches' columns read in place from K(X, X) where it is kept.
         let kt = match self.self_cross() {
             Some(k0) => {
-                let uniform = prefixed(env, &pts[..fresh], 3);
-                self.gp.cross_raw_and_training(&uniform, k0, &own)
+                (self.gp.cross_raw(&prefixed(env, &pts[..fresh], 3))).map(|uniform| Screen {
+                    uniform,
+                    kept: Some((k0, &own)),
+                })
             }
-            None => self.gp.cross_raw(&prefixed(env, &pts, 3)),
+            None => (self.gp.cross_raw(&prefixed(env, &pts, 3))).map(|uniform| Screen {
+                uniform,
+                kept: None,
+            }),
         };
-        let Ok((kt, mut mean)) = kt.and_then(|kt| self.gp.means_of(&kt).map(|mean| (kt, mean)))
-        else {
+        let Ok((kt, mut mean)) = kt.and_then(|kt| kt.means(&self.gp).map(|mean| (kt, mean))) else {
             return vec![to_launch(&pts); targets.len()];
         };
         let frame = self.config.frame;
@@ -218,7 +223,7 @@ impl OutcomeLearner {
         &self,
         targets: &[TargetContext],
         cands_of: &[Vec<Cand>],
-        kt: &DMatrix<f64>,
+        kt: &Screen,
         rk: &DMatrix<f64>,
         prune: bool,
     ) -> Option<CandidateVars> {
@@ -285,7 +290,7 @@ impl OutcomeLearner {
         &self,
         cols: &[Col],
         all: &[Col],
-        kt: &DMatrix<f64>,
+        kt: &Screen,
         rk: &DMatrix<f64>,
         vars: &mut CandidateVars,
     ) -> Option<()> {
@@ -298,7 +303,7 @@ impl OutcomeLearner {
                 cols.push(*c);
             }
         }
-        let mut both = DMatrix::zeros(kt.nrows(), cols.len());
+        let mut both = DMatrix::zeros(rk.nrows(), cols.len());
         for (k, c) in cols.iter().enumerate() {
             match *c {
                 Col::Kept(j) => both.set_column(k, &kt.column(j)),
@@ -313,6 +318,46 @@ impl OutcomeLearner {
             }
         }
         Some(())
+    }
+}
+
+/// The screen's kernel columns, by candidate: K(X, X*) at the uniform candidates, then the
+/// stored launches' — the columns `own` of K(X, X) read in place where it is kept, else more
+/// columns of the same matrix.
+struct Screen<'k> {
+    uniform: DMatrix<f64>,
+    kept: Option<(&'k DMatrix<f64>, &'k [usize])>,
+}
+
+impl Screen<'_> {
+    fn ncols(&self) -> usize {
+        self.uniform.ncols() + self.kept.map_or(0, |(_, own)| own.len())
+    }
+
+    fn column(&self, j: usize) -> DVectorView<'_, f64> {
+        let m = self.uniform.ncols();
+        match self.kept {
+            Some((k0, own)) if j >= m => k0.column(own[j - m]),
+            _ => self.uniform.column(j),
+        }
+    }
+
+    /// The posterior means (2 × candidates) at every column: [`Gp::means_of`] of the whole
+    /// matrix, bit for bit (each mean is its column's alone).
+    fn means(&self, gp: &Gp) -> Result<DMatrix<f64>, GpError> {
+        let first = gp.means_of(&self.uniform)?;
+        let Some((k0, own)) = self.kept else {
+            return Ok(first);
+        };
+        let rest = gp.means_at_training(k0, own)?;
+        let (t, m) = first.shape();
+        Ok(DMatrix::from_fn(t, m + rest.ncols(), |r, c| {
+            if c < m {
+                first[(r, c)]
+            } else {
+                rest[(r, c - m)]
+            }
+        }))
     }
 }
 
