@@ -2,11 +2,12 @@
 //! time, so one binary runs on any x86-64), the baseline (SSE2) otherwise.
 //!
 //! The loops are written once and compiled twice ([`avx2_or_baseline`]): a copy for AVX2
-//! (`#[target_feature]`) and one for the baseline, the dispatch choosing at each call. Every value is the same bit for bit in
-//! either: the loops use only additions, multiplications and comparisons, which IEEE 754 rounds
-//! alike in a wide register and a narrow one, and Rust never fuses a multiply and an add unless
-//! asked (`mul_add`, which the loops do not use); only the number of lanes an instruction works
-//! on changes. `tests/gp_exact.rs` holds the two copies to each other.
+//! (`#[target_feature]`) and one for the baseline, the dispatch choosing at each call. Every value
+//! is the same bit for bit in either: the loops use only additions, multiplications and
+//! comparisons, which IEEE 754 rounds alike in a wide register and a narrow one, and Rust never
+//! fuses a multiply and an add unless asked (`mul_add`, which the loops do not use); only the
+//! number of lanes an instruction works on changes. `tests/gp_exact.rs` holds the two copies to
+//! each other.
 
 use std::cell::Cell;
 

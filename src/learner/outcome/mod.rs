@@ -104,7 +104,7 @@ impl OutcomeConfig {
         // L-BFGS iterations. The greedy polish stops at 8: with the ridge's three steps, the 50
         // paper worlds' mean regret moved by −0.0006 to +0.0001 at episodes 20, 30, 50 and 100
         // (paired per world, every 95 % interval within ±0.0026 and holding 0) and +0.0053 at 10
-        // ([−0.0007, +0.0113]), for 0.7 of the 64 greedy searches' time.
+        // ([−0.0007, +0.0113]), for 0.6–0.75 of the 64 greedy searches' time.
         let search = |polish, iters| Search::Polished {
             candidates: 512,
             polish,

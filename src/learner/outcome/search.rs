@@ -303,7 +303,7 @@ impl OutcomeLearner {
                 cols.push(*c);
             }
         }
-        let mut both = DMatrix::zeros(rk.nrows(), cols.len());
+        let mut both = DMatrix::zeros(self.gp.len(), cols.len());
         for (k, c) in cols.iter().enumerate() {
             match *c {
                 Col::Kept(j) => both.set_column(k, &kt.column(j)),
