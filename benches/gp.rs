@@ -4,13 +4,15 @@
 //! predict mean and variance at 1024 candidates; one log-marginal-likelihood evaluation with its
 //! gradient; a full multi-start fit (n ≤ 400; 2 starts × 15 iterations); the few-vector products a
 //! polish and a screen make (two-output means at 912 points, W·B and C·W with two vectors, the
-//! prediction with gradients at two points).
+//! prediction with gradients at two points); the kernel's exponentials, four at a time and by
+//! libm, alone and in a 512-candidate kernel matrix.
 
 use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
 use fcps::gp::fit::{fit_data, log_marginal_likelihood_with_grad};
 use fcps::gp::{FitSpec, Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
+use fcps::gp::{exp, simd};
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -172,8 +174,48 @@ fn few_vectors(c: &mut Criterion) {
     g.finish();
 }
 
+/// The squared-exponential kernel's exponentials: 400 of them alone (one kernel column at
+/// n = 400) four at a time and by libm's scalar exp (the baseline path; the same values), and the
+/// kernel matrix K(X, X*) at 512 candidates (a screen's) in both.
+fn exponentials(c: &mut Criterion) {
+    let mut g = c.benchmark_group("exponentials");
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let xs: Vec<f64> = (0..400).map(|_| -rng.random_range(0.0..60.0)).collect();
+    g.bench_function("exp of 400, vector path", |b| {
+        b.iter_batched_ref(
+            || xs.clone(),
+            |v| exp::exp_in_place(black_box(v)),
+            BatchSize::SmallInput,
+        )
+    });
+    g.bench_function("exp of 400, libm", |b| {
+        b.iter_batched_ref(
+            || xs.clone(),
+            |v| simd::baseline(|| exp::exp_in_place(black_box(v))),
+            BatchSize::SmallInput,
+        )
+    });
+    for n in [100, 400] {
+        let (x, y) = data(n, 2);
+        let gp = Gp::new(spec(), &x, y).unwrap_or_else(|e| panic!("{e}"));
+        let cands = points(&mut rng, 512);
+        g.bench_with_input(
+            BenchmarkId::new("K(X, X*), 512 candidates", n),
+            &n,
+            |b, _| b.iter(|| gp.cross_raw(black_box(&cands))),
+        );
+        g.bench_with_input(
+            BenchmarkId::new("K(X, X*), 512 candidates, baseline", n),
+            &n,
+            |b, _| b.iter(|| simd::baseline(|| gp.cross_raw(black_box(&cands)))),
+        );
+    }
+    g.finish();
+}
+
 criterion_group!(
     benches,
+    exponentials,
     few_vectors,
     append,
     refactor,

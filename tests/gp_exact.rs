@@ -15,8 +15,8 @@
 use std::f64::consts::TAU;
 
 use fcps::gp::product::product;
-use fcps::gp::simd;
 use fcps::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
+use fcps::gp::{exp, simd};
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -453,4 +453,72 @@ fn the_avx2_copies_give_the_baselines_bits() {
             );
         }
     }
+}
+
+/// The exponentials four at a time ([`exp::exp_in_place`], what the squared-exponential kernel's
+/// values come from) are `f64::exp`'s bit for bit: on the kernels' range [−100, 0] densely, on
+/// [−760, 720] (past both ends of the fast path), at the edges of every table entry the kernels
+/// reach (x = k ln2/128 and its neighbours a few ulps away, where the rounding to k turns), and at
+/// the special inputs, in chunks of four that mix fast and special lanes. On a CPU with AVX2 and
+/// FMA the vector path must be on (the self-check passing), or this machine runs the slow path.
+#[test]
+fn vector_exponentials_equal_libms_bit_for_bit() {
+    #[cfg(target_arch = "x86_64")]
+    if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+        assert!(
+            exp::agrees_with_libm(),
+            "the vector exp disagrees with this libm's: it is off here"
+        );
+        assert!(exp::vector_path());
+        assert!(!simd::baseline(exp::vector_path));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(43);
+    let mut xs: Vec<f64> = (0..2_000_000)
+        .map(|_| -rng.random_range(0.0..100.0))
+        .collect();
+    xs.extend((0..500_000).map(|_| rng.random_range(-760.0..720.0)));
+    for k in -18_500..=10 {
+        let c = k as f64 * (std::f64::consts::LN_2 / 128.0);
+        for d in -3i64..=3 {
+            xs.push(f64::from_bits((c.to_bits() as i64 + d) as u64));
+        }
+    }
+    let tiny = 2f64.powi(-54);
+    for special in [
+        0.0,
+        -0.0,
+        tiny,
+        -tiny,
+        f64::from_bits(tiny.to_bits() - 1),
+        -f64::from_bits(tiny.to_bits() - 1),
+        f64::MIN_POSITIVE,
+        -5e-324,
+        511.999_999_999,
+        -511.999_999_999,
+        512.0,
+        -512.0,
+        -745.2,
+        709.8,
+        f64::NAN,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    ] {
+        // Each special input in every lane of a chunk of otherwise fast ones.
+        for lane in 0..4 {
+            let mut chunk = [-1.5, -0.25, -37.0, -3.0];
+            chunk[lane] = special;
+            xs.extend(chunk);
+        }
+    }
+    xs.push(-2.5);
+    let mut fast = xs.clone();
+    exp::exp_in_place(&mut fast);
+    let wrong: Vec<(f64, f64, f64)> = xs
+        .iter()
+        .zip(&fast)
+        .filter(|(x, e)| x.exp().to_bits() != e.to_bits())
+        .map(|(x, e)| (*x, *e, x.exp()))
+        .take(5)
+        .collect();
+    assert!(wrong.is_empty(), "(x, vector, libm): {wrong:?}");
 }

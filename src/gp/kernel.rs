@@ -12,7 +12,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::simd;
+use super::{exp, simd};
 
 /// A covariance function with gradients, over inputs of a fixed dimension.
 pub trait Kernel: Send + Sync {
@@ -196,6 +196,15 @@ impl Stationary {
     }
 }
 
+/// exp(−r²/2) for each r² of `r2`, in place: the squared exponential's f, as
+/// [`Profile::value_and_slope`] computes it, bit for bit.
+fn exp_of_half_negated(r2: &mut [f64]) {
+    for v in r2.iter_mut() {
+        *v *= -0.5;
+    }
+    exp::exp_in_place(r2);
+}
+
 /// One dimension of a [`Prepared`] kernel.
 #[derive(Debug, Clone, Copy)]
 enum Dim {
@@ -309,6 +318,42 @@ impl Prepared {
     #[inline]
     pub fn value_of(&self, r2: f64) -> f64 {
         self.s2 * self.profile.value_and_slope(r2).0
+    }
+
+    /// k from each r² of `r2`, in place: [`Prepared::value_of`] of each bit for bit, the
+    /// squared exponential's exponentials four at a time ([`exp::exp_in_place`]).
+    pub fn values_in_place(&self, r2: &mut [f64]) {
+        match self.profile {
+            Profile::SquaredExp => {
+                exp_of_half_negated(r2);
+                for v in r2.iter_mut() {
+                    *v *= self.s2;
+                }
+            }
+            Profile::Matern52 => {
+                for v in r2.iter_mut() {
+                    *v = self.value_of(*v);
+                }
+            }
+        }
+    }
+
+    /// k and s²·f′(r²) from each r² of `k`: k in place and the factors into `factors` (the
+    /// same length), [`Prepared::value_and_factor`] of each bit for bit.
+    pub fn values_and_factors_in_place(&self, k: &mut [f64], factors: &mut [f64]) {
+        match self.profile {
+            Profile::SquaredExp => {
+                exp_of_half_negated(k);
+                for (v, f) in k.iter_mut().zip(factors.iter_mut()) {
+                    (*v, *f) = (self.s2 * *v, self.s2 * (-0.5 * *v));
+                }
+            }
+            Profile::Matern52 => {
+                for (v, f) in k.iter_mut().zip(factors.iter_mut()) {
+                    (*v, *f) = self.value_and_factor(*v);
+                }
+            }
+        }
     }
 
     /// k and the factor s²·f′(r²) by which the slopes of [`Prepared::r2_many`] scale to ∂k/∂a:

@@ -8,6 +8,7 @@
 //! posterior means, variances, their gradients, covariances and joint samples.
 
 mod error;
+pub mod exp;
 pub mod factor;
 pub mod fit;
 pub mod kernel;

@@ -146,12 +146,8 @@ impl Gp {
         let n = self.len();
         let mut k = vec![0.0; n];
         kp.r2_many(xs, &px, self.columns(), &mut k, None);
-        let mut factors = Vec::with_capacity(n);
-        for v in k.iter_mut() {
-            let (kv, f) = kp.value_and_factor(*v);
-            *v = kv;
-            factors.push(f);
-        }
+        let mut factors = vec![0.0; n];
+        kp.values_and_factors_in_place(&mut k, &mut factors);
         (DMatrix::from_vec(n, 1, k), factors)
     }
 

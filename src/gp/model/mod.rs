@@ -497,7 +497,8 @@ impl Gp {
         let mut r2 = vec![0.0; cols.len()];
         for (j, xj) in xs.chunks_exact(d).enumerate() {
             kp.r2_many(xj, &px[self.phase(j)], cols, &mut r2, None);
-            kt.extend(r2.iter().map(|r| kp.value_of(*r)));
+            kp.values_in_place(&mut r2);
+            kt.extend_from_slice(&r2);
         }
     }
 

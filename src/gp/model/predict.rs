@@ -278,9 +278,7 @@ impl Gp {
         let n = cols.len();
         kp.r2_many(x, px, cols, k, Some(dk));
         let mut factor = vec![0.0; n];
-        for (v, f) in k.iter_mut().zip(factor.iter_mut()) {
-            (*v, *f) = kp.value_and_factor(*v);
-        }
+        kp.values_and_factors_in_place(k, &mut factor);
         for dkc in dk.chunks_exact_mut(n.max(1)) {
             for (g, f) in dkc.iter_mut().zip(&factor) {
                 *g *= f;
