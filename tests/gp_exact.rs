@@ -14,6 +14,7 @@
 
 use std::f64::consts::TAU;
 
+use fcps::gp::dense::{cholesky, lower_inverse, sub_scaled_wtw};
 use fcps::gp::product::product;
 use fcps::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
 use fcps::gp::{exp, simd};
@@ -521,4 +522,81 @@ fn vector_exponentials_equal_libms_bit_for_bit() {
         .take(5)
         .collect();
     assert!(wrong.is_empty(), "(x, vector, libm): {wrong:?}");
+}
+
+/// The fit's A − t·WᵀW through W's triangle ([`sub_scaled_wtw`]) is nalgebra's
+/// `gemm_tr(−t, W, W, 1)` bit for bit, for W the inverse factor of a kernel matrix (lower
+/// triangular) at sizes around the dot's chunks of eight, in either instruction set.
+#[test]
+fn triangular_wtw_equals_nalgebras_gemm_tr_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(47);
+    for n in [1, 2, 7, 8, 9, 16, 17, 63, 130] {
+        let x = random_points(&mut rng, n, 3, -2.0, 2.0);
+        let model = gp(
+            spec(Profile::SquaredExp, vec![0.8, 1.1, 0.6]),
+            &x,
+            outputs(&mut rng, n, 2),
+        );
+        let w = model.factor().w();
+        let alpha = DMatrix::from_fn(2, n, |_, _| rng.random_range(-3.0..3.0));
+        let a0 = alpha.tr_mul(&alpha);
+        for t in [1.0, 2.0] {
+            let mut want = a0.clone();
+            want.gemm_tr(-t, &w, &w, 1.0);
+            let mut got = a0.clone();
+            sub_scaled_wtw(&mut got, &w, t);
+            assert_eq!(bits(&got), bits(&want), "n {n}, t {t}");
+            let mut base = a0.clone();
+            simd::baseline(|| sub_scaled_wtw(&mut base, &w, t));
+            assert_eq!(bits(&base), bits(&want), "baseline, n {n}, t {t}");
+        }
+    }
+}
+
+/// The Cholesky factor and its inverse ([`cholesky`], [`lower_inverse`]) are nalgebra's
+/// `Cholesky::new(m).unpack()` and `solve_lower_triangular(&I)` bit for bit, in either
+/// instruction set, for kernel matrices at sizes around the vectors' chunks (with a jitter too
+/// small to matter, and one that is not positive definite: both refuse it), and for a triangle
+/// with a negative diagonal entry (nalgebra's own path).
+#[test]
+fn cholesky_and_its_inverse_equal_nalgebras_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(53);
+    for n in [1, 2, 3, 7, 8, 9, 16, 17, 63, 130] {
+        let x = random_points(&mut rng, n, 3, -2.0, 2.0);
+        let k = fcps::gp::model::gram(
+            &Stationary::new(Profile::SquaredExp, vec![0.8, 1.1, 0.6], 1.3).with_period(1, TAU),
+            &x,
+            3,
+            0.07 * 0.07,
+        );
+        let want = nalgebra::Cholesky::new(k.clone()).map(|c| c.unpack());
+        let want = want.unwrap_or_else(|| panic!("n {n}: not positive definite"));
+        for got in [cholesky(k.clone()), simd::baseline(|| cholesky(k.clone()))] {
+            let got = got.unwrap_or_else(|| panic!("n {n}: refused"));
+            assert_eq!(bits(&got), bits(&want), "cholesky, n {n}");
+        }
+        let w = want.solve_lower_triangular(&DMatrix::identity(n, n));
+        let w = w.unwrap_or_else(|| panic!("n {n}: no inverse"));
+        for got in [
+            lower_inverse(&want),
+            simd::baseline(|| lower_inverse(&want)),
+        ] {
+            let got = got.unwrap_or_else(|| panic!("n {n}: refused"));
+            assert_eq!(bits(&got), bits(&w), "inverse, n {n}");
+        }
+        if n > 1 {
+            let mut bad = k.clone();
+            bad[(n - 1, n - 1)] = -1.0;
+            assert!(nalgebra::Cholesky::new(bad.clone()).is_none());
+            assert!(cholesky(bad).is_none(), "n {n}: not positive definite");
+            let mut neg = want.clone();
+            neg[(n / 2, n / 2)] *= -1.0;
+            let w = neg.solve_lower_triangular(&DMatrix::identity(n, n));
+            assert_eq!(
+                lower_inverse(&neg).map(|m| bits(&m)),
+                w.map(|m| bits(&m)),
+                "negative diagonal, n {n}"
+            );
+        }
+    }
 }

@@ -9,7 +9,7 @@
 use nalgebra::{DMatrix, DVector};
 use wide::f64x4;
 
-use super::{GpError, simd};
+use super::{GpError, dense, simd};
 
 /// Rows per block in the triangular products.
 const BLOCK: usize = 64;
@@ -174,9 +174,8 @@ impl Factor {
             for i in 0..n {
                 m[(i, i)] += jitter;
             }
-            if let Some(chol) = nalgebra::Cholesky::new(m) {
-                let l = chol.unpack();
-                let Some(w) = l.solve_lower_triangular(&DMatrix::identity(n, n)) else {
+            if let Some(l) = dense::cholesky(m) {
+                let Some(w) = dense::lower_inverse(&l) else {
                     continue;
                 };
                 if w.iter().all(|v| v.is_finite()) {

@@ -22,6 +22,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::GpError;
+use super::dense::sub_scaled_wtw;
 use super::factor::Factor;
 use super::kernel::Kernel;
 use super::model::{Gp, GpSpec, PriorMean, gram};
@@ -173,7 +174,7 @@ pub fn log_marginal_likelihood_with_grad(
     // A = Σ_t α_t α_tᵀ − T K⁻¹, K⁻¹ = WᵀW.
     let w = factor.w();
     let mut a = alpha_t.tr_mul(&alpha_t);
-    a.gemm_tr(-t, &w, &w, 1.0);
+    sub_scaled_wtw(&mut a, &w, t);
     let np = spec.kernel.n_params();
     let mut grad = vec![0.0; np + 1];
     let mut g = vec![0.0; np];

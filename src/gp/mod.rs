@@ -7,6 +7,7 @@
 //! work. Fed by the learners (inputs θ, outputs rewards or impact coordinates); feeds them
 //! posterior means, variances, their gradients, covariances and joint samples.
 
+pub mod dense;
 mod error;
 pub mod exp;
 pub mod factor;
