@@ -14,7 +14,7 @@
 
 use std::f64::consts::TAU;
 
-use fcps::gp::dense::{cholesky, lower_inverse, sub_scaled_wtw};
+use fcps::gp::dense::{cholesky, lower_inverse, sub_gram, sub_scaled_wtw};
 use fcps::gp::product::product;
 use fcps::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
 use fcps::gp::{exp, simd};
@@ -550,6 +550,40 @@ fn triangular_wtw_equals_nalgebras_gemm_tr_bit_for_bit() {
             simd::baseline(|| sub_scaled_wtw(&mut base, &w, t));
             assert_eq!(bits(&base), bits(&want), "baseline, n {n}, t {t}");
         }
+    }
+}
+
+/// The posterior covariance's K** − VᵀV ([`sub_gram`]) is nalgebra's `gemm_tr(−1, V, V, 1)` bit
+/// for bit for V = W K(X, X*) at m candidates around the chunks of eight, in either instruction
+/// set, and so is `Gp::posterior_cov`, which takes it.
+#[test]
+fn posterior_covariance_products_equal_nalgebras_gemm_tr_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(59);
+    for (n, m) in [(1, 1), (5, 3), (9, 8), (40, 17), (130, 64)] {
+        let x = random_points(&mut rng, n, 3, -2.0, 2.0);
+        // Unscaled inputs, so that the check below can build K** from the raw points.
+        let mut sp = spec(Profile::SquaredExp, vec![0.8, 1.1, 0.6]);
+        sp.scaling = InputScaling::identity(3);
+        let model = gp(sp, &x, outputs(&mut rng, n, 2));
+        let xs = random_points(&mut rng, m, 3, -2.0, 2.0);
+        let kt = model.cross_raw(&xs).unwrap_or_else(|e| panic!("{e}"));
+        let v = model.factor().w_mul(&kt);
+        let c0 = model
+            .cross_raw(&xs)
+            .map(|k| k.tr_mul(&k))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let mut want = c0.clone();
+        want.gemm_tr(-1.0, &v, &v, 1.0);
+        let mut got = c0.clone();
+        sub_gram(&mut got, &v);
+        assert_eq!(bits(&got), bits(&want), "n {n}, m {m}");
+        let mut base = c0.clone();
+        simd::baseline(|| sub_gram(&mut base, &v));
+        assert_eq!(bits(&base), bits(&want), "baseline, n {n}, m {m}");
+        let cov = model.posterior_cov(&xs).unwrap_or_else(|e| panic!("{e}"));
+        let mut fresh = fcps::gp::model::gram(&model.spec().kernel, &xs, 3, 0.0);
+        fresh.gemm_tr(-1.0, &v, &v, 1.0);
+        assert_eq!(bits(&cov), bits(&fresh), "posterior_cov, n {n}, m {m}");
     }
 }
 

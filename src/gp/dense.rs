@@ -33,26 +33,50 @@ pub fn sub_scaled_wtw(a: &mut DMatrix<f64>, w: &DMatrix<f64>, t: f64) {
         a.gemm_tr(-t, w, w, 1.0);
         return;
     }
-    let mut dots = vec![0.0; n];
-    for i in 0..n {
-        column_dots(w.as_slice(), n, i, &mut dots);
+    sub_scaled_gram(a, w, t, true);
+}
+
+/// `c` ← `c` − VᵀV for `c` symmetric (m × m) and V n × m: `c.gemm_tr(−1.0, v, v, 1.0)` bit for
+/// bit (the posterior covariance K** − VᵀV), each pair of columns once, two a pass.
+pub fn sub_gram(c: &mut DMatrix<f64>, v: &DMatrix<f64>) {
+    let m = v.ncols();
+    assert!(
+        c.nrows() == m && c.ncols() == m,
+        "sub_gram: V {}×{}, C {}×{}",
+        v.nrows(),
+        m,
+        c.nrows(),
+        c.ncols()
+    );
+    sub_scaled_gram(c, v, 1.0, false);
+}
+
+/// `a` ← (−t)·(v_i · v_j) + a_ij for every pair of columns of `v`, the dots in `gemm_tr`'s order;
+/// `triangular`: V is lower triangular and square, and each dot starts at the chunk of row
+/// max(i, j).
+fn sub_scaled_gram(a: &mut DMatrix<f64>, v: &DMatrix<f64>, t: f64, triangular: bool) {
+    let (rows, m) = v.shape();
+    let mut dots = vec![0.0; m];
+    for i in 0..m {
+        let from = if triangular { i / 8 * 8 } else { 0 };
+        column_dots(v.as_slice(), rows, i, from, &mut dots);
         for (j, d) in dots.iter().enumerate().take(i + 1) {
-            let v = -t * d + a[(i, j)];
-            a[(i, j)] = v;
-            a[(j, i)] = v;
+            let x = -t * d + a[(i, j)];
+            a[(i, j)] = x;
+            a[(j, i)] = x;
         }
     }
 }
 
 avx2_or_baseline! {
-    /// The dots of column i of W (column-major n × n in `w`) with columns 0..=i into `out`.
-    fn column_dots(w: &[f64], n: usize, i: usize, out: &mut [f64]) = column_dots_body;
+    /// The dots of column i of `w` (column-major, n rows) with columns 0..=i into `out`, each
+    /// from row `from` (a multiple of eight) on.
+    fn column_dots(w: &[f64], n: usize, i: usize, from: usize, out: &mut [f64]) = column_dots_body;
 }
 
 #[inline(always)]
-fn column_dots_body(w: &[f64], n: usize, i: usize, out: &mut [f64]) {
+fn column_dots_body(w: &[f64], n: usize, i: usize, from: usize, out: &mut [f64]) {
     let whole = n / 8 * 8;
-    let from = i / 8 * 8;
     let x = &w[i * n..(i + 1) * n];
     let four = |v: &[f64], k: usize| f64x4::new(std::array::from_fn(|q| v[k + q]));
     let mut j = 0;

@@ -6,10 +6,10 @@ use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::{Gp, Outputs, PointPrediction, Prediction, Whitened, gram};
-use crate::gp::GpError;
 use crate::gp::factor::Factor;
 use crate::gp::kernel::{Kernel, Prepared};
 use crate::gp::product::product;
+use crate::gp::{GpError, dense};
 
 impl Gp {
     /// αᵀ must have one column per training point.
@@ -433,7 +433,7 @@ impl Gp {
         let kt = self.cross(&xs);
         let v = self.factor.w_mul(&kt);
         let mut cov = gram(&self.spec.kernel, &xs, d, 0.0);
-        cov.gemm_tr(-1.0, &v, &v, 1.0);
+        dense::sub_gram(&mut cov, &v);
         Ok(cov)
     }
 
