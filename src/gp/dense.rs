@@ -8,7 +8,7 @@
 use nalgebra::DMatrix;
 use wide::f64x4;
 
-use super::simd::avx2_or_baseline;
+use super::simd::{avx2_or_baseline, four};
 
 /// `a` ← `a` − t·WᵀW for W lower triangular (n × n, zero above its diagonal) and `a` symmetric
 /// (n × n): what `a.gemm_tr(−t, w, w, 1.0)` computes, bit for bit, in a sixth of its work. Each
@@ -78,7 +78,6 @@ avx2_or_baseline! {
 fn column_dots_body(w: &[f64], n: usize, i: usize, from: usize, out: &mut [f64]) {
     let whole = n / 8 * 8;
     let x = &w[i * n..(i + 1) * n];
-    let four = |v: &[f64], k: usize| f64x4::new(std::array::from_fn(|q| v[k + q]));
     let mut j = 0;
     // Two columns j a pass: the loads of column i are shared.
     while j < i {
@@ -86,11 +85,11 @@ fn column_dots_body(w: &[f64], n: usize, i: usize, from: usize, out: &mut [f64])
         let mut acc = [[f64x4::ZERO; 2]; 2];
         let mut k = from;
         while k < whole {
-            let (xl, xh) = (four(x, k), four(x, k + 4));
-            acc[0][0] += xl * four(y0, k);
-            acc[0][1] += xh * four(y0, k + 4);
-            acc[1][0] += xl * four(y1, k);
-            acc[1][1] += xh * four(y1, k + 4);
+            let (xl, xh) = (four(&x[k..k + 4]), four(&x[k + 4..k + 8]));
+            acc[0][0] += xl * four(&y0[k..k + 4]);
+            acc[0][1] += xh * four(&y0[k + 4..k + 8]);
+            acc[1][0] += xl * four(&y1[k..k + 4]);
+            acc[1][1] += xh * four(&y1[k + 4..k + 8]);
             k += 8;
         }
         out[j] = finish(acc[0], x, y0, whole);
@@ -102,8 +101,8 @@ fn column_dots_body(w: &[f64], n: usize, i: usize, from: usize, out: &mut [f64])
         let mut acc = [f64x4::ZERO; 2];
         let mut k = from;
         while k < whole {
-            acc[0] += four(x, k) * four(y, k);
-            acc[1] += four(x, k + 4) * four(y, k + 4);
+            acc[0] += four(&x[k..k + 4]) * four(&y[k..k + 4]);
+            acc[1] += four(&x[k + 4..k + 8]) * four(&y[k + 4..k + 8]);
             k += 8;
         }
         out[j] = finish(acc, x, y, whole);
@@ -170,12 +169,12 @@ fn cholesky_column_body(a: &mut [f64], n: usize, j: usize, neg_row: &[f64]) {
     let mut i = 0;
     while i + 8 <= len {
         let r = j + i;
-        let mut y0 = four(col, i);
-        let mut y1 = four(col, i + 4);
+        let mut y0 = four(&col[i..i + 4]);
+        let mut y1 = four(&col[i + 4..i + 8]);
         for (k, f) in neg_row.iter().enumerate() {
             let f = f64x4::splat(*f);
-            y0 = f * four(before, k * n + r) + y0;
-            y1 = f * four(before, k * n + r + 4) + y1;
+            y0 = f * four(&before[k * n + r..k * n + r + 4]) + y0;
+            y1 = f * four(&before[k * n + r + 4..k * n + r + 8]) + y1;
         }
         col[i..i + 4].copy_from_slice(&y0.to_array());
         col[i + 4..i + 8].copy_from_slice(&y1.to_array());
@@ -241,10 +240,10 @@ fn inverse_columns_body(l: &[f64], n: usize, j0: usize, block: &mut [f64]) {
         let whole = from + (n - from) / 4 * 4;
         let mut k = from;
         while k < whole {
-            let x = four(li, k);
+            let x = four(&li[k..k + 4]);
             for (c, v) in neg.iter().enumerate().take(q) {
                 let y = &mut block[c * n + k..c * n + k + 4];
-                let r = f64x4::splat(*v) * x + four(y, 0);
+                let r = f64x4::splat(*v) * x + four(y);
                 y.copy_from_slice(&r.to_array());
             }
             k += 4;
@@ -255,9 +254,4 @@ fn inverse_columns_body(l: &[f64], n: usize, j0: usize, block: &mut [f64]) {
             }
         }
     }
-}
-
-#[inline(always)]
-fn four(v: &[f64], k: usize) -> f64x4 {
-    f64x4::new(std::array::from_fn(|q| v[k + q]))
 }

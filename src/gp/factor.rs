@@ -9,6 +9,7 @@
 use nalgebra::{DMatrix, DVector};
 use wide::f64x4;
 
+use super::simd::four;
 use super::{GpError, dense, simd};
 
 /// Rows per block in the triangular products.
@@ -18,11 +19,6 @@ const BLOCK: usize = 64;
 /// the product (measured at n = 400: W·b 21 µs, c·W 29 µs; blocked, 2 to 5 rows of C took
 /// 200–260 µs, 6 to 8 about 55 µs).
 pub const FEW: usize = 5;
-
-/// Four values as one vector (`x` has four).
-fn four(x: &[f64]) -> f64x4 {
-    f64x4::new(std::array::from_fn(|k| x[k]))
-}
 
 /// A dot product from its four partial sums and the tail past the whole chunks:
 /// (s₀ + s₁) + (s₂ + s₃) + Σ tail.

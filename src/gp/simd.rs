@@ -11,6 +11,8 @@
 
 use std::cell::Cell;
 
+use wide::f64x4;
+
 thread_local! {
     static BASELINE: Cell<bool> = const { Cell::new(false) };
 }
@@ -64,3 +66,9 @@ macro_rules! avx2_or_baseline {
     };
 }
 pub(crate) use avx2_or_baseline;
+
+/// The first four values of `x` as one vector (`x` has at least four).
+#[inline(always)]
+pub(crate) fn four(x: &[f64]) -> f64x4 {
+    f64x4::new(std::array::from_fn(|k| x[k]))
+}
