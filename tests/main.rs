@@ -31,6 +31,9 @@ mod gp_kernels;
 /// training set, products with few rows.
 mod gp_exact;
 
+/// The dense steps and the exponentials that must equal nalgebra's and libm's bit for bit.
+mod gp_dense;
+
 /// BO-CPS and FCPS-BO: re-scoring, the shared factor, the optimiser, learning.
 mod learners;
 

@@ -10,8 +10,9 @@ use wide::f64x4;
 
 use super::simd::{avx2_or_baseline, four};
 
-/// `a` ← `a` − t·WᵀW for W lower triangular (n × n, zero above its diagonal) and `a` symmetric
-/// (n × n): what `a.gemm_tr(−t, w, w, 1.0)` computes, bit for bit, in a sixth of its work. Each
+/// `a` ← `a` − t·WᵀW for W and `a` n × n: what `a.gemm_tr(−t, w, w, 1.0)` computes, bit for bit,
+/// in a sixth of its work where W is lower triangular (zero above its diagonal, finite) and `a`
+/// symmetric — as the fit's are — and by `gemm_tr` itself otherwise. Each
 /// entry is (−t)·(w_i · w_j) + a_ij with the dot of columns i and j in `gemm_tr`'s order — eight
 /// partial sums over the whole chunks of eight rows, added pairwise ((0 + 4), (1 + 5), (2 + 6),
 /// (3 + 7)) onto a running total from zero, then the rows past the last chunk one at a time —
@@ -28,16 +29,28 @@ pub fn sub_scaled_wtw(a: &mut DMatrix<f64>, w: &DMatrix<f64>, t: f64) {
         a.nrows(),
         a.ncols()
     );
-    // Zeros are skipped only where their products are zeros (finite entries).
-    if !w.iter().all(|v| v.is_finite()) {
+    // Zeros are skipped only where W has them and their products are zeros (finite entries),
+    // and each pair written twice only where A is symmetric: anything else is nalgebra's.
+    if !(w.iter().all(|v| v.is_finite()) && zero_above_diagonal(w) && symmetric(a)) {
         a.gemm_tr(-t, w, w, 1.0);
         return;
     }
     sub_scaled_gram(a, w, t, true);
 }
 
-/// `c` ← `c` − VᵀV for `c` symmetric (m × m) and V n × m: `c.gemm_tr(−1.0, v, v, 1.0)` bit for
-/// bit (the posterior covariance K** − VᵀV), each pair of columns once, two a pass.
+/// Whether `a` equals its transpose bit for bit.
+fn symmetric(a: &DMatrix<f64>) -> bool {
+    (0..a.nrows()).all(|i| (0..i).all(|j| a[(i, j)].to_bits() == a[(j, i)].to_bits()))
+}
+
+/// Whether every entry above the diagonal of square `w` is zero.
+fn zero_above_diagonal(w: &DMatrix<f64>) -> bool {
+    (1..w.ncols()).all(|j| w.column(j).rows(0, j).iter().all(|v| *v == 0.0))
+}
+
+/// `c` ← `c` − VᵀV for `c` m × m and V n × m: `c.gemm_tr(−1.0, v, v, 1.0)` bit for bit (the
+/// posterior covariance K** − VᵀV), each pair of columns once, two a pass, where `c` is
+/// symmetric, and by `gemm_tr` itself otherwise.
 pub fn sub_gram(c: &mut DMatrix<f64>, v: &DMatrix<f64>) {
     let m = v.ncols();
     assert!(
@@ -48,6 +61,11 @@ pub fn sub_gram(c: &mut DMatrix<f64>, v: &DMatrix<f64>) {
         c.nrows(),
         c.ncols()
     );
+    // Each pair is written twice only where C is symmetric: anything else is nalgebra's.
+    if !symmetric(c) {
+        c.gemm_tr(-1.0, v, v, 1.0);
+        return;
+    }
     sub_scaled_gram(c, v, 1.0, false);
 }
 
