@@ -1,7 +1,7 @@
 //! e^x for many x at once, four to an AVX2 register, giving what `f64::exp` gives in every bit
-//! on the machines this project runs on (x86-64 Linux with glibc ≥ 2.28, whose exp takes its FMA
-//! path on a CPU with AVX2 and FMA) — so the kernels' values, and every search that reads them,
-//! are the same whichever path computed them.
+//! where the system's libm is glibc's (checked on glibc 2.36, whose exp takes its FMA path on a
+//! CPU with AVX2 and FMA; on any other libm the self-check below decides) — so the kernels'
+//! values, and every search that reads them, are the same whichever path computed them.
 //!
 //! The method is the table-driven one of glibc's exp since 2.28 (Szabolcs Nagy's, from Arm's
 //! optimized-routines): with N = 128, x = k ln2/N + r, |r| ≤ ln2/2N, and
@@ -189,9 +189,9 @@ pub fn vector_path() -> bool {
     }
 }
 
-/// Whether the vector path gives `f64::exp`'s bits on 4,096 fixed inputs: one per table entry
-/// and rounding boundary region across [−745, 709], the kernels' range [−100, 0] densely, and
-/// the edges of the fast path. Computed once per process.
+/// Whether the vector path gives `f64::exp`'s bits on 4,096 fixed inputs ([`check_inputs`]):
+/// the edges of the fast path and the special values, then a quarter spread over [−745, 709]
+/// and the rest over the kernels' range [−100, 0]. Computed once per process.
 pub fn agrees_with_libm() -> bool {
     static AGREES: OnceLock<bool> = OnceLock::new();
     *AGREES.get_or_init(|| {

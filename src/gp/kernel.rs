@@ -56,10 +56,7 @@ impl Profile {
     #[inline]
     fn value_and_slope(self, r2: f64) -> (f64, f64) {
         match self {
-            Profile::SquaredExp => {
-                let e = (-0.5 * r2).exp();
-                (e, -0.5 * e)
-            }
+            Profile::SquaredExp => se_from_exp((-0.5 * r2).exp()),
             Profile::Matern52 => {
                 let s = (5.0 * r2).sqrt();
                 let e = (-s).exp();
@@ -194,6 +191,12 @@ impl Stationary {
             dims,
         }
     }
+}
+
+/// The squared exponential's f and df/d(r²) from e = exp(−r²/2).
+#[inline]
+fn se_from_exp(e: f64) -> (f64, f64) {
+    (e, -0.5 * e)
 }
 
 /// exp(−r²/2) for each r² of `r2`, in place: the squared exponential's f, as
@@ -345,7 +348,8 @@ impl Prepared {
             Profile::SquaredExp => {
                 exp_of_half_negated(k);
                 for (v, f) in k.iter_mut().zip(factors.iter_mut()) {
-                    (*v, *f) = (self.s2 * *v, self.s2 * (-0.5 * *v));
+                    let (value, slope) = se_from_exp(*v);
+                    (*v, *f) = (self.s2 * value, self.s2 * slope);
                 }
             }
             Profile::Matern52 => {
