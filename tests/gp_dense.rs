@@ -19,7 +19,8 @@ use crate::gp_exact::{bits, spec};
 /// values come from) are `f64::exp`'s bit for bit: on the kernels' range [−100, 0] densely, on
 /// [−760, 720] (past both ends of the fast path), at the edges of every table entry the kernels
 /// reach (x = k ln2/128 and its neighbours a few ulps away, where the rounding to k turns), and at
-/// the special inputs, in chunks of four that mix fast and special lanes. On a CPU with AVX2 and
+/// the special inputs, in chunks of four that mix fast and special lanes, and in chunks whose
+/// lanes are drawn from every kind (fast, underflowing to +0, libm's). On a CPU with AVX2 and
 /// FMA the vector path must be on (the self-check passing), or this machine runs the slow path.
 #[test]
 fn vector_exponentials_equal_libms_bit_for_bit() {
@@ -58,6 +59,11 @@ fn vector_exponentials_equal_libms_bit_for_bit() {
         512.0,
         -512.0,
         -745.2,
+        -746.0,
+        f64::from_bits((-746.0f64).to_bits() - 1),
+        f64::from_bits((-746.0f64).to_bits() + 1),
+        -1e300,
+        f64::MIN,
         709.8,
         f64::NAN,
         f64::INFINITY,
@@ -70,6 +76,14 @@ fn vector_exponentials_equal_libms_bit_for_bit() {
             xs.extend(chunk);
         }
     }
+    // Chunks whose lanes are each of any kind: fast, underflowing to +0 (x ≤ −746), or libm's
+    // (|x| ≥ 512 above −746, tiny, NaN).
+    xs.extend((0..400_000).map(|_| match rng.random_range(0..4) {
+        0 => -rng.random_range(0.0..100.0),
+        1 => rng.random_range(-5_000.0..-746.0),
+        2 => rng.random_range(-746.0..-512.0),
+        _ => [f64::NAN, 1e-17, 600.0, -0.0][rng.random_range(0..4)],
+    }));
     xs.push(-2.5);
     let mut fast = xs.clone();
     exp::exp_in_place(&mut fast);

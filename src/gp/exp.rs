@@ -8,7 +8,8 @@
 //! e^x = 2^(k/N) · e^r ≈ s + s·(t + r + r²(C₂ + r C₃) + r⁴(C₄ + r C₅)), where 2^(k/N) = s·(1 + t)
 //! is read from a table of 128 pairs. The operations here are that path's own, in its order, each
 //! multiply-add fused where it fuses them, so each lane rounds as it does. Inputs off that path
-//! (|x| < 2⁻⁵⁴, |x| ≥ 512, NaN) are left to `f64::exp`. Since the equality rests on the system's
+//! (|x| < 2⁻⁵⁴, |x| ≥ 512, NaN) are left to `f64::exp`, lane by lane, but for x ≤ −746, where
+//! e^x rounds to +0 and libm returns it. Since the equality rests on the system's
 //! libm, it is checked once per process on 4,096 inputs ([`agrees_with_libm`]) and the vector
 //! path is used only where it holds; `tests/gp_exact.rs` holds the two to each other on many more.
 
@@ -190,8 +191,9 @@ pub fn vector_path() -> bool {
 }
 
 /// Whether the vector path gives `f64::exp`'s bits on 4,096 fixed inputs ([`check_inputs`]):
-/// the edges of the fast path and the special values, then a quarter spread over [−745, 709]
-/// and the rest over the kernels' range [−100, 0]. Computed once per process.
+/// the edges of the fast path and of [`UNDERFLOW`] and the special values, then an eighth spread
+/// over [−3000, −800] (where +0 is returned without libm), an eighth over [−745, 709] and the
+/// rest over the kernels' range [−100, 0]. Computed once per process.
 pub fn agrees_with_libm() -> bool {
     static AGREES: OnceLock<bool> = OnceLock::new();
     *AGREES.get_or_init(|| {
@@ -215,8 +217,8 @@ pub fn agrees_with_libm() -> bool {
     })
 }
 
-/// The self-check's inputs (deterministic): a multiplicative congruential walk over [−100, 0] and
-/// [−745, 709], and the fast path's edges.
+/// The self-check's inputs (deterministic): a multiplicative congruential walk over [−100, 0],
+/// [−745, 709] and [−3000, −800], and the edges.
 fn check_inputs() -> Vec<f64> {
     let mut xs = vec![
         0.0,
@@ -231,6 +233,11 @@ fn check_inputs() -> Vec<f64> {
         f64::NAN,
         f64::INFINITY,
         f64::NEG_INFINITY,
+        UNDERFLOW,
+        f64::from_bits(UNDERFLOW.to_bits() - 1),
+        f64::from_bits(UNDERFLOW.to_bits() + 1),
+        -1e300,
+        f64::MIN,
     ];
     let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
     while xs.len() < 4096 {
@@ -238,7 +245,9 @@ fn check_inputs() -> Vec<f64> {
             .wrapping_mul(6_364_136_223_846_793_005)
             .wrapping_add(1_442_695_040_888_963_407);
         let u = (state >> 11) as f64 / (1u64 << 53) as f64;
-        xs.push(if xs.len() % 4 == 0 {
+        xs.push(if xs.len() % 8 == 0 {
+            -3000.0 + 2200.0 * u
+        } else if xs.len() % 4 == 0 {
             -745.0 + 1454.0 * u
         } else {
             -100.0 * u
@@ -247,8 +256,13 @@ fn check_inputs() -> Vec<f64> {
     xs
 }
 
-/// The vector path: four lanes at a time where all four are on the fast path (2⁻⁵⁴ ≤ |x| < 512),
-/// `f64::exp` for the others and the last few.
+/// Inputs at or below this give +0 (e^−746 is under half the least subnormal, 2⁻¹⁰⁷⁵, so it
+/// rounds to zero, as libm's underflow path returns it; the self-check covers the range).
+const UNDERFLOW: f64 = -746.0;
+
+/// The vector path, four lanes at a time: the polynomial on the fast path (2⁻⁵⁴ ≤ |x| < 512), +0
+/// at or below [`UNDERFLOW`] (−∞ included), `f64::exp` for any other lane (only those lanes) and
+/// for the last few inputs.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn exp_avx2(xs: &mut [f64]) {
@@ -267,7 +281,9 @@ fn exp_avx2(xs: &mut [f64]) {
             _mm256_cmp_pd::<_CMP_GE_OQ>(a, lo),
             _mm256_cmp_pd::<_CMP_LT_OQ>(a, hi),
         );
-        if _mm256_movemask_pd(fast) != 0b1111 {
+        let under = _mm256_cmp_pd::<_CMP_LE_OQ>(x, splat(UNDERFLOW));
+        let (fast_lanes, under_lanes) = (_mm256_movemask_pd(fast), _mm256_movemask_pd(under));
+        if fast_lanes | under_lanes == 0 {
             for v in c.iter_mut() {
                 *v = v.exp();
             }
@@ -296,8 +312,20 @@ fn exp_avx2(xs: &mut [f64]) {
         let tmp = _mm256_fmadd_pd(r4, p45, q);
         let scale = _mm256_castsi256_pd(sbits);
         let e = _mm256_fmadd_pd(scale, tmp, scale);
+        let e = _mm256_blendv_pd(e, _mm256_setzero_pd(), under);
+        let inputs = [c[0], c[1], c[2], c[3]];
         // SAFETY: as for the load.
         unsafe { _mm256_storeu_pd(c.as_mut_ptr(), e) };
+        // The lanes neither on the fast path nor underflowing (what the vector computed there
+        // is discarded): libm's.
+        let rest = !(fast_lanes | under_lanes) & 0b1111;
+        if rest != 0 {
+            for (lane, (v, x)) in c.iter_mut().zip(inputs).enumerate() {
+                if rest & (1 << lane) != 0 {
+                    *v = x.exp();
+                }
+            }
+        }
     }
     for v in chunks.into_remainder() {
         *v = v.exp();

@@ -10,6 +10,12 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::gp::exp::exp_in_place;
+
+/// Hills whose exponentials [`Terrain::each_hill`] computes in one call (a multiple of four; the
+/// paper's worlds have ten).
+const HILL_BLOCK: usize = 16;
+
 /// One Gaussian hill.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -165,15 +171,36 @@ impl Terrain {
 
     /// z(x, y), metres.
     pub fn height(&self, x: f64, y: f64) -> f64 {
-        self.hills
-            .iter()
-            .zip(&self.inv_spread)
-            .map(|(h, inv_s)| {
+        // From −0, as `Iterator::sum` starts (a sum of −0 terms stays −0).
+        let mut z = -0.0;
+        self.each_hill(x, y, |h, _, _, _, e| z += h.height_m * e);
+        z
+    }
+
+    /// `each(hill, dx, dy, 1/spread, exp(−(dx² + dy²)/spread))` for every hill in order, with
+    /// (dx, dy) = (x, y) − the hill's centre: the exponentials [`HILL_BLOCK`] at a time through
+    /// [`exp_in_place`] (`f64::exp`'s bits, four to a register), so a sum over the hills is the
+    /// one a loop calling `exp` per hill would give.
+    fn each_hill(&self, x: f64, y: f64, mut each: impl FnMut(&Hill, f64, f64, f64, f64)) {
+        let mut e = [0.0; HILL_BLOCK];
+        for (hills, inv_spread) in self
+            .hills
+            .chunks(HILL_BLOCK)
+            .zip(self.inv_spread.chunks(HILL_BLOCK))
+        {
+            for ((e, h), inv_s) in e.iter_mut().zip(hills).zip(inv_spread) {
                 let dx = x - h.x_m;
                 let dy = y - h.y_m;
-                h.height_m * (-(dx * dx + dy * dy) * inv_s).exp()
-            })
-            .sum()
+                *e = -(dx * dx + dy * dy) * inv_s;
+            }
+            // The lanes past the last hill (a whole register's worth is computed) are discarded.
+            let used = hills.len().next_multiple_of(4);
+            e[hills.len()..used].fill(-1.0);
+            exp_in_place(&mut e[..used]);
+            for ((e, h), &inv_s) in e.iter().zip(hills).zip(inv_spread) {
+                each(h, x - h.x_m, y - h.y_m, inv_s, *e);
+            }
+        }
     }
 
     /// Height, gradient and Hessian at (x, y).
@@ -183,10 +210,8 @@ impl Terrain {
             gradient: [0.0; 2],
             hessian: [[0.0; 2]; 2],
         };
-        for (h, &inv_s) in self.hills.iter().zip(&self.inv_spread) {
-            let dx = x - h.x_m;
-            let dy = y - h.y_m;
-            let z = h.height_m * (-(dx * dx + dy * dy) * inv_s).exp();
+        self.each_hill(x, y, |h, dx, dy, inv_s, e| {
+            let z = h.height_m * e;
             let a = -2.0 * inv_s;
             // ∂z/∂x = a·dx·z; ∂²z/∂x² = a·z + a²·dx²·z; ∂²z/∂x∂y = a²·dx·dy·z.
             j.height_m += z;
@@ -195,7 +220,7 @@ impl Terrain {
             j.hessian[0][0] += (a + a * a * dx * dx) * z;
             j.hessian[1][1] += (a + a * a * dy * dy) * z;
             j.hessian[0][1] += a * a * dx * dy * z;
-        }
+        });
         j.hessian[1][0] = j.hessian[0][1];
         j
     }
@@ -259,12 +284,14 @@ impl Terrain {
         let x_min = -self.half_extent_m;
         let coord = |i: usize| x_min + i as f64 * cell;
         let factors = |centre: f64, inv_s: f64| -> Vec<f64> {
-            (0..n)
+            let mut f: Vec<f64> = (0..n)
                 .map(|i| {
                     let d = coord(i) - centre;
-                    (-d * d * inv_s).exp()
+                    -d * d * inv_s
                 })
-                .collect()
+                .collect();
+            exp_in_place(&mut f);
+            f
         };
         let per_hill: Vec<(f64, Vec<f64>, Vec<f64>)> = self
             .hills
@@ -340,6 +367,77 @@ mod tests {
             spread_m2,
         });
         Terrain::new(hills.to_vec(), 30.0, 0.05)
+    }
+
+    /// The height and jet as a loop calling `f64::exp` per hill computes them.
+    fn plain_jet(t: &Terrain, x: f64, y: f64) -> (f64, [f64; 6]) {
+        let mut height = -0.0;
+        let mut j = [0.0; 6];
+        for h in t.hills() {
+            let (dx, dy, inv_s) = (x - h.x_m, y - h.y_m, 1.0 / h.spread_m2);
+            let z = h.height_m * (-(dx * dx + dy * dy) * inv_s).exp();
+            let a = -2.0 * inv_s;
+            height += z;
+            j[0] += z;
+            j[1] += a * dx * z;
+            j[2] += a * dy * z;
+            j[3] += (a + a * a * dx * dx) * z;
+            j[4] += (a + a * a * dy * dy) * z;
+            j[5] += a * a * dx * dy * z;
+        }
+        (height, j)
+    }
+
+    /// The blocked exponentials ([`Terrain::each_hill`]) change no bit of a height or a jet: for
+    /// 0 to 37 hills (across the block and the register's padding), hollows among them, at points
+    /// near and far (exponents from −0 to below −746, where e^x is +0).
+    #[test]
+    fn heights_and_jets_equal_a_plain_loops_bits() {
+        let mut state: u64 = 7;
+        let mut uniform = |lo: f64, hi: f64| {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
+        };
+        for n in 0..=37 {
+            let hills: Vec<Hill> = (0..n)
+                .map(|_| Hill {
+                    x_m: uniform(-25.0, 25.0),
+                    y_m: uniform(-25.0, 25.0),
+                    height_m: uniform(-0.5, 0.5),
+                    spread_m2: uniform(0.05, 8.0),
+                })
+                .collect();
+            let t = Terrain::new(hills, 30.0, 0.5);
+            for _ in 0..50 {
+                let (x, y) = (uniform(-40.0, 40.0), uniform(-40.0, 40.0));
+                let (height, want) = plain_jet(&t, x, y);
+                let j = t.jet(x, y);
+                let got = [
+                    j.height_m,
+                    j.gradient[0],
+                    j.gradient[1],
+                    j.hessian[0][0],
+                    j.hessian[1][1],
+                    j.hessian[0][1],
+                ];
+                assert_eq!(t.height(x, y).to_bits(), height.to_bits(), "{n} hills");
+                assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "{n} hills");
+            }
+        }
+        // A lone hollow far away: every term −0, the height −0 as a plain sum gives it.
+        let far = Terrain::new(
+            vec![Hill {
+                x_m: 0.0,
+                y_m: 0.0,
+                height_m: -0.3,
+                spread_m2: 0.5,
+            }],
+            30.0,
+            0.5,
+        );
+        assert_eq!(far.height(29.0, 29.0).to_bits(), (-0.0f64).to_bits());
     }
 
     #[test]
