@@ -1,5 +1,5 @@
 //! One shot through each backend, a checkpoint's 64 rapier shots (one by one and in one batch)
-//! and building a world's terrain, on the paper's world, seed 1.
+//! and the same 64 on the analytic model, and building a world's terrain, on the paper's world, seed 1.
 //! The benchmark shot is elevation 45°, speed 5 m/s (about 7 s of flight at g = 0.981).
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -51,6 +51,11 @@ fn grid_shots(c: &mut Criterion) {
     });
     group.bench_function("rapier in one batch", |b| {
         b.iter(|| rapier.impacts(black_box(&launches)))
+    });
+    // The oracle's model: its searches fly hundreds of thousands of these per world.
+    let analytic = AnalyticBallistics::new(&world);
+    group.bench_function("analytic", |b| {
+        b.iter(|| analytic.impacts(black_box(&launches)))
     });
     group.finish();
 }

@@ -210,6 +210,18 @@ fn exponentials(c: &mut Criterion) {
             |b, _| b.iter(|| simd::baseline(|| gp.cross_raw(black_box(&cands)))),
         );
     }
+    // The entropy search's posterior covariance at 200 points (a context's preselected θ).
+    let (x, y) = data(100, 1);
+    let gp = Gp::new(spec(), &x, y).unwrap_or_else(|e| panic!("{e}"));
+    let w = gp
+        .whiten(&points(&mut rng, 200))
+        .unwrap_or_else(|e| panic!("{e}"));
+    g.bench_function("posterior covariance 200 x 200, n = 100", |b| {
+        b.iter(|| gp.cross_cov(black_box(&w), &w))
+    });
+    g.bench_function("posterior covariance 200 x 200, n = 100, baseline", |b| {
+        b.iter(|| simd::baseline(|| gp.cross_cov(black_box(&w), &w)))
+    });
     g.finish();
 }
 

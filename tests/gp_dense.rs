@@ -7,7 +7,7 @@
 use std::f64::consts::TAU;
 
 use fcps::gp::dense::{cholesky, lower_inverse, sub_gram, sub_scaled_wtw};
-use fcps::gp::{InputScaling, Profile, Stationary, exp, simd};
+use fcps::gp::{InputScaling, Kernel, Profile, Stationary, exp, simd};
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -228,6 +228,51 @@ fn cholesky_and_its_inverse_equal_nalgebras_bit_for_bit() {
                 w.map(|m| bits(&m)),
                 "negative diagonal, n {n}"
             );
+        }
+    }
+}
+
+/// The kernel a column at a time ([`Stationary::eval_many`], which the entropy search's
+/// covariances and every K(X, X) go through) is [`Kernel::eval`] of each pair bit for bit: the
+/// squared exponential with and without a periodic dimension and the Matérn, at points near and far
+/// (exponents down past −746, where e^x is +0), for column lengths around the vector's four; and
+/// `gram` is the per-pair matrix.
+#[test]
+fn kernel_columns_equal_pairwise_kernels_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(53);
+    let kernels = [
+        Stationary::new(Profile::SquaredExp, vec![0.7, 1.3, 0.15], 1.9),
+        Stationary::new(Profile::SquaredExp, vec![0.7, 1.3, 0.15], 1.9)
+            .with_period(1, std::f64::consts::TAU),
+        Stationary::new(Profile::Matern52, vec![0.7, 1.3, 0.4], 1.9),
+    ];
+    for kernel in &kernels {
+        for m in [0, 1, 3, 4, 5, 9, 64] {
+            let a = random_points(&mut rng, m, 3, -6.0, 6.0);
+            let b = random_points(&mut rng, 1, 3, -6.0, 6.0);
+            let mut got = vec![f64::NAN; m];
+            kernel.eval_many(&a, &b, &mut got);
+            let want: Vec<f64> = a.chunks_exact(3).map(|ai| kernel.eval(ai, &b)).collect();
+            let to_bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(to_bits(&got), to_bits(&want), "{kernel:?}, {m} points");
+            assert!(
+                m < 64 || kernel.profile != Profile::SquaredExp || got.contains(&0.0),
+                "no pair far enough to underflow"
+            );
+        }
+        let x = random_points(&mut rng, 37, 3, -6.0, 6.0);
+        let k = fcps::gp::model::gram(kernel, &x, 3, 0.01);
+        let point = |i: usize| &x[3 * i..3 * (i + 1)];
+        for i in 0..37 {
+            for j in 0..37 {
+                // The lower triangle is k(x_i, x_j) with i > j, the upper its mirror.
+                let want = match i.cmp(&j) {
+                    std::cmp::Ordering::Equal => kernel.diag() + 0.01,
+                    std::cmp::Ordering::Greater => kernel.eval(point(i), point(j)),
+                    std::cmp::Ordering::Less => kernel.eval(point(j), point(i)),
+                };
+                assert_eq!(k[(i, j)].to_bits(), want.to_bits(), "gram ({i}, {j})");
+            }
         }
     }
 }

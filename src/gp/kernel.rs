@@ -146,6 +146,56 @@ impl Stationary {
         (0..a.len()).map(|i| self.component(i, a[i] - b[i]).0).sum()
     }
 
+    /// k(a_i, b) for each point a_i of `a` (row-major, `b.len()` values a point) into `out` (one
+    /// value a point): [`Kernel::eval`] of each pair bit for bit, the squared exponential's
+    /// exponentials four at a time ([`exp::exp_in_place`]) instead of one libm call a pair.
+    pub fn eval_many(&self, a: &[f64], b: &[f64], out: &mut [f64]) {
+        let d = b.len().max(1);
+        let points = a.chunks_exact(d).zip(out.iter_mut());
+        match self.profile {
+            Profile::SquaredExp => {
+                // [`Stationary::component`]'s constants, once: 1/ℓ², or w = π/p and 1/(wℓ).
+                let dims: Vec<(f64, Option<(f64, f64)>)> = self
+                    .length_scales
+                    .iter()
+                    .zip(&self.periods)
+                    .map(|(&l, p)| match p {
+                        None => (1.0 / (l * l), None),
+                        Some(p) => {
+                            let w = std::f64::consts::PI / p;
+                            (0.0, Some((w, 1.0 / (w * l))))
+                        }
+                    })
+                    .collect();
+                for (ai, o) in points {
+                    // Σ r_i² from −0, as the iterator sum of `r2` adds them.
+                    let mut r2 = -0.0;
+                    for ((x, y), &(inv, periodic)) in ai.iter().zip(b).zip(&dims) {
+                        let diff = x - y;
+                        r2 += match periodic {
+                            None => diff * diff * inv,
+                            Some((w, scale)) => {
+                                let s = (w * diff).sin();
+                                s * s * scale * scale
+                            }
+                        };
+                    }
+                    *o = -0.5 * r2;
+                }
+                exp::exp_in_place(out);
+                let s2 = self.signal_sd * self.signal_sd;
+                for o in out.iter_mut() {
+                    *o *= s2;
+                }
+            }
+            Profile::Matern52 => {
+                for (ai, o) in points {
+                    *o = self.eval(ai, b);
+                }
+            }
+        }
+    }
+
     /// Number of periodic dimensions.
     pub fn n_periodic(&self) -> usize {
         self.periods.iter().filter(|p| p.is_some()).count()

@@ -522,13 +522,18 @@ pub fn gram(kernel: &Stationary, x: &[f64], dim: usize, noise_var: f64) -> DMatr
     let d = dim.max(1);
     let n = x.len() / d;
     let mut k = DMatrix::zeros(n, n);
-    for (i, xi) in x.chunks_exact(d).enumerate() {
-        for (j, xj) in x.chunks_exact(d).enumerate().take(i) {
-            let v = kernel.eval(xi, xj);
-            k[(i, j)] = v;
-            k[(j, i)] = v;
+    // Column j below the diagonal, k(x_i, x_j) for i > j, in one call (each value as
+    // `kernel.eval(x_i, x_j)` gives it: the exponentials four at a time), then its mirror.
+    for (j, xj) in x.chunks_exact(d).enumerate() {
+        let col = &mut k.column_mut(j);
+        let below = &mut col.as_mut_slice()[j + 1..];
+        kernel.eval_many(&x[d * (j + 1)..d * n], xj, below);
+        k[(j, j)] = kernel.diag() + noise_var;
+    }
+    for j in 0..n {
+        for i in j + 1..n {
+            k[(j, i)] = k[(i, j)];
         }
-        k[(i, i)] = kernel.diag() + noise_var;
     }
     k
 }

@@ -409,11 +409,13 @@ impl Gp {
     pub fn cross_cov(&self, a: &Whitened, b: &Whitened) -> DMatrix<f64> {
         let d = self.dim.max(1);
         let (ma, mb) = (a.len(), b.len());
-        let mut c = DMatrix::from_fn(ma, mb, |i, j| {
+        let mut c = DMatrix::zeros(ma, mb);
+        for (j, mut col) in c.column_iter_mut().enumerate() {
+            let out = col.as_mut_slice();
             self.spec
                 .kernel
-                .eval(&a.xs[d * i..d * (i + 1)], &b.xs[d * j..d * (j + 1)])
-        });
+                .eval_many(&a.xs[..d * ma], &b.xs[d * j..d * (j + 1)], out);
+        }
         c.gemm_tr(-1.0, &a.v, &b.v, 1.0);
         c
     }
