@@ -1,5 +1,6 @@
 //! One shot through each backend, a checkpoint's 64 rapier shots (one by one and in one batch)
-//! and the same 64 on the analytic model, and building a world's terrain, on the paper's world, seed 1.
+//! and the same 64 on the analytic model (the oracle's), and building a world's terrain, on the
+//! paper's world, seed 1.
 //! The benchmark shot is elevation 45°, speed 5 m/s (about 7 s of flight at g = 0.981).
 
 use criterion::{Criterion, criterion_group, criterion_main};

@@ -11,7 +11,7 @@
 //! (|x| < 2⁻⁵⁴, |x| ≥ 512, NaN) are left to `f64::exp`, lane by lane, but for x ≤ −746, where
 //! e^x rounds to +0 and libm returns it. Since the equality rests on the system's
 //! libm, it is checked once per process on 4,096 inputs ([`agrees_with_libm`]) and the vector
-//! path is used only where it holds; `tests/gp_exact.rs` holds the two to each other on many more.
+//! path is used only where it holds; `tests/gp_dense.rs` holds the two to each other on many more.
 
 use std::sync::OnceLock;
 
@@ -313,13 +313,13 @@ fn exp_avx2(xs: &mut [f64]) {
         let scale = _mm256_castsi256_pd(sbits);
         let e = _mm256_fmadd_pd(scale, tmp, scale);
         let e = _mm256_blendv_pd(e, _mm256_setzero_pd(), under);
-        let inputs = [c[0], c[1], c[2], c[3]];
+        // The lanes neither on the fast path nor underflowing (what the vector computed there
+        // is discarded) are libm's, from their inputs, kept only when there are such lanes.
+        let rest = !(fast_lanes | under_lanes) & 0b1111;
+        let inputs = (rest != 0).then(|| [c[0], c[1], c[2], c[3]]);
         // SAFETY: as for the load.
         unsafe { _mm256_storeu_pd(c.as_mut_ptr(), e) };
-        // The lanes neither on the fast path nor underflowing (what the vector computed there
-        // is discarded): libm's.
-        let rest = !(fast_lanes | under_lanes) & 0b1111;
-        if rest != 0 {
+        if let Some(inputs) = inputs {
             for (lane, (v, x)) in c.iter_mut().zip(inputs).enumerate() {
                 if rest & (1 << lane) != 0 {
                     *v = x.exp();

@@ -101,24 +101,27 @@ impl Stationary {
         self
     }
 
+    /// Dimension i's constants for r_i² ([`DimScale`]).
+    #[inline]
+    fn dim_scale(&self, i: usize) -> DimScale {
+        let l = self.length_scales[i];
+        match self.periods[i] {
+            None => DimScale::Plain { inv: 1.0 / (l * l) },
+            Some(p) => {
+                let w = std::f64::consts::PI / p;
+                DimScale::Periodic {
+                    w,
+                    scale: 1.0 / (w * l),
+                }
+            }
+        }
+    }
+
     /// r_i for one dimension and its derivative with respect to the difference d_i, both over ℓ_i
     /// already: returns (r_i², ∂r_i²/∂d_i).
     #[inline]
     fn component(&self, i: usize, diff: f64) -> (f64, f64) {
-        let l = self.length_scales[i];
-        match self.periods[i] {
-            None => {
-                let inv = 1.0 / (l * l);
-                (diff * diff * inv, 2.0 * diff * inv)
-            }
-            Some(p) => {
-                let w = std::f64::consts::PI / p;
-                let (s, c) = (w * diff).sin_cos();
-                let scale = 1.0 / (w * l);
-                // r_i² = (s·scale)²; ∂/∂d = 2 s c w scale².
-                (s * s * scale * scale, 2.0 * s * c * w * scale * scale)
-            }
-        }
+        self.dim_scale(i).r2_and_slope(diff)
     }
 
     /// Whether k factorises over any split of the dimensions (k(a, b) = σ² Π_i f_i): true for
@@ -154,31 +157,13 @@ impl Stationary {
         let points = a.chunks_exact(d).zip(out.iter_mut());
         match self.profile {
             Profile::SquaredExp => {
-                // [`Stationary::component`]'s constants, once: 1/ℓ², or w = π/p and 1/(wℓ).
-                let dims: Vec<(f64, Option<(f64, f64)>)> = self
-                    .length_scales
-                    .iter()
-                    .zip(&self.periods)
-                    .map(|(&l, p)| match p {
-                        None => (1.0 / (l * l), None),
-                        Some(p) => {
-                            let w = std::f64::consts::PI / p;
-                            (0.0, Some((w, 1.0 / (w * l))))
-                        }
-                    })
-                    .collect();
+                // [`Stationary::component`]'s constants once, not a division per pair.
+                let dims: Vec<DimScale> = (0..d).map(|i| self.dim_scale(i)).collect();
                 for (ai, o) in points {
                     // Σ r_i² from −0, as the iterator sum of `r2` adds them.
                     let mut r2 = -0.0;
-                    for ((x, y), &(inv, periodic)) in ai.iter().zip(b).zip(&dims) {
-                        let diff = x - y;
-                        r2 += match periodic {
-                            None => diff * diff * inv,
-                            Some((w, scale)) => {
-                                let s = (w * diff).sin();
-                                s * s * scale * scale
-                            }
-                        };
+                    for ((x, y), dim) in ai.iter().zip(b).zip(&dims) {
+                        r2 += dim.r2(x - y);
                     }
                     *o = -0.5 * r2;
                 }
@@ -247,6 +232,43 @@ impl Stationary {
 #[inline]
 fn se_from_exp(e: f64) -> (f64, f64) {
     (e, -0.5 * e)
+}
+
+/// One dimension's constants for r_i² ([`Stationary::component`]): 1/ℓ², or w = π/p and
+/// 1/(wℓ) for a periodic one.
+#[derive(Debug, Clone, Copy)]
+enum DimScale {
+    /// r_i² = d² / ℓ².
+    Plain { inv: f64 },
+    /// r_i² = (sin(w d) / (w ℓ))².
+    Periodic { w: f64, scale: f64 },
+}
+
+impl DimScale {
+    /// r_i² for the difference `diff`.
+    #[inline]
+    fn r2(self, diff: f64) -> f64 {
+        match self {
+            Self::Plain { inv } => diff * diff * inv,
+            Self::Periodic { w, scale } => {
+                let s = (w * diff).sin();
+                s * s * scale * scale
+            }
+        }
+    }
+
+    /// r_i² and ∂r_i²/∂d for the difference `diff` (the first as [`DimScale::r2`] gives it).
+    #[inline]
+    fn r2_and_slope(self, diff: f64) -> (f64, f64) {
+        match self {
+            Self::Plain { inv } => (diff * diff * inv, 2.0 * diff * inv),
+            Self::Periodic { w, scale } => {
+                let (s, c) = (w * diff).sin_cos();
+                // r_i² = (s·scale)²; ∂/∂d = 2 s c w scale².
+                (s * s * scale * scale, 2.0 * s * c * w * scale * scale)
+            }
+        }
+    }
 }
 
 /// exp(−r²/2) for each r² of `r2`, in place: the squared exponential's f, as

@@ -524,16 +524,10 @@ pub fn gram(kernel: &Stationary, x: &[f64], dim: usize, noise_var: f64) -> DMatr
     let mut k = DMatrix::zeros(n, n);
     // Column j below the diagonal, k(x_i, x_j) for i > j, in one call (each value as
     // `kernel.eval(x_i, x_j)` gives it: the exponentials four at a time), then its mirror.
-    for (j, xj) in x.chunks_exact(d).enumerate() {
-        let col = &mut k.column_mut(j);
-        let below = &mut col.as_mut_slice()[j + 1..];
-        kernel.eval_many(&x[d * (j + 1)..d * n], xj, below);
-        k[(j, j)] = kernel.diag() + noise_var;
+    for (j, (xj, mut col)) in x.chunks_exact(d).zip(k.column_iter_mut()).enumerate() {
+        kernel.eval_many(&x[d * (j + 1)..d * n], xj, &mut col.as_mut_slice()[j + 1..]);
+        col[j] = kernel.diag() + noise_var;
     }
-    for j in 0..n {
-        for i in j + 1..n {
-            k[(j, i)] = k[(i, j)];
-        }
-    }
+    k.fill_upper_triangle_with_lower_triangle();
     k
 }
