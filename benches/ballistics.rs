@@ -1,6 +1,6 @@
 //! One shot through each backend, a checkpoint's 64 rapier shots (one by one and in one batch)
-//! and the same 64 on the analytic model (the oracle's), and building a world's terrain, on the
-//! paper's world, seed 1.
+//! and the same 64 on the analytic model (the oracle's), the oracle's search for one target, and
+//! building a world's terrain, on the paper's world, seed 1.
 //! The benchmark shot is elevation 45°, speed 5 m/s (about 7 s of flight at g = 0.981).
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -61,6 +61,70 @@ fn grid_shots(c: &mut Criterion) {
     group.finish();
 }
 
+/// The analytic model with its miss bound hidden: the oracle flies every candidate on it.
+struct Unbounded<'a>(&'a AnalyticBallistics);
+
+impl Ballistics for Unbounded<'_> {
+    fn fly(
+        &self,
+        realised: &Launch,
+        record: fcps::sim::Record,
+    ) -> Result<fcps::sim::Flight, fcps::sim::SimError> {
+        self.0.fly(realised, record)
+    }
+}
+
+/// The oracle's search for one grid target (the 44th of the 8 × 8 grid: (3, 4) m, behind a hill)
+/// with the grid's budget and the training targets', on the analytic model alone, with the miss
+/// bound (the candidates it rules out are not flown) and without it.
+fn oracle(c: &mut Criterion) {
+    use fcps::experiment::oracle::{
+        ORACLE_FAMILY, OracleBudget, OracleProblem, landing_family, solve_target_with,
+    };
+    use rand::SeedableRng;
+    let world = paper_world();
+    let target = world.evaluation_contexts(8)[43].target;
+    let analytic = AnalyticBallistics::new(&world);
+    let unbounded = Unbounded(&analytic);
+    let seeds = landing_family(
+        &world.launch,
+        &target,
+        world.gravity_mps2,
+        world.ball_start_in_world()[2],
+        world.terrain.height(target.x_m, target.y_m) + world.ball_radius_m,
+        1.0,
+        ORACLE_FAMILY,
+    );
+    let mut group = c.benchmark_group("oracle");
+    group.sample_size(20);
+    for (name, budget) in [
+        ("grid target", OracleBudget::GRID),
+        ("training target", OracleBudget::TRAINING),
+    ] {
+        for (variant, sim) in [
+            ("", &analytic as &dyn Ballistics),
+            (", every candidate flown", &unbounded),
+        ] {
+            let problem = OracleProblem {
+                analytic: sim,
+                physics: sim,
+                bounds: &world.launch,
+                reward: &world.reward,
+                target: &target,
+                act: &|l: &Launch| *l,
+                seeds: &seeds,
+            };
+            group.bench_function(format!("{name}{variant}"), |b| {
+                b.iter(|| {
+                    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+                    solve_target_with(black_box(&problem), &budget, &mut rng)
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
 fn terrain(c: &mut Criterion) {
     let world = paper_world();
     let hills = world.terrain.hills().to_vec();
@@ -75,5 +139,5 @@ fn terrain(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, shots, grid_shots, terrain);
+criterion_group!(benches, shots, grid_shots, oracle, terrain);
 criterion_main!(benches);

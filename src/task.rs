@@ -278,6 +278,18 @@ impl RewardWeights {
                 + self.speed * commanded.speed_mps
                 + self.elevation_sq * commanded.elevation_rad * commanded.elevation_rad)
     }
+
+    /// An upper bound on [`Self::reward`] for `commanded` over every impact at least `miss_m` from
+    /// the target: the same expression with `miss_m²` for the squared distance. Floating-point
+    /// rounding is monotone and the weights are checked non-negative (the scale positive), so the
+    /// computed reward of an impact whose computed squared distance is at least `miss_m²` is no
+    /// more than this.
+    pub fn reward_bound(&self, miss_m: f64, commanded: &Launch) -> f64 {
+        -self.scale
+            * (self.distance_sq * (miss_m * miss_m)
+                + self.speed * commanded.speed_mps
+                + self.elevation_sq * commanded.elevation_rad * commanded.elevation_rad)
+    }
 }
 
 #[cfg(test)]

@@ -406,3 +406,83 @@ fn rapier_flights_in_one_batch_are_each_the_flight_alone() {
         assert_eq!(format!("{:?}", strip(f)), format!("{:?}", strip(g)));
     }
 }
+
+/// The analytic model's bound on the miss distance ([`Ballistics::impact_distance_bound`]) never
+/// exceeds the miss, whatever the outcome — landings on hills and hollows, launches blocked at the
+/// muzzle, balls leaving the square, flights cut by the time limit — for points at the impact, a
+/// ball's radius or a metre from it, and anywhere on the square; and it rules out most of the
+/// square for most launches (what lets the oracle skip their flights).
+#[test]
+fn the_analytic_miss_bound_never_exceeds_the_miss() {
+    use rand::{RngExt, SeedableRng};
+    let mut short = world("random", 3).to_spec();
+    short.flight.max_secs = 0.6;
+    let short = match short.check("short", 3) {
+        Ok(w) => w,
+        Err(e) => panic!("{e}"),
+    };
+    let mut seen = std::collections::BTreeSet::new();
+    let (mut far, mut anywhere) = (0, 0);
+    for w in [
+        world("random", 1),
+        world("random", 3),
+        world("flat", 1),
+        short,
+    ] {
+        let sim = Physics::Analytic.backend(&w);
+        let half = w.terrain.half_extent_m();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..3000 {
+            let l = Launch {
+                elevation_rad: rng.random_range(-0.3..1.45),
+                azimuth_rad: rng.random_range(0.0..std::f64::consts::TAU),
+                speed_mps: rng.random_range(0.0..6.0),
+            };
+            let f = match sim.impact(&l) {
+                Ok(f) => f,
+                Err(e) => panic!("{}: {l:?}: {e}", w.name),
+            };
+            seen.insert(f.outcome.name());
+            let at = f.impact_xy();
+            let angle = rng.random_range(0.0..std::f64::consts::TAU);
+            let near = |r: f64| [at[0] + r * angle.cos(), at[1] + r * angle.sin()];
+            let uniform = [rng.random_range(-half..half), rng.random_range(-half..half)];
+            for (q, is_uniform) in [
+                (at, false),
+                (near(w.ball_radius_m), false),
+                (near(1.0), false),
+                (uniform, true),
+            ] {
+                let Some(bound) = sim.impact_distance_bound(&l, q) else {
+                    panic!("{}: no bound for {l:?}", w.name)
+                };
+                let miss = (at[0] - q[0]).hypot(at[1] - q[1]);
+                assert!(
+                    bound <= miss,
+                    "{}: {l:?} {:?} at {at:?}: bound {bound} > miss {miss} from {q:?}",
+                    w.name,
+                    f.outcome
+                );
+                if is_uniform {
+                    anywhere += 1;
+                    far += usize::from(bound > 1.0);
+                }
+            }
+        }
+    }
+    for outcome in [
+        Outcome::Landed,
+        Outcome::Blocked,
+        Outcome::LeftTerrain,
+        Outcome::TimedOut,
+    ] {
+        assert!(
+            seen.contains(outcome.name()),
+            "{outcome:?} never seen: {seen:?}"
+        );
+    }
+    assert!(
+        far * 10 > anywhere * 7,
+        "the bound rules out a metre for {far} of {anywhere} points anywhere"
+    );
+}

@@ -241,3 +241,93 @@ fn the_main_job_announces_the_oracles_contexts() {
         let _ = std::fs::remove_dir_all(&out);
     }
 }
+
+/// The analytic model counting its flights, with its miss bound or without.
+struct Counted<'a> {
+    sim: &'a dyn fcps::sim::Ballistics,
+    bounded: bool,
+    flights: std::sync::atomic::AtomicUsize,
+}
+
+impl fcps::sim::Ballistics for Counted<'_> {
+    fn fly(
+        &self,
+        realised: &Launch,
+        record: fcps::sim::Record,
+    ) -> Result<fcps::sim::Flight, fcps::sim::SimError> {
+        self.flights
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.sim.fly(realised, record)
+    }
+
+    fn impact_distance_bound(&self, realised: &Launch, point_xy: [f64; 2]) -> Option<f64> {
+        self.bounded
+            .then(|| self.sim.impact_distance_bound(realised, point_xy))
+            .flatten()
+    }
+}
+
+/// The candidates whose bound rules them out are not flown, and the answer is the one with every
+/// candidate flown, bit for bit, for the grid's search and the training targets' (whose two
+/// finalists make the cut-off sharpest), with and without the landing family's seeds.
+#[test]
+fn skipping_ruled_out_candidates_changes_no_answer() {
+    use fcps::experiment::oracle::{OracleBudget, landing_family, solve_target_with};
+    let w = world("random", 3);
+    let sim = Physics::Analytic.backend(&w);
+    let (mut screened, mut all) = (0, 0);
+    for (i, target) in w
+        .evaluation_contexts(4)
+        .iter()
+        .map(|c| c.target)
+        .enumerate()
+    {
+        let family = landing_family(
+            &w.launch,
+            &target,
+            w.gravity_mps2,
+            w.ball_start_in_world()[2],
+            w.terrain.height(target.x_m, target.y_m) + w.ball_radius_m,
+            1.0,
+            60,
+        );
+        for budget in [OracleBudget::GRID, OracleBudget::TRAINING] {
+            for seeds in [&family[..], &[]] {
+                let solve = |bounded: bool| {
+                    let counted = Counted {
+                        sim: sim.as_ref(),
+                        bounded,
+                        flights: Default::default(),
+                    };
+                    let problem = OracleProblem {
+                        analytic: &counted,
+                        physics: &counted,
+                        bounds: &w.launch,
+                        reward: &w.reward,
+                        target: &target,
+                        act: &|l: &Launch| *l,
+                        seeds,
+                    };
+                    let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+                    let o = solve_target_with(&problem, &budget, &mut rng);
+                    (o, counted.flights.into_inner())
+                };
+                let (fast, fast_flights) = solve(true);
+                let (slow, slow_flights) = solve(false);
+                assert_eq!(
+                    format!("{fast:?}"),
+                    format!("{slow:?}"),
+                    "{target:?} {budget:?}"
+                );
+                screened += fast_flights;
+                all += slow_flights;
+            }
+        }
+    }
+    // Of the candidates (a third to half of all flights; the polishes are the rest), most are
+    // ruled out.
+    assert!(
+        screened * 4 < all * 3,
+        "{screened} flights with the bound against {all}"
+    );
+}

@@ -109,6 +109,15 @@ impl Neg<'_> {
             .collect()
     }
 
+    /// An upper bound on [`Self::value`] from the simulator's bound on the miss distance, where
+    /// it has one (no flight).
+    fn bound(&self, t: &[f64]) -> Option<f64> {
+        let l = to_launch(&clamp_to(self.bounds, t));
+        let target = [self.target.x_m, self.target.y_m];
+        let miss = self.sim.impact_distance_bound(&(self.act)(&l), target)?;
+        Some(self.reward.reward_bound(miss, &l))
+    }
+
     fn score(&self, l: &Launch, flight: Result<crate::sim::Flight, crate::sim::SimError>) -> f64 {
         match flight {
             Ok(f) => self.reward.reward(self.target, f.impact_xy(), l),
@@ -163,6 +172,32 @@ fn polish(neg: Neg<'_>, start: [f64; 3], start_value: f64, iters: u64) -> ([f64;
         }
     }
     (start, start_value)
+}
+
+/// The analytic value of every candidate (row-major triples) that can be among the `keep` best;
+/// the others −∞. The seeds (from `first_seed` on) are flown first; after that a candidate whose
+/// bound ([`Neg::bound`]) is below the `keep`-th best value so far is not flown: its value is
+/// below that, so it is not among the `keep` best. Those best — the only values the search reads —
+/// and their order (ties in index order) are the same as with every candidate flown.
+fn screen(neg: &Neg<'_>, cands: &[f64], first_seed: usize, keep: usize) -> Vec<f64> {
+    let n = cands.len() / 3;
+    let mut values = vec![f64::NEG_INFINITY; n];
+    // The `keep` best values so far, best first.
+    let mut best: Vec<f64> = Vec::with_capacity(keep + 1);
+    for i in (first_seed.min(n)..n).chain(0..first_seed.min(n)) {
+        let t = &cands[3 * i..3 * i + 3];
+        if keep > 0 && best.len() == keep && neg.bound(t).is_some_and(|b| b < best[keep - 1]) {
+            continue;
+        }
+        let v = neg.value(t);
+        values[i] = v;
+        let at = best.partition_point(|b| b.total_cmp(&v).is_ge());
+        if at < keep {
+            best.insert(at, v);
+            best.truncate(keep);
+        }
+    }
+    values
 }
 
 /// Launches that would land on `target` if nothing were in the way: along the target's azimuth, for
@@ -267,10 +302,8 @@ pub fn solve_target_with(
         rng,
     );
     cands.extend(seeds.iter().flatten());
-    let values: Vec<f64> = cands
-        .chunks_exact(3)
-        .map(|t| on(analytic).value(t))
-        .collect();
+    let keep = budget.finalists.max(budget.polished);
+    let values = screen(&on(analytic), &cands, budget.candidates, keep);
     let mut finalists: Vec<[f64; 3]> = best_of(&values, &cands, 3, budget.finalists)
         .into_iter()
         .map(|(p, _)| [p[0], p[1], p[2]])

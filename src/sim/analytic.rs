@@ -39,6 +39,11 @@ fn conservative_step(clearance: f64, speed: f64, g: f64) -> f64 {
     (clearance / (speed + g * first)).max(1e-12)
 }
 
+/// A landing's ball centre is within this of one radius from the surface (the contact solve's
+/// [`DISTANCE_TOL_M`], with room for its last bracket), or the landing is reported as impossible:
+/// what [`AnalyticBallistics::impact_distance_bound`] rests on, metres.
+pub const LANDED_TOL_M: f64 = 1e-6;
+
 /// Sampling interval of recorded trajectories, seconds.
 const SAMPLE_SECS: f64 = 1.0 / 60.0;
 
@@ -50,6 +55,9 @@ pub struct AnalyticBallistics {
     radius_m: f64,
     start: [f64; 3],
     max_secs: f64,
+    /// Where a blocked launch reports its impact: the foot of the muzzle's centre on the surface,
+    /// the same for every launch.
+    blocked_xy: [f64; 2],
 }
 
 /// The ball's state along the parabola.
@@ -94,13 +102,43 @@ fn norm(a: [f64; 3]) -> f64 {
 impl AnalyticBallistics {
     /// The backend for `world`.
     pub fn new(world: &World) -> Self {
+        let start = world.ball_start_in_world();
+        let foot = world.terrain.project(start).foot_in_world;
         Self {
             terrain: world.terrain.clone(),
             gravity_mps2: world.gravity_mps2,
             radius_m: world.ball_radius_m,
-            start: world.ball_start_in_world(),
+            start,
             max_secs: world.flight_max_secs,
+            blocked_xy: [foot[0], foot[1]],
         }
+    }
+
+    /// What every landing must satisfy: a positive time, and the ball touching the ground (its
+    /// centre `signed_distance_m` from the surface, within [`LANDED_TOL_M`] of one radius). The
+    /// parabola's centre is always ahead of the muzzle at a positive time.
+    fn check_landing(
+        &self,
+        t_secs: f64,
+        centre: [f64; 3],
+        signed_distance_m: f64,
+        launch: &Launch,
+    ) -> Result<(), SimError> {
+        let touching = (signed_distance_m - self.radius_m).abs() <= LANDED_TOL_M;
+        let ok = t_secs > 0.0 && touching;
+        debug_assert!(
+            ok,
+            "impossible landing: t {t_secs} s, centre {signed_distance_m} m from the surface"
+        );
+        if ok {
+            return Ok(());
+        }
+        let (sa, ca) = launch.azimuth_rad.sin_cos();
+        Err(SimError::ImpossibleLanding {
+            t_secs,
+            along_m: (centre[0] - self.start[0]) * ca + (centre[1] - self.start[1]) * sa,
+            launch: *launch,
+        })
     }
 
     /// F(t) = dist(c(t), surface) − r, and the surface normal at the foot.
@@ -271,7 +309,75 @@ impl AnalyticBallistics {
     }
 }
 
+/// The distance from `q` to the segment c₀ + v t, t ∈ [a, b], in the plane.
+fn segment_distance(c0: [f64; 2], v: [f64; 2], (a, b): (f64, f64), q: [f64; 2]) -> f64 {
+    let vv = v[0] * v[0] + v[1] * v[1];
+    let t = if vv > 0.0 {
+        (((q[0] - c0[0]) * v[0] + (q[1] - c0[1]) * v[1]) / vv).clamp(a, b)
+    } else {
+        a
+    };
+    (c0[0] + v[0] * t - q[0]).hypot(c0[1] + v[1] * t - q[1])
+}
+
 impl Ballistics for AnalyticBallistics {
+    /// Where the impact can be, from the parabola and the terrain's height bounds alone. A
+    /// landing's centre is within ρ = r + [`LANDED_TOL_M`] of a surface point ([`Self::check_landing`]
+    /// refuses any other), so its height is within [min height − ρ, max height + ρ] and the foot
+    /// within ρ of it horizontally (a projection's foot is no farther than the centre's distance):
+    /// the impact is within ρ of the centre's track while it is in that band — from the muzzle
+    /// until it first rises above the band, and from its descent into the band until it sinks
+    /// below it. The other outcomes are the point below the centre at the square's edge or the
+    /// time limit, and a blocked launch's foot of the muzzle.
+    fn impact_distance_bound(&self, realised: &Launch, q: [f64; 2]) -> Option<f64> {
+        check_flyable(realised).ok()?;
+        if self.gravity_mps2 <= 0.0 {
+            return None;
+        }
+        let p = Parabola {
+            c0: self.start,
+            v0: realised.velocity_in_world(),
+            g: self.gravity_mps2,
+        };
+        let rho = self.radius_m + LANDED_TOL_M;
+        let (_, t_sunk) = p.above(self.terrain.min_height_m() - rho)?;
+        let c0 = [p.c0[0], p.c0[1]];
+        let v = [p.v0[0], p.v0[1]];
+        let track = match p.above(self.terrain.max_height_m() + rho) {
+            // Up through the band, above it, and down into it again.
+            Some((t_up, t_down)) if t_up > 0.0 => segment_distance(c0, v, (0.0, t_up), q)
+                .min(segment_distance(c0, v, (t_down, t_sunk), q)),
+            // Above the band from the muzzle on (the ball starts above every hill).
+            Some((_, t_down)) => segment_distance(c0, v, (t_down.max(0.0), t_sunk), q),
+            // Never above it.
+            None => segment_distance(c0, v, (0.0, t_sunk), q),
+        };
+        let t_exit = exit_time(
+            p.c0[0],
+            p.c0[1],
+            p.v0[0],
+            p.v0[1],
+            self.terrain.half_extent_m(),
+        );
+        let stop = p.at(if t_exit <= self.max_secs {
+            t_exit
+        } else {
+            self.max_secs
+        });
+        let stop = (stop[0] - q[0])
+            .hypot(stop[1] - q[1])
+            .min((self.blocked_xy[0] - q[0]).hypot(self.blocked_xy[1] - q[1]));
+        // Rounding of the track's points and of the projection, with room to spare: the world's
+        // size (metres) times 1e-12, and a nanometre.
+        let scale = c0[0].abs()
+            + c0[1].abs()
+            + q[0].abs()
+            + q[1].abs()
+            + v[0].abs().max(v[1].abs()) * t_sunk;
+        let margin = 1e-9 + 1e-12 * scale;
+        Some(((track - rho).min(stop) - margin).max(0.0))
+    }
+
     fn fly(&self, realised: &Launch, record: Record) -> Result<Flight, SimError> {
         check_flyable(realised)?;
         let p = Parabola {
@@ -283,13 +389,15 @@ impl Ballistics for AnalyticBallistics {
         let t_exit = exit_time(p.c0[0], p.c0[1], p.v0[0], p.v0[1], half);
         let t_end = t_exit.min(self.max_secs);
         let landed = |t: f64| {
-            let proj = self.terrain.project(p.at(t));
-            (
+            let centre = p.at(t);
+            let proj = self.terrain.project(centre);
+            self.check_landing(t, centre, proj.signed_distance_m, realised)?;
+            Ok::<_, SimError>((
                 Outcome::Landed,
                 t,
                 proj.foot_in_world,
                 incidence(proj.normal, p.velocity(t)),
-            )
+            ))
         };
         let (outcome, t, point, incidence_rad) = match self.clear_time(&p) {
             None => {
@@ -297,7 +405,7 @@ impl Ballistics for AnalyticBallistics {
                 (Outcome::Blocked, 0.0, proj.foot_in_world, None)
             }
             Some(t_clear) => match self.first_contact(&p, t_clear, t_end) {
-                Some(t) => landed(t),
+                Some(t) => landed(t)?,
                 None if t_exit <= self.max_secs => (
                     Outcome::LeftTerrain,
                     t_exit,

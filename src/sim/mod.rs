@@ -126,7 +126,8 @@ pub enum SimError {
         speed_mps: f64,
     },
     /// A backend found a landing that cannot be: outside the step that found it, at a time ≤ 0,
-    /// or behind the muzzle along the flight. A bug of the backend, reported instead of a shot.
+    /// behind the muzzle along the flight, or (analytic) with the ball not touching the ground. A
+    /// bug of the backend, reported instead of a shot.
     #[error(
         "impossible landing after {t_secs} s, {along_m} m along the flight, for launch elevation {} rad, azimuth {} rad, speed {} m/s (a simulator bug: please report it)",
         launch.elevation_rad,
@@ -193,6 +194,15 @@ pub trait Ballistics: Send + Sync {
     /// gives for it (a backend that can fly them together, for speed, still does).
     fn impacts(&self, realised: &[Launch]) -> Vec<Result<Flight, SimError>> {
         realised.iter().map(|l| self.impact(l)).collect()
+    }
+
+    /// A lower bound on the horizontal distance from `point_xy` to the impact point [`Self::impact`]
+    /// gives for `realised`, whatever the flight's outcome, where the backend can give one for far
+    /// less than a flight; `None` otherwise (the default). A search may skip the flight of a launch
+    /// that this bound already rules out.
+    fn impact_distance_bound(&self, realised: &Launch, point_xy: [f64; 2]) -> Option<f64> {
+        let _ = (realised, point_xy);
+        None
     }
 
     /// A shot: `commanded` with noise realised from `rng`, flown.
