@@ -1,7 +1,8 @@
 //! The oracle: for each evaluation target, the best launch found by direct global optimisation on
-//! the noise-free simulator — seeded random candidates on the analytic model, the best few polished
-//! by Nelder–Mead (argmin), the finalists re-scored in the run's physics and the winner polished
-//! there. Shared by every method of a world; regret = oracle reward − achieved reward. The
+//! the noise-free simulator — seeded random candidates on the analytic model (those its miss bound
+//! rules out of the best few not flown), the best few polished by Nelder–Mead (argmin), the
+//! finalists re-scored in the run's physics and the winner polished there. Shared by every method
+//! of a world; regret = oracle reward − achieved reward. The
 //! drivers ([`oracle_for`], [`oracle_for_contexts`]) solve many contexts in parallel.
 
 use argmin::core::{CostFunction, Executor, State};
