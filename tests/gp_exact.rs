@@ -273,6 +273,51 @@ fn means_and_variances_from_one_kernel_matrix_equal_predict_bit_for_bit() {
     assert!(model.means_of(&DMatrix::zeros(n + 1, 2)).is_err());
 }
 
+/// The kept mean gradient sums its dimensions side by side for 3, 4 and 5 inputs (FCPS-BO, its
+/// environment contexts, BO-CPS) and one at a time beyond: every width gives the fresh gradient
+/// bit for bit.
+#[test]
+fn kept_mean_gradients_equal_the_fresh_ones_in_three_to_six_dimensions() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let (n, t) = (70, 2);
+    for d in 3..=6 {
+        let spec = GpSpec {
+            kernel: Stationary::new(
+                Profile::SquaredExp,
+                (0..d).map(|k| 0.6 + 0.2 * k as f64).collect(),
+                1.3,
+            )
+            .with_period(1, TAU),
+            noise_sd: 0.07,
+            mean: PriorMean::OutputMean,
+            scaling: InputScaling {
+                offset: (0..d).map(|k| 0.1 * k as f64).collect(),
+                scale: (0..d).map(|k| 1.0 + 0.3 * k as f64).collect(),
+            },
+        };
+        let x = random_points(&mut rng, n, d, -3.0, 3.0);
+        let model = gp(spec, &x, outputs(&mut rng, n, t));
+        let out = model.outputs_ref();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for _ in 0..20 {
+            let p = random_points(&mut rng, 1, d, -4.0, 4.0);
+            for c in 0..t {
+                let (_, kept) = model
+                    .mean_kept_for(out, c, &p)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                let (_, fresh) = model
+                    .mean_with_grad_for(out, c, &p)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                let g = model
+                    .mean_grad_with(out, c, &p, &kept)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                assert_eq!(g.len(), d);
+                assert_eq!(bits(&g), bits(&fresh), "{d} inputs, output {c}");
+            }
+        }
+    }
+}
+
 #[test]
 fn kept_predictions_and_their_gradients_equal_the_fresh_ones_bit_for_bit() {
     // The polish takes the value from mean_kept_for and the gradient from mean_grad_with; the

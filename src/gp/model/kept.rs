@@ -112,6 +112,8 @@ impl Gp {
         let mut grad = match self.dim {
             3 => weighted_sums::<3>(&alpha, &dk, n).to_vec(),
             4 => weighted_sums::<4>(&alpha, &dk, n).to_vec(),
+            // BO-CPS: the target's two coordinates and θ's three.
+            5 => weighted_sums::<5>(&alpha, &dk, n).to_vec(),
             _ => (dk.chunks_exact(n.max(1)).take(self.dim))
                 .map(|col| weighted_sums::<1>(&alpha, col, n)[0])
                 .collect(),
