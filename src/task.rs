@@ -273,8 +273,13 @@ impl RewardWeights {
     pub fn reward(&self, target: &TargetContext, impact_xy: [f64; 2], commanded: &Launch) -> f64 {
         let dx = impact_xy[0] - target.x_m;
         let dy = impact_xy[1] - target.y_m;
+        self.of_squared_miss(dx * dx + dy * dy, commanded)
+    }
+
+    /// The reward of a squared miss distance (m²) with the commanded launch.
+    fn of_squared_miss(&self, miss2: f64, commanded: &Launch) -> f64 {
         -self.scale
-            * (self.distance_sq * (dx * dx + dy * dy)
+            * (self.distance_sq * miss2
                 + self.speed * commanded.speed_mps
                 + self.elevation_sq * commanded.elevation_rad * commanded.elevation_rad)
     }
@@ -285,10 +290,7 @@ impl RewardWeights {
     /// computed reward of an impact whose computed squared distance is at least `miss_m²` is no
     /// more than this.
     pub fn reward_bound(&self, miss_m: f64, commanded: &Launch) -> f64 {
-        -self.scale
-            * (self.distance_sq * (miss_m * miss_m)
-                + self.speed * commanded.speed_mps
-                + self.elevation_sq * commanded.elevation_rad * commanded.elevation_rad)
+        self.of_squared_miss(miss_m * miss_m, commanded)
     }
 }
 

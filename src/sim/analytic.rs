@@ -17,8 +17,8 @@
 //! bisection on the sign of the approach speed and checked, so grazes of any depth are caught.
 
 use super::{
-    Ballistics, Flight, Outcome, Record, SimError, TrajectorySample, check_flyable, exit_time,
-    incidence,
+    Ballistics, Flight, Outcome, Record, SimError, TrajectorySample, along_flight_m, check_flyable,
+    exit_time, incidence,
 };
 use crate::task::Launch;
 use crate::world::{Terrain, World};
@@ -133,10 +133,9 @@ impl AnalyticBallistics {
         if ok {
             return Ok(());
         }
-        let (sa, ca) = launch.azimuth_rad.sin_cos();
         Err(SimError::ImpossibleLanding {
             t_secs,
-            along_m: (centre[0] - self.start[0]) * ca + (centre[1] - self.start[1]) * sa,
+            along_m: along_flight_m(self.start, centre, launch),
             launch: *launch,
         })
     }

@@ -163,6 +163,13 @@ pub enum SimError {
     },
 }
 
+/// How far ahead of the muzzle `start` the ball's centre is, along `launch`'s horizontal
+/// direction, metres (what [`SimError::ImpossibleLanding`] reports).
+pub(crate) fn along_flight_m(start: [f64; 3], centre: [f64; 3], launch: &Launch) -> f64 {
+    let (sa, ca) = launch.azimuth_rad.sin_cos();
+    (centre[0] - start[0]) * ca + (centre[1] - start[1]) * sa
+}
+
 /// Checks what every backend needs of a launch.
 pub(crate) fn check_flyable(launch: &Launch) -> Result<(), SimError> {
     if !launch.is_finite() {

@@ -3,7 +3,7 @@
 
 use rapier3d::prelude::{PhysicsWorld, QueryFilter, Vector};
 
-use crate::sim::SimError;
+use crate::sim::{SimError, along_flight_m};
 use crate::task::Launch;
 
 /// Distance from a point to the heightfield, metres (negative below it).
@@ -116,9 +116,8 @@ pub(super) fn check_landing(
     centre: [f64; 3],
     launch: &Launch,
 ) -> Result<(), SimError> {
-    let (sa, ca) = launch.azimuth_rad.sin_cos();
     let horizontal = launch.speed_mps * launch.elevation_rad.cos();
-    let along_m = (centre[0] - start[0]) * ca + (centre[1] - start[1]) * sa;
+    let along_m = along_flight_m(start, centre, launch);
     let ahead = horizontal.abs() < 1e-9 || along_m * horizontal.signum() > -1e-6;
     let ok = (0.0..=1.0).contains(&u) && t_secs > 0.0 && ahead;
     debug_assert!(
