@@ -15,9 +15,10 @@
 //! samples of the conditioned posterior follow from the samples before it by the pathwise
 //! (Matheron) update F' = F + c (y − f̃_q − ε)/(s_q² + σ_n²), where c is the posterior
 //! cross-covariance of the representers with the query and f̃_q the query's latent drawn jointly
-//! with F — no refactorisation, the same distribution as conditioning and resampling. A sample
-//! whose best representer stays above every representer within reach, at both ends of the
-//! fantasies' shifts, keeps its argmax without the upper-envelope walk. The loss is the mean over
+//! with F — no refactorisation, the same distribution as conditioning and resampling. A sample's
+//! values are lines in the shift; its argmax at each fantasy is looked for only among its best
+//! representer and the few not clearly below it at both ends of the fantasies' shifts (the others
+//! stay below it in between), and a sample with none keeps its argmax. The loss is the mean over
 //! fantasies of H' − H, summed over the contexts (ACES: the nearest ones to the query); lower is
 //! better.
 
@@ -26,8 +27,12 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 mod sampling;
+#[cfg(test)]
+mod tests;
 
-use sampling::{add_to_rows, by_value, envelope_winners, joint_argmax_frequencies, normals};
+use sampling::{
+    add_to_rows, first_argmax, joint_argmax_frequencies, normals, rivals, shifted_winners,
+};
 pub use sampling::{argmax_frequencies, entropy, pivoted_cholesky, weighted_without_replacement};
 
 use super::Settings;
@@ -130,8 +135,8 @@ pub struct ContextBelief {
     w: DMatrix<f64>,
     /// Joint posterior samples at the representers, R × S.
     f: DMatrix<f64>,
-    /// Per sample, its representers by value, best first (row-major S × R).
-    order: Vec<u16>,
+    /// Per sample, its best representer (the lowest row among ties).
+    leaders: Vec<u16>,
 }
 
 /// The pathwise update of a context's samples for one query: sample s moves by g·(y − ỹ_s).
@@ -382,61 +387,34 @@ impl<'a> EntropySearch<'a> {
             g.iter().copied().fold(f64::NEG_INFINITY, f64::max),
             g.iter().copied().fold(f64::INFINITY, f64::min),
         );
+        let g_abs = gmax.abs().max(gmin.abs());
         let mut counts = vec![0usize; r * jn];
-        // Samples whose leader stays on top for every fantasy, counted once per leader.
+        // Samples whose leader has no rival, counted once per leader.
         let mut stay = vec![0usize; r];
         let mut deltas = vec![0.0; jn];
         let mut winners = vec![0usize; jn];
-        let (mut sub_f, mut sub_g, mut sub_i) = (Vec::new(), Vec::new(), Vec::new());
-        let (z_lo, z_hi) = (self.fantasy_z[0], self.fantasy_z[jn - 1]);
+        let mut lines = vec![0u16; r];
         let f_all = b.f.as_slice();
         for (s, az_s) in az.enumerate() {
             // ỹ_s − m_q: the query's observation in this sample, jointly with F's column; the
             // shift of each fantasy is y_j − ỹ_s, ascending with the sorted fantasy normals.
             let base = u.observed(az_s, self.xi[s], self.eta[s]);
-            let (lo, hi) = (z_lo * u.sd_f - base, z_hi * u.sd_f - base);
-            let order = &b.order[s * r..(s + 1) * r];
-            let w0 = order[0] as usize;
-            // A representer whose value is more than `cutoff` below the leader's cannot pass it
-            // for any shift in [lo, hi] (the lines are linear in the shift).
-            let reach = lo.abs().max(hi.abs());
-            let cutoff = reach * (gmax - g[w0]).max(g[w0] - gmin);
-            let col = &f_all[s * r..(s + 1) * r];
-            // Those within reach, a prefix of the order; none of them above the leader at either
-            // end of the shifts: the leader stays for every fantasy (the lines are linear in the
-            // shift), no envelope needed.
-            let mut within = 0;
-            let mut below = true;
-            for &k in order {
-                let k = k as usize;
-                let gap = col[w0] - col[k];
-                if gap > cutoff {
-                    break;
-                }
-                let e = g[w0] - g[k];
-                below &= gap + e * lo >= 0.0 && gap + e * hi >= 0.0;
-                within += 1;
-            }
-            if below {
-                stay[w0] += 1;
-                continue;
-            }
-            // The envelope among those within reach only, best first.
-            sub_f.clear();
-            sub_g.clear();
-            sub_i.clear();
-            for &k in &order[..within] {
-                let k = k as usize;
-                sub_f.push(col[k]);
-                sub_g.push(g[k]);
-                sub_i.push(k);
-            }
             for (d, zj) in deltas.iter_mut().zip(&self.fantasy_z) {
                 *d = zj * u.sd_f - base;
             }
-            envelope_winners(&sub_f, &sub_g, 0, &deltas, &mut winners);
+            let col = &f_all[s * r..(s + 1) * r];
+            let w0 = b.leaders[s] as usize;
+            // The leader and the representers that may pass it somewhere between the smallest
+            // shift and the largest; the others stay below it for every fantasy.
+            let (lo, hi) = (deltas[0], deltas[jn - 1]);
+            let n = rivals(col, g, w0, lo, hi, g_abs, &mut lines);
+            if n == 1 {
+                stay[w0] += 1;
+                continue;
+            }
+            shifted_winners(col, g, &lines[..n], &deltas, &mut winners);
             for (j, w) in winners.iter().enumerate() {
-                counts[j * r + sub_i[*w]] += 1;
+                counts[j * r + w] += 1;
             }
         }
         for row in counts.chunks_exact_mut(r) {
@@ -489,9 +467,9 @@ impl ContextBelief {
         let offsets: Vec<f64> = mean.row(column).iter().copied().collect();
         add_to_rows(&mut f, &offsets);
         let p_opt = argmax_frequencies(&f);
-        let order = f
+        let leaders = f
             .column_iter()
-            .flat_map(|c| by_value(c.as_slice()))
+            .map(|c| first_argmax(r, |i| c[i]) as u16)
             .collect();
         Ok(Self {
             prefix: prefix.to_vec(),
@@ -503,7 +481,7 @@ impl ContextBelief {
             whitened,
             w: factor.w(),
             f,
-            order,
+            leaders,
         })
     }
 }

@@ -1,6 +1,6 @@
 //! The Monte Carlo side of entropy search: joint samples (pivoted Cholesky), argmax counts and the
-//! entropy of p_opt, the weighted draw of representers, and the upper envelope a sample's argmax is
-//! read from after a shift.
+//! entropy of p_opt, the weighted draw of representers, and a sample's argmax after a shift (the
+//! representers that may take it from the leader, and the winner among them at each shift).
 
 use nalgebra::{DMatrix, DMatrixView};
 use rand::{Rng, RngExt};
@@ -8,13 +8,6 @@ use rand_distr::{Distribution, StandardNormal};
 
 use super::LOG_ZERO;
 use crate::gp::{Gp, GpError, Outputs, Whitened};
-
-/// The rows of `col` by value, largest first (ties: the lower row first, as the argmax counts).
-pub(super) fn by_value(col: &[f64]) -> Vec<u16> {
-    let mut idx: Vec<u16> = (0..col.len() as u16).collect();
-    idx.sort_by(|&a, &b| col[b as usize].total_cmp(&col[a as usize]).then(a.cmp(&b)));
-    idx
-}
 
 /// The entropy −Σ p (log p + log u), log 0 taken as [`LOG_ZERO`](super::LOG_ZERO).
 pub fn entropy(p: &[f64], log_u: &[f64]) -> f64 {
@@ -37,7 +30,7 @@ pub fn argmax_frequencies(f: &DMatrix<f64>) -> Vec<f64> {
 }
 
 /// Where the largest of v(0), …, v(m − 1) is, the lowest index among ties (0 when m = 0).
-fn first_argmax(m: usize, v: impl Fn(usize) -> f64) -> usize {
+pub(super) fn first_argmax(m: usize, v: impl Fn(usize) -> f64) -> usize {
     let mut best = (0, if m > 0 { v(0) } else { f64::NAN });
     for i in 1..m {
         let x = v(i);
@@ -188,71 +181,152 @@ pub(super) fn add_to_rows(f: &mut DMatrix<f64>, offsets: &[f64]) {
     }
 }
 
-/// The line on top of the lines f_r + g_r x at each of `xs` (ascending), given `w0`, the line on
-/// top at x = 0: walks the upper envelope outward from 0 in both directions, each step to the
-/// line that overtakes the current one first — O(R) per breakpoint crossed instead of per x.
-pub(super) fn envelope_winners(f: &[f64], g: &[f64], w0: usize, xs: &[f64], out: &mut [usize]) {
-    // The first line to overtake line w beyond `from` (to the right if `right`), and where.
-    let next = |w: usize, from: f64, right: bool| -> (f64, usize) {
-        let mut best = (
-            if right {
-                f64::INFINITY
-            } else {
-                f64::NEG_INFINITY
-            },
-            w,
-        );
-        for (r, (fr, gr)) in f.iter().zip(g).enumerate() {
-            let e = gr - g[w];
-            if (right && e > 0.0) || (!right && e < 0.0) {
-                let x = (f[w] - fr) / e;
-                let x = if right { x.max(from) } else { x.min(from) };
-                if (right && x < best.0) || (!right && x > best.0) {
-                    best = (x, r);
-                }
+crate::gp::simd::avx2_or_baseline! {
+    /// The lines f_k + g_k x that may be on top somewhere in x ∈ [`lo`, `hi`] as computed, into
+    /// `out` (at least one more than the lines): line `w0`, on top at x = 0, first, then in row
+    /// order every line not clearly below it at both ends. A line that is (by a margin far above
+    /// the rounding of the test and of the two values, `g_abs` bounding every |g_k|) stays below
+    /// it for every x in between, the lines being linear. Returns how many were written.
+    pub(super) fn rivals(
+        f: &[f64],
+        g: &[f64],
+        w0: usize,
+        lo: f64,
+        hi: f64,
+        g_abs: f64,
+        out: &mut [u16],
+    ) -> usize = rivals_body;
+}
+
+#[inline(always)]
+fn rivals_body(
+    f: &[f64],
+    g: &[f64],
+    w0: usize,
+    lo: f64,
+    hi: f64,
+    g_abs: f64,
+    out: &mut [u16],
+) -> usize {
+    let (f0, g0) = (f[w0], g[w0]);
+    let base = 1e-12 * (f0.abs() + g_abs * lo.abs().max(hi.abs()));
+    out[0] = w0 as u16;
+    let mut n = 1;
+    // A word of flags per 64 lines, read back by its set bits (the rivals are few).
+    for (w, (fw, gw)) in f.chunks(64).zip(g.chunks(64)).enumerate() {
+        let mut bits = 0u64;
+        let whole = fw.len() / LANES * LANES;
+        for (c, (fc, gc)) in fw[..whole]
+            .chunks_exact(LANES)
+            .zip(gw[..whole].chunks_exact(LANES))
+            .enumerate()
+        {
+            for l in 0..LANES {
+                bits |= u64::from(is_rival(f0, g0, fc[l], gc[l], lo, hi, base)) << (LANES * c + l);
             }
         }
-        best
-    };
-    let split = xs.partition_point(|&x| x < 0.0);
-    let (right, left) = first_crossings(f, g, w0);
-    let (mut w, mut at) = (w0, right);
-    for j in split..xs.len() {
-        while xs[j] > at.0 {
-            w = at.1;
-            at = next(w, at.0, true);
+        for k in whole..fw.len() {
+            bits |= u64::from(is_rival(f0, g0, fw[k], gw[k], lo, hi, base)) << k;
         }
-        out[j] = w;
+        if w0 / 64 == w {
+            bits &= !(1 << (w0 % 64));
+        }
+        while bits != 0 {
+            out[n] = (64 * w) as u16 + bits.trailing_zeros() as u16;
+            n += 1;
+            bits &= bits - 1;
+        }
     }
-    let (mut w, mut at) = (w0, left);
-    for j in (0..split).rev() {
-        while xs[j] < at.0 {
-            w = at.1;
-            at = next(w, at.0, false);
+    n
+}
+
+/// Whether line (fk, gk) is not clearly below line (f0, g0) at x = `lo` or at x = `hi`
+/// ([`rivals`]; `base` the margin's part common to the lines).
+#[inline(always)]
+fn is_rival(f0: f64, g0: f64, fk: f64, gk: f64, lo: f64, hi: f64, base: f64) -> bool {
+    let gap = f0 - fk;
+    let e = g0 - gk;
+    let margin = base + 1e-12 * gap.abs();
+    (gap + e * lo < margin) | (gap + e * hi < margin)
+}
+
+/// Fantasies a register holds.
+const LANES: usize = 4;
+
+/// Registers of [`LANES`] fantasies a pass of [`shifted_winners`] tracks at once: three
+/// independent comparisons overlap at each line (the authors' 10 fantasies in one pass).
+const REGISTERS: usize = 3;
+
+type Lanes = [f64; LANES];
+
+crate::gp::simd::avx2_or_baseline! {
+    /// Per shift x of `xs`, the line on top of the lines f_k + g_k x, k in `lines`: the largest
+    /// of `f[k] + g[k] * x` as computed (a product, then a sum: the sample's value after the
+    /// pathwise update), ties to the line earlier in `lines`. Written to `out` (as many as `xs`).
+    pub(super) fn shifted_winners(
+        f: &[f64],
+        g: &[f64],
+        lines: &[u16],
+        xs: &[f64],
+        out: &mut [usize],
+    ) = shifted_winners_body;
+}
+
+#[inline(always)]
+fn shifted_winners_body(f: &[f64], g: &[f64], lines: &[u16], xs: &[f64], out: &mut [usize]) {
+    let Some((&first, rest)) = lines.split_first() else {
+        return;
+    };
+    let (f0, g0) = (f[first as usize], g[first as usize]);
+    for (x, out) in xs
+        .chunks(LANES * REGISTERS)
+        .zip(out.chunks_mut(LANES * REGISTERS))
+    {
+        // A short last pass repeats its last shift in the lanes it lacks (not written out).
+        let mut xr = [[0.0; LANES]; REGISTERS];
+        let mut best = [[0.0; LANES]; REGISTERS];
+        for r in 0..REGISTERS {
+            for l in 0..LANES {
+                xr[r][l] = x[(LANES * r + l).min(x.len() - 1)];
+                best[r][l] = f0 + g0 * xr[r][l];
+            }
         }
-        out[j] = w;
+        // The line's index as a float, so that the choice is one vector blend per register.
+        let mut who = [[f64::from(first); LANES]; REGISTERS];
+        for &k in rest {
+            let (fk, gk, kf) = (f[k as usize], g[k as usize], f64::from(k));
+            let [(b0, w0), (b1, w1), (b2, w2)] = best_and_who(&mut best, &mut who);
+            raise(b0, w0, &xr[0], fk, gk, kf);
+            raise(b1, w1, &xr[1], fk, gk, kf);
+            raise(b2, w2, &xr[2], fk, gk, kf);
+        }
+        for (o, w) in out.iter_mut().zip(who.as_flattened()) {
+            *o = *w as usize;
+        }
     }
 }
 
-/// The first crossings of line `w` (on top at x = 0) to the right and to the left, and the lines
-/// that cross there: one pass, the crossings d/e compared by cross-multiplication (no division
-/// in the loop; d = f_w − f_r ≥ 0 because w is on top at 0).
-fn first_crossings(f: &[f64], g: &[f64], w: usize) -> ((f64, usize), (f64, usize)) {
-    let (fw, gw) = (f[w], g[w]);
-    // Each best as a fraction d/e; e = 0 stands for ±∞.
-    let (mut rd, mut re, mut ri) = (1.0, 0.0, w);
-    let (mut ld, mut le, mut li) = (1.0, 0.0, w);
-    for (r, (fr, gr)) in f.iter().zip(g).enumerate() {
-        let (d, e) = (fw - fr, gr - gw);
-        if e > 0.0 && d * re < rd * e {
-            (rd, re, ri) = (d, e, r);
-        } else if e < 0.0 && d * le > ld * e {
-            (ld, le, li) = (d, e, r);
-        }
+/// Each register's best values and lines, paired.
+#[inline(always)]
+fn best_and_who<'a>(
+    best: &'a mut [Lanes; REGISTERS],
+    who: &'a mut [Lanes; REGISTERS],
+) -> [(&'a mut Lanes, &'a mut Lanes); REGISTERS] {
+    let [b0, b1, b2] = best;
+    let [w0, w1, w2] = who;
+    [(b0, w0), (b1, w1), (b2, w2)]
+}
+
+/// One register of [`shifted_winners`]: line k (value `fk`, slope `gk`, index `kf`) replaces the
+/// best where it is above it.
+#[inline(always)]
+fn raise(best: &mut Lanes, who: &mut Lanes, x: &Lanes, fk: f64, gk: f64, kf: f64) {
+    for l in 0..LANES {
+        let v = fk + gk * x[l];
+        let above = v > best[l];
+        best[l] = if above { v } else { best[l] };
+        who[l] = if above { kf } else { who[l] };
     }
-    let right = if re > 0.0 { rd / re } else { f64::INFINITY };
-    let left = if le < 0.0 { ld / le } else { f64::NEG_INFINITY };
-    ((right, ri), (left, li))
 }
 
 /// `k` distinct indices drawn without replacement with probabilities proportional to `w`

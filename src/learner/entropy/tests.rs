@@ -1,0 +1,177 @@
+//! The loss held to the argmax counts of the fantasy-updated samples themselves, and the rival
+//! filter and winners to every line's value.
+
+use nalgebra::DMatrix;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::sampling::{first_argmax, rivals, shifted_winners};
+use super::{EntropySearch, EsSpec};
+use crate::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
+use crate::learner::optimise::{Search, SearchBox};
+
+/// The reference winner at shift x: the leader `w0` if it holds the largest `f + g * x`, else
+/// the lowest row that does.
+fn reference_winner(f: &[f64], g: &[f64], w0: usize, x: f64) -> usize {
+    let v: Vec<f64> = f.iter().zip(g).map(|(f, g)| f + g * x).collect();
+    let top = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if v[w0] >= top {
+        w0
+    } else {
+        first_argmax(v.len(), |i| v[i])
+    }
+}
+
+/// What the loss computes for one sample: its winner at each shift, through the rivals.
+fn winners(f: &[f64], g: &[f64], xs: &[f64]) -> Vec<usize> {
+    let w0 = first_argmax(f.len(), |i| f[i]);
+    let g_abs = g.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    let mut lines = vec![0u16; f.len()];
+    let n = rivals(f, g, w0, xs[0], xs[xs.len() - 1], g_abs, &mut lines);
+    assert_eq!(lines[0] as usize, w0);
+    let mut out = vec![usize::MAX; xs.len()];
+    shifted_winners(f, g, &lines[..n], xs, &mut out);
+    if n == 1 {
+        assert!(out.iter().all(|&w| w == w0));
+    }
+    out
+}
+
+/// Random lines (continuous, and small integers with exact ties and crossings exactly at a
+/// shift), 1 to 70 of them (the rivals' words of 64 and the lanes' remainders), 1 to 14 shifts:
+/// the winners are every line's argmax, in the AVX2 and the baseline copies alike. Dropping
+/// either end of the rival test, or a word's lines, fails it.
+#[test]
+fn rivals_and_winners_give_the_argmax_of_every_line() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut changed = 0;
+    for case in 0..4_000 {
+        let r = 1 + case % 70;
+        let jn = 1 + case % 14;
+        let integer = case % 2 == 0;
+        let draw = |rng: &mut ChaCha8Rng, scale: f64| -> f64 {
+            if integer {
+                f64::from(rng.random_range(-4..=4_i32))
+            } else {
+                scale * (rng.random::<f64>() - 0.5)
+            }
+        };
+        let f: Vec<f64> = (0..r).map(|_| draw(&mut rng, 2.0)).collect();
+        let g: Vec<f64> = (0..r).map(|_| draw(&mut rng, 1.0)).collect();
+        let mut xs: Vec<f64> = (0..jn).map(|_| draw(&mut rng, 6.0)).collect();
+        xs.sort_by(f64::total_cmp);
+        let w0 = first_argmax(r, |i| f[i]);
+        let want: Vec<usize> = xs
+            .iter()
+            .map(|&x| reference_winner(&f, &g, w0, x))
+            .collect();
+        changed += want.iter().filter(|&&w| w != w0).count();
+        assert_eq!(
+            winners(&f, &g, &xs),
+            want,
+            "case {case}: f {f:?} g {g:?} x {xs:?}"
+        );
+        let baseline = crate::gp::simd::baseline(|| winners(&f, &g, &xs));
+        assert_eq!(baseline, want, "case {case}, baseline");
+    }
+    // Not a degenerate test in which the leader always stays.
+    assert!(changed > 10_000, "{changed}");
+}
+
+/// A zero-mean SE GP over θ with a few shots.
+fn toy_gp() -> Gp {
+    let spec = GpSpec {
+        kernel: Stationary::new(Profile::SquaredExp, vec![0.3, 0.6, 0.6], 1.0),
+        noise_sd: 0.05,
+        mean: PriorMean::Zero,
+        scaling: InputScaling::identity(3),
+    };
+    let x = [
+        0.1, 0.1, 0.1, 0.2, 0.3, 0.1, 0.1, 0.4, 0.3, 0.3, 0.2, 0.4, 0.8, 1.5, 1.5, 0.05, 0.2, 0.6,
+    ];
+    let y = DMatrix::from_column_slice(6, 1, &[-1.5, -1.0, -1.2, 0.3, -0.9, -1.1]);
+    Gp::new(spec, &x, y).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The loss of a query, bit for bit, against its definition: per fantasy, the argmax counts of
+/// the samples after the pathwise update F + g δ (every representer's value, the leader first
+/// among ties, then the lowest row), their entropy less the context's, the mean over fantasies.
+/// Under both fantasy draws; queries on the data, among the representers and far out.
+#[test]
+fn the_loss_is_the_entropy_of_the_updated_samples_argmax() {
+    let gp = toy_gp();
+    let theta = SearchBox {
+        lo: vec![0.0; 3],
+        hi: vec![1.0, 2.0, 2.0],
+        periodic: vec![false; 3],
+    };
+    let mut moved = 0;
+    for with_noise in [false, true] {
+        let spec = EsSpec {
+            pool: 2_000,
+            keep: 0.2,
+            preselect: 60,
+            preselect_samples: 1_000,
+            representers: 12,
+            samples: 1_500,
+            fantasies: 10,
+            fantasy_with_noise: with_noise,
+            contexts: 1,
+            nearest: None,
+            search: Search::RandomBudget {
+                first: 10,
+                refine: 10,
+            },
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let outputs = gp.outputs_ref().clone();
+        let es = EntropySearch::new(&gp, outputs, &[(vec![], 0)], &theta, spec, &mut rng)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let b = &es.contexts[0];
+        let (r, s_n) = b.f.shape();
+        let mut queries: Vec<Vec<f64>> = (0..r)
+            .map(|k| b.points[3 * k..3 * k + 3].to_vec())
+            .collect();
+        queries.extend([
+            vec![0.1, 0.1, 0.1],
+            vec![0.5, 1.0, 1.0],
+            vec![0.5, 1.0, 60.0],
+        ]);
+        for q in &queries {
+            let wq = gp.whiten(q).unwrap_or_else(|e| panic!("{e}"));
+            let s2 = gp.var_whitened(&wq)[0];
+            let cc = gp.cross_cov(&b.whitened, &wq);
+            let a = &b.w * &cc;
+            let z = es.z.rows(0, r);
+            let want = match es.update(s2, cc.as_slice(), a.norm_squared()) {
+                None => 0.0,
+                Some(u) => {
+                    let mut total = 0.0;
+                    for zj in &es.fantasy_z {
+                        let mut counts = vec![0usize; r];
+                        for s in 0..s_n {
+                            let base =
+                                u.observed(a.column(0).dot(&z.column(s)), es.xi[s], es.eta[s]);
+                            let delta = zj * u.sd_f - base;
+                            let col: Vec<f64> = (0..r).map(|i| b.f[(i, s)]).collect();
+                            let w0 = first_argmax(r, |i| col[i]);
+                            let w = reference_winner(&col, &u.g, w0, delta);
+                            moved += usize::from(w != w0);
+                            counts[w] += 1;
+                        }
+                        total += es.count_entropy(&counts, &b.log_u) - b.entropy;
+                    }
+                    total / es.fantasy_z.len() as f64
+                }
+            };
+            let got = es.loss(q).unwrap_or_else(|e| panic!("{e}"))[0];
+            assert_eq!(
+                got.to_bits(),
+                want.to_bits(),
+                "query {q:?}: {got} vs {want}"
+            );
+        }
+    }
+    // The fantasies move the argmax of many samples: the rivals are exercised.
+    assert!(moved > 5_000, "{moved}");
+}
