@@ -393,7 +393,7 @@ impl<'a> EntropySearch<'a> {
         let mut stay = vec![0usize; r];
         let mut deltas = vec![0.0; jn];
         let mut winners = vec![0usize; jn];
-        let mut lines = vec![0u16; r];
+        let mut lines = vec![0u16; r + 1];
         let f_all = b.f.as_slice();
         for (s, az_s) in az.enumerate() {
             // ỹ_s − m_q: the query's observation in this sample, jointly with F's column; the

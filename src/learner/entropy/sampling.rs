@@ -105,9 +105,10 @@ fn sample_factor(
     ))
 }
 
-/// Joint posterior samples of output column `column` at whitened points: μ + L Z
-/// ([`sample_factor`]) with Z the first rows of `z` (at least as many columns as samples wanted).
-/// The reference [`joint_argmax_frequencies`] is held to.
+/// Joint posterior samples of output column `column` at whitened points, every point's value in
+/// full as [`joint_argmax_frequencies`] defines it: (leading sum + rest) + μ ([`sample_factor`]),
+/// with Z the first rows of `z` (at least as many columns as samples wanted). The reference
+/// [`joint_argmax_frequencies`] is held to.
 #[cfg(test)]
 fn joint_samples(
     gp: &Gp,
@@ -118,16 +119,21 @@ fn joint_samples(
 ) -> Result<DMatrix<f64>, GpError> {
     let (l, offsets) = sample_factor(gp, outputs, column, w)?;
     let r = l.ncols().min(z.nrows());
-    let mut f = l.columns(0, r) * z.rows(0, r);
-    add_to_rows(&mut f, &offsets);
-    Ok(f)
+    let lead = LEADING.min(r);
+    let p = l.columns(0, lead) * z.rows(0, lead);
+    Ok(DMatrix::from_fn(p.nrows(), p.ncols(), |i, c| {
+        let row: Vec<f64> = (lead..r).map(|j| l[(i, j)]).collect();
+        (p[(i, c)] + dot(&row, &z.column(c).as_slice()[lead..r])) + offsets[i]
+    }))
 }
 
-/// p_opt at whitened points from joint samples, as [`argmax_frequencies`] of [`joint_samples`]
-/// would give it, without holding the samples: they are made and counted a block of
-/// [`SAMPLE_BLOCK`] at a time, so each block is counted while it is in cache. Each sample is the
-/// same sum as in the whole product (a product's entry does not depend on which columns are
-/// multiplied with it, so long as the block is wider than nalgebra's small-matrix cut of 5).
+/// p_opt at whitened points from joint samples μ + L z ([`sample_factor`], z the columns of the
+/// first rows of `z`), without making every sample in full. A point's value in a sample is
+/// (its leading sum + its rest) + μ: the leading sum over L's first [`LEADING`] pivots' columns,
+/// made for every point a block of [`SAMPLE_BLOCK`] samples at a time (while the block is in
+/// cache); the rest, over the other columns, is at most |L_i,rest| |z_rest| (Cauchy–Schwarz), and
+/// is summed only for the points whose bound may reach the sample's best ([`sample_best`]): a
+/// few of the hundreds, since the pivots' columns take the most variance first.
 pub(super) fn joint_argmax_frequencies(
     gp: &Gp,
     outputs: &Outputs,
@@ -138,13 +144,103 @@ pub(super) fn joint_argmax_frequencies(
     let (l, offsets) = sample_factor(gp, outputs, column, w)?;
     let r = l.ncols().min(z.nrows());
     let (m, s) = (l.nrows(), z.ncols());
+    let lead = LEADING.min(r);
+    // Each point's rest of its row of L, row-major, and its norm; each sample's rest of z.
+    let width = r - lead;
+    let mut rest = vec![0.0; m * width];
+    for (j, col) in l.column_iter().enumerate().take(r).skip(lead) {
+        for (i, v) in col.iter().enumerate() {
+            rest[i * width + j - lead] = *v;
+        }
+    }
+    let rho: Vec<f64> = (0..m)
+        .map(|i| norm(&rest[i * width..(i + 1) * width]))
+        .collect();
+    let mut z_rest = Vec::with_capacity(s * width);
+    for c in z.column_iter() {
+        z_rest.extend_from_slice(&c.as_slice()[lead..r]);
+    }
     let mut counts = vec![0usize; m];
-    by_sample_blocks(&l.columns(0, r), &z.rows(0, r), |f| {
-        for col in f.column_iter() {
-            counts[first_argmax(m, |i| col[i] + offsets[i])] += 1;
+    let mut done = 0;
+    by_sample_blocks(&l.columns(0, lead), &z.rows(0, lead), |p| {
+        for col in p.column_iter() {
+            let zs = &z_rest[done * width..(done + 1) * width];
+            counts[sample_best(col.as_slice(), &offsets, &rest, &rho, zs)] += 1;
+            done += 1;
         }
     });
     Ok(counts.iter().map(|&c| c as f64 / s.max(1) as f64).collect())
+}
+
+/// Pivots whose columns make every point's leading sum in [`joint_argmax_frequencies`].
+const LEADING: usize = 32;
+
+/// The Euclidean norm.
+#[inline(always)]
+fn norm(x: &[f64]) -> f64 {
+    dot(x, x).sqrt()
+}
+
+crate::gp::simd::avx2_or_baseline! {
+    /// The point holding one sample's largest value (the lowest among ties): point i's value is
+    /// (`lead[i]` + `rest`_i · `z_rest`) + `offsets[i]`, `rest` row-major with a row per point,
+    /// `rho[i]` its row's norm. A point whose bound `lead[i] + offsets[i] + rho[i] |z_rest|` is
+    /// below the best lower bound by a margin far above the rounding of the values and bounds
+    /// is not the largest, and its rest is not summed.
+    pub(super) fn sample_best(
+        lead: &[f64],
+        offsets: &[f64],
+        rest: &[f64],
+        rho: &[f64],
+        z_rest: &[f64],
+    ) -> usize = sample_best_body;
+}
+
+#[inline(always)]
+fn sample_best_body(
+    lead: &[f64],
+    offsets: &[f64],
+    rest: &[f64],
+    rho: &[f64],
+    z_rest: &[f64],
+) -> usize {
+    let zeta = norm(z_rest);
+    let (mut lower, mut scale) = (f64::NEG_INFINITY, 0.0_f64);
+    for ((p, o), r) in lead.iter().zip(offsets).zip(rho) {
+        let (a, spread) = (p + o, r * zeta);
+        lower = lower.max(a - spread);
+        scale = scale.max(a.abs() + spread);
+    }
+    let floor = lower - 1e-10 * scale;
+    let width = z_rest.len();
+    let mut best = (0, f64::NEG_INFINITY);
+    for (i, ((p, o), r)) in lead.iter().zip(offsets).zip(rho).enumerate() {
+        if p + o + r * zeta < floor {
+            continue;
+        }
+        let v = (p + dot(&rest[i * width..(i + 1) * width], z_rest)) + o;
+        if v > best.1 {
+            best = (i, v);
+        }
+    }
+    best.0
+}
+
+/// x · y over eight running sums (two registers of four), added pairwise, then the tail.
+#[inline(always)]
+fn dot(x: &[f64], y: &[f64]) -> f64 {
+    let whole = x.len() / 8 * 8;
+    let mut acc = [0.0; 8];
+    for (xc, yc) in x[..whole].chunks_exact(8).zip(y[..whole].chunks_exact(8)) {
+        for l in 0..8 {
+            acc[l] += xc[l] * yc[l];
+        }
+    }
+    let mut sum = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    for (a, b) in x[whole..].iter().zip(&y[whole..]) {
+        sum += a * b;
+    }
+    sum
 }
 
 /// L Z a block of [`SAMPLE_BLOCK`] columns at a time, in order, each handed to `each`: every
@@ -167,8 +263,8 @@ fn by_sample_blocks(
     }
 }
 
-/// Samples a block of [`joint_argmax_frequencies`] makes at once (200 points × 256 samples:
-/// 400 kB).
+/// Samples a block of [`joint_argmax_frequencies`] makes the leading sums of at once (200
+/// points × 256 samples: 400 kB).
 const SAMPLE_BLOCK: usize = 256;
 
 /// Adds `offsets[i]` to every entry of row i, column by column (the matrix is column-major: a
@@ -211,31 +307,20 @@ fn rivals_body(
     let (f0, g0) = (f[w0], g[w0]);
     let base = 1e-12 * (f0.abs() + g_abs * lo.abs().max(hi.abs()));
     out[0] = w0 as u16;
+    // Most samples have no rival: counted first in one pass the compiler vectorises, the leader
+    // (whose own test is that of a tie) taken out; the rivals are listed only where there are.
+    let count: usize = f
+        .iter()
+        .zip(g)
+        .map(|(&fk, &gk)| usize::from(is_rival(f0, g0, fk, gk, lo, hi, base)))
+        .sum();
+    if count == usize::from(is_rival(f0, g0, f0, g0, lo, hi, base)) {
+        return 1;
+    }
     let mut n = 1;
-    // A word of flags per 64 lines, read back by its set bits (the rivals are few).
-    for (w, (fw, gw)) in f.chunks(64).zip(g.chunks(64)).enumerate() {
-        let mut bits = 0u64;
-        let whole = fw.len() / LANES * LANES;
-        for (c, (fc, gc)) in fw[..whole]
-            .chunks_exact(LANES)
-            .zip(gw[..whole].chunks_exact(LANES))
-            .enumerate()
-        {
-            for l in 0..LANES {
-                bits |= u64::from(is_rival(f0, g0, fc[l], gc[l], lo, hi, base)) << (LANES * c + l);
-            }
-        }
-        for k in whole..fw.len() {
-            bits |= u64::from(is_rival(f0, g0, fw[k], gw[k], lo, hi, base)) << k;
-        }
-        if w0 / 64 == w {
-            bits &= !(1 << (w0 % 64));
-        }
-        while bits != 0 {
-            out[n] = (64 * w) as u16 + bits.trailing_zeros() as u16;
-            n += 1;
-            bits &= bits - 1;
-        }
+    for (k, (&fk, &gk)) in f.iter().zip(g).enumerate() {
+        out[n] = k as u16;
+        n += usize::from(is_rival(f0, g0, fk, gk, lo, hi, base) && k != w0);
     }
     n
 }
@@ -244,9 +329,10 @@ fn rivals_body(
 /// ([`rivals`]; `base` the margin's part common to the lines).
 #[inline(always)]
 fn is_rival(f0: f64, g0: f64, fk: f64, gk: f64, lo: f64, hi: f64, base: f64) -> bool {
+    // gap ≥ 0: the leader is on top at x = 0.
     let gap = f0 - fk;
     let e = g0 - gk;
-    let margin = base + 1e-12 * gap.abs();
+    let margin = base + 1e-12 * gap;
     (gap + e * lo < margin) | (gap + e * hi < margin)
 }
 
@@ -354,11 +440,13 @@ mod tests {
     use super::{argmax_frequencies, joint_argmax_frequencies, joint_samples, normals};
     use crate::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
 
-    /// The blocked count equals the count of the whole product to the bit, for sample counts
-    /// around the block's width and the small-matrix cut (a last block of ≤ 5 columns would be
-    /// multiplied another way, and its rounding with it).
+    /// The count with the rests bounded equals the count of every value made in full, to the bit,
+    /// for sample counts around the block's width and the small-matrix cut (a last block of ≤ 5
+    /// columns would be multiplied another way, and its rounding with it); and the count of the
+    /// plain product μ + L Z, which rounds otherwise but has no near-tie here. A bound without
+    /// the rest's Cauchy–Schwarz term, or a margin that cuts into the values, fails it.
     #[test]
-    fn blocked_counts_equal_the_whole_products() {
+    fn bounded_counts_equal_the_counts_of_every_value() {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let spec = GpSpec {
             kernel: Stationary::new(Profile::SquaredExp, vec![0.3, 0.5], 1.0),
@@ -372,12 +460,31 @@ mod tests {
         let points: Vec<f64> = (0..2 * 200).map(|_| rng.random::<f64>()).collect();
         let w = gp.whiten(&points).unwrap_or_else(|e| panic!("{e}"));
         let outputs = gp.outputs_ref();
+        let (l, offsets) =
+            super::sample_factor(&gp, outputs, 0, &w).unwrap_or_else(|e| panic!("{e}"));
+        assert!(
+            l.ncols() > super::LEADING + 20,
+            "rank {}: the rests are bounded",
+            l.ncols()
+        );
         for samples in [1, 5, 6, 255, 256, 257, 261, 262, 517, 1_000] {
             let z = normals(200, samples, &mut rng);
-            let whole = joint_samples(&gp, outputs, 0, &w, &z).unwrap_or_else(|e| panic!("{e}"));
-            let want = argmax_frequencies(&whole);
+            let every = joint_samples(&gp, outputs, 0, &w, &z).unwrap_or_else(|e| panic!("{e}"));
+            let want = argmax_frequencies(&every);
             let got =
                 joint_argmax_frequencies(&gp, outputs, 0, &w, &z).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(
+                got.iter().map(|p| p.to_bits()).collect::<Vec<_>>(),
+                want.iter().map(|p| p.to_bits()).collect::<Vec<_>>(),
+                "{samples} samples"
+            );
+            let mut plain = &l * z.rows(0, l.ncols());
+            super::add_to_rows(&mut plain, &offsets);
+            assert_eq!(
+                argmax_frequencies(&plain),
+                want,
+                "{samples} samples, plain product"
+            );
             // The blocks' entries, on a factor of rank 150 of random entries.
             let l = normals(200, 150, &mut rng);
             let whole_lz = &l * z.rows(0, 150);
@@ -389,11 +496,6 @@ mod tests {
                 blocks,
                 whole_lz.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
                 "{samples} samples: the blocks' entries"
-            );
-            assert_eq!(
-                got.iter().map(|p| p.to_bits()).collect::<Vec<_>>(),
-                want.iter().map(|p| p.to_bits()).collect::<Vec<_>>(),
-                "{samples} samples"
             );
             // Not a degenerate case where one point wins every sample.
             assert!(samples < 6 || want.iter().filter(|&&p| p > 0.0).count() > 1);

@@ -26,7 +26,7 @@ fn reference_winner(f: &[f64], g: &[f64], w0: usize, x: f64) -> usize {
 fn winners(f: &[f64], g: &[f64], xs: &[f64]) -> Vec<usize> {
     let w0 = first_argmax(f.len(), |i| f[i]);
     let g_abs = g.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
-    let mut lines = vec![0u16; f.len()];
+    let mut lines = vec![0u16; f.len() + 1];
     let n = rivals(f, g, w0, xs[0], xs[xs.len() - 1], g_abs, &mut lines);
     assert_eq!(lines[0] as usize, w0);
     let mut out = vec![usize::MAX; xs.len()];
