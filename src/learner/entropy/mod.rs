@@ -135,8 +135,9 @@ pub struct ContextBelief {
     w: DMatrix<f64>,
     /// Joint posterior samples at the representers, R × S.
     f: DMatrix<f64>,
-    /// Per sample, its best representer (the lowest row among ties).
-    leaders: Vec<u16>,
+    /// Per sample, its best representer (the lowest row among ties) and how far below it the
+    /// runner-up is (+∞ with one representer).
+    leaders: Vec<(u16, f64)>,
 }
 
 /// The pathwise update of a context's samples for one query: sample s moves by g·(y − ỹ_s).
@@ -403,10 +404,19 @@ impl<'a> EntropySearch<'a> {
                 *d = zj * u.sd_f - base;
             }
             let col = &f_all[s * r..(s + 1) * r];
-            let w0 = b.leaders[s] as usize;
-            // The leader and the representers that may pass it somewhere between the smallest
-            // shift and the largest; the others stay below it for every fantasy.
+            let (w0, gap) = (b.leaders[s].0 as usize, b.leaders[s].1);
             let (lo, hi) = (deltas[0], deltas[jn - 1]);
+            // No representer passes the leader when even the runner-up is more than `cutoff`
+            // below it (the lines are linear in the shift), nor ties it as computed: the margin
+            // is far above the rounding of the two values.
+            let reach = lo.abs().max(hi.abs());
+            let spread = reach * (gmax - g[w0]).max(g[w0] - gmin);
+            if gap > spread + 1e-12 * (col[w0].abs() + spread + g_abs * reach) {
+                stay[w0] += 1;
+                continue;
+            }
+            // Else the leader and the representers that may pass it somewhere between the
+            // smallest shift and the largest; the others stay below it for every fantasy.
             let n = rivals(col, g, w0, lo, hi, g_abs, &mut lines);
             if n == 1 {
                 stay[w0] += 1;
@@ -469,7 +479,14 @@ impl ContextBelief {
         let p_opt = argmax_frequencies(&f);
         let leaders = f
             .column_iter()
-            .map(|c| first_argmax(r, |i| c[i]) as u16)
+            .map(|c| {
+                let w = first_argmax(r, |i| c[i]);
+                let runner_up = (0..r)
+                    .filter(|&i| i != w)
+                    .map(|i| c[i])
+                    .fold(f64::NEG_INFINITY, f64::max);
+                (w as u16, c[w] - runner_up)
+            })
             .collect();
         Ok(Self {
             prefix: prefix.to_vec(),
