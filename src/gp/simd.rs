@@ -43,9 +43,10 @@ pub fn baseline<R>(f: impl FnOnce() -> R) -> R {
     f()
 }
 
-/// `fn NAME(ARGS) = BODY;` (or `fn NAME(ARGS) -> RET = BODY;`) defines NAME, which runs `BODY(ARGS)` compiled for AVX2 where the
-/// CPU has it ([`avx2`]) and for the baseline otherwise. BODY must be `#[inline(always)]` (and
-/// so must what it calls in its loops), so that each copy is compiled for its own instructions.
+/// `fn NAME(ARGS) = BODY;` (or `fn NAME(ARGS) -> RET = BODY;`) defines NAME, which runs
+/// `BODY(ARGS)` compiled for AVX2 where the CPU has it ([`avx2`]) and for the baseline otherwise.
+/// BODY must be `#[inline(always)]` (and so must what it calls in its loops), so that each copy
+/// is compiled for its own instructions.
 macro_rules! avx2_or_baseline {
     ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) = $body:path;) => {
         $crate::gp::simd::avx2_or_baseline! {

@@ -38,9 +38,9 @@ fn winners(f: &[f64], g: &[f64], xs: &[f64]) -> Vec<usize> {
 }
 
 /// Random lines (continuous, and small integers with exact ties and crossings exactly at a
-/// shift), 1 to 70 of them (the rivals' words of 64 and the lanes' remainders), 1 to 14 shifts:
+/// shift), 1 to 70 of them (the lanes' remainders), 1 to 14 shifts (a pass of twelve and more):
 /// the winners are every line's argmax, in the AVX2 and the baseline copies alike. Dropping
-/// either end of the rival test, or a word's lines, fails it.
+/// either end of the rival test, or ties going to the later line, fails it.
 #[test]
 fn rivals_and_winners_give_the_argmax_of_every_line() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
