@@ -27,13 +27,13 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 mod sampling;
+mod scan;
 #[cfg(test)]
 mod tests;
 
-use sampling::{
-    add_to_rows, first_argmax, joint_argmax_frequencies, normals, rivals, shifted_winners,
-};
+use sampling::{add_to_rows, first_argmax, joint_argmax_frequencies, normals};
 pub use sampling::{argmax_frequencies, entropy, pivoted_cholesky, weighted_without_replacement};
+use scan::{project, scan};
 
 use super::Settings;
 use super::optimise::{Objective, Search, SearchBox, uniform_points};
@@ -170,8 +170,10 @@ pub struct EntropySearch<'a> {
     /// Per context, its prefix in the kernel's metric (for `nearest`).
     located: Vec<Vec<f64>>,
     /// Common random numbers: R × S normals behind every context's samples; per sample the
-    /// normals of the query's residual latent and of its noise; one normal per fantasy.
+    /// normals of the query's residual latent and of its noise; one normal per fantasy. `zt`
+    /// holds Z row-major (each representer's normals over the samples, for [`project`]).
     z: DMatrix<f64>,
+    zt: Vec<f64>,
     xi: Vec<f64>,
     eta: Vec<f64>,
     fantasy_z: Vec<f64>,
@@ -245,6 +247,7 @@ impl<'a> EntropySearch<'a> {
             spec,
             contexts: beliefs,
             located,
+            zt: z.transpose().as_slice().to_vec(),
             z,
             xi,
             eta,
@@ -277,7 +280,8 @@ impl<'a> EntropySearch<'a> {
             // W c for every query of the batch (the product's rounding depends on its width),
             // (W c)ᵀ z_s only for the queries this context enters (ACES: 8 of 20 contexts).
             let a = &belief.w * &cc;
-            let z = self.z.rows(0, belief.w.nrows());
+            let r = belief.w.nrows();
+            let zt = &self.zt[..r * self.z.ncols()];
             for j in 0..q {
                 if !members[j].contains(&c) {
                     continue;
@@ -287,8 +291,8 @@ impl<'a> EntropySearch<'a> {
                     belief,
                     s2[j],
                     cc.column(j).as_slice(),
-                    a_j.norm_squared(),
-                    z.column_iter().map(|z_s| a_j.dot(&z_s)),
+                    (a_j.as_slice(), a_j.norm_squared()),
+                    zt,
                 );
             }
         }
@@ -364,69 +368,45 @@ impl<'a> EntropySearch<'a> {
     }
 
     /// One context's mean change of entropy over the fantasies at one query: `s2_q` the query's
-    /// latent variance, `c` its cross-covariance with the representers, `a2` = |W c|², `az` per
-    /// sample (W c)ᵀ z_s. The fantasy y = m_q + z σ and the sample's ỹ = m_q + … share the query's
-    /// mean, so only their difference enters.
+    /// latent variance, `c` its cross-covariance with the representers, `a` = W c and |W c|²,
+    /// `zt` the representers' rows of Z (row-major). The fantasy y = m_q + z σ and the sample's
+    /// ỹ = m_q + … share the query's mean, so only their difference enters.
     fn context_loss(
         &self,
         b: &ContextBelief,
         s2_q: f64,
         c: &[f64],
-        a2: f64,
-        az: impl Iterator<Item = f64>,
+        (a, a2): (&[f64], f64),
+        zt: &[f64],
     ) -> f64 {
         let Some(u) = self.update(s2_q, c, a2) else {
             return 0.0;
         };
-        let g = &u.g;
         let r = b.p_opt.len();
         let jn = self.fantasy_z.len();
         if jn == 0 || r == 0 {
             return 0.0;
         }
-        let (gmax, gmin) = (
-            g.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-            g.iter().copied().fold(f64::INFINITY, f64::min),
-        );
-        let g_abs = gmax.abs().max(gmin.abs());
+        // ỹ_s − m_q: the query's observation in each sample, jointly with F's column; the shift
+        // of fantasy j is y_j − ỹ_s, ascending with the sorted fantasy normals.
+        let mut base = vec![0.0; self.xi.len()];
+        project(a, zt, &mut base);
+        for ((b, xi), eta) in base.iter_mut().zip(&self.xi).zip(&self.eta) {
+            *b = u.observed(*b, *xi, *eta);
+        }
+        let ys: Vec<f64> = self.fantasy_z.iter().map(|z| z * u.sd_f).collect();
         let mut counts = vec![0usize; r * jn];
         // Samples whose leader has no rival, counted once per leader.
         let mut stay = vec![0usize; r];
-        let mut deltas = vec![0.0; jn];
-        let mut winners = vec![0usize; jn];
-        let mut lines = vec![0u16; r + 1];
-        let f_all = b.f.as_slice();
-        for (s, az_s) in az.enumerate() {
-            // ỹ_s − m_q: the query's observation in this sample, jointly with F's column; the
-            // shift of each fantasy is y_j − ỹ_s, ascending with the sorted fantasy normals.
-            let base = u.observed(az_s, self.xi[s], self.eta[s]);
-            for (d, zj) in deltas.iter_mut().zip(&self.fantasy_z) {
-                *d = zj * u.sd_f - base;
-            }
-            let col = &f_all[s * r..(s + 1) * r];
-            let (w0, gap) = (b.leaders[s].0 as usize, b.leaders[s].1);
-            let (lo, hi) = (deltas[0], deltas[jn - 1]);
-            // No representer passes the leader when even the runner-up is more than `cutoff`
-            // below it (the lines are linear in the shift), nor ties it as computed: the margin
-            // is far above the rounding of the two values.
-            let reach = lo.abs().max(hi.abs());
-            let spread = reach * (gmax - g[w0]).max(g[w0] - gmin);
-            if gap > spread + 1e-12 * (col[w0].abs() + spread + g_abs * reach) {
-                stay[w0] += 1;
-                continue;
-            }
-            // Else the leader and the representers that may pass it somewhere between the
-            // smallest shift and the largest; the others stay below it for every fantasy.
-            let n = rivals(col, g, w0, lo, hi, g_abs, &mut lines);
-            if n == 1 {
-                stay[w0] += 1;
-                continue;
-            }
-            shifted_winners(col, g, &lines[..n], &deltas, &mut winners);
-            for (j, w) in winners.iter().enumerate() {
-                counts[j * r + w] += 1;
-            }
-        }
+        scan(
+            b.f.as_slice(),
+            &b.leaders,
+            &u.g,
+            &base,
+            &ys,
+            &mut counts,
+            &mut stay,
+        );
         for row in counts.chunks_exact_mut(r) {
             for (c, k) in row.iter_mut().zip(&stay) {
                 *c += k;

@@ -5,7 +5,8 @@ use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::sampling::{first_argmax, rivals, shifted_winners};
+use super::sampling::first_argmax;
+use super::scan::{project, rivals, shifted_winners};
 use super::{EntropySearch, EsSpec};
 use crate::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
 use crate::learner::optimise::{Search, SearchBox};
@@ -78,6 +79,33 @@ fn rivals_and_winners_give_the_argmax_of_every_line() {
     assert!(changed > 10_000, "{changed}");
 }
 
+/// Each sample's a · z_s for all samples at once equals nalgebra's dot of a with Z's column, bit
+/// for bit, for 1 to 70 representers and 1 to 13 samples (the eights' and fours' remainders), in
+/// both instruction sets. Summing in another order (one running sum, or the pairs added in
+/// another order) fails it.
+#[test]
+fn projections_are_nalgebras_dots() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    for case in 0..700 {
+        let (r, s) = (1 + case % 70, 1 + case % 13);
+        let a = nalgebra::DVector::from_fn(r, |_, _| rng.random::<f64>() - 0.5);
+        let z = DMatrix::from_fn(r, s, |_, _| rng.random::<f64>() * 4.0 - 2.0);
+        let want: Vec<u64> = z.column_iter().map(|c| a.dot(&c).to_bits()).collect();
+        let zt = z.transpose();
+        for baseline in [false, true] {
+            let mut got = vec![0.0; s];
+            let mut run = || project(a.as_slice(), zt.as_slice(), &mut got);
+            if baseline {
+                crate::gp::simd::baseline(run);
+            } else {
+                run();
+            }
+            let got: Vec<u64> = got.iter().map(|v| v.to_bits()).collect();
+            assert_eq!(got, want, "{r} × {s}, baseline {baseline}");
+        }
+    }
+}
+
 /// A zero-mean SE GP over θ with a few shots.
 fn toy_gp() -> Gp {
     let spec = GpSpec {
@@ -112,8 +140,9 @@ fn the_loss_is_the_entropy_of_the_updated_samples_argmax() {
             keep: 0.2,
             preselect: 60,
             preselect_samples: 1_000,
-            representers: 12,
-            samples: 1_500,
+            // A multiple of four and eight less four, and one past it (the lanes' remainders).
+            representers: if with_noise { 13 } else { 12 },
+            samples: 1_501,
             fantasies: 10,
             fantasy_with_noise: with_noise,
             contexts: 1,
@@ -169,6 +198,12 @@ fn the_loss_is_the_entropy_of_the_updated_samples_argmax() {
                 got.to_bits(),
                 want.to_bits(),
                 "query {q:?}: {got} vs {want}"
+            );
+            let baseline = crate::gp::simd::baseline(|| es.loss(q));
+            assert_eq!(
+                baseline.unwrap_or_else(|e| panic!("{e}"))[0].to_bits(),
+                want.to_bits(),
+                "query {q:?}, baseline"
             );
         }
     }
