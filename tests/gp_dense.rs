@@ -143,7 +143,8 @@ fn triangular_wtw_equals_nalgebras_gemm_tr_bit_for_bit() {
 
 /// The posterior covariance's K** − VᵀV ([`sub_gram`]) is nalgebra's `gemm_tr(−1, V, V, 1)` bit
 /// for bit for V = W K(X, X*) at m candidates around the chunks of eight, in either instruction
-/// set, and so is `Gp::posterior_cov`, which takes it.
+/// set, and so are `Gp::posterior_cov`, which takes it, and `Gp::cov` of whitened points against
+/// `Gp::cross_cov` of the points with themselves.
 #[test]
 fn posterior_covariance_products_equal_nalgebras_gemm_tr_bit_for_bit() {
     let mut rng = ChaCha8Rng::seed_from_u64(59);
@@ -181,6 +182,9 @@ fn posterior_covariance_products_equal_nalgebras_gemm_tr_bit_for_bit() {
         let mut fresh = fcps::gp::model::gram(&model.spec().kernel, &xs, 3, 0.0);
         fresh.gemm_tr(-1.0, &v, &v, 1.0);
         assert_eq!(bits(&cov), bits(&fresh), "posterior_cov, n {n}, m {m}");
+        let w = model.whiten(&xs).unwrap_or_else(|e| panic!("{e}"));
+        let cross = model.cross_cov(&w, &w);
+        assert_eq!(bits(&model.cov(&w)), bits(&cross), "cov, n {n}, m {m}");
     }
 }
 

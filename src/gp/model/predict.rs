@@ -420,6 +420,22 @@ impl Gp {
         c
     }
 
+    /// The latent posterior covariance of a whitened set (m × m): [`Gp::cross_cov`] of the set
+    /// with itself, bit for bit, each pair of points' dot made once ([`crate::gp::dense::sub_gram`]).
+    pub fn cov(&self, a: &Whitened) -> DMatrix<f64> {
+        let d = self.dim.max(1);
+        let m = a.len();
+        let mut c = DMatrix::zeros(m, m);
+        for (j, mut col) in c.column_iter_mut().enumerate() {
+            let out = col.as_mut_slice();
+            self.spec
+                .kernel
+                .eval_many(&a.xs[..d * m], &a.xs[d * j..d * (j + 1)], out);
+        }
+        crate::gp::dense::sub_gram(&mut c, &a.v);
+        c
+    }
+
     /// Latent posterior variances at whitened points (m).
     pub fn var_whitened(&self, w: &Whitened) -> Vec<f64> {
         let kss = self.spec.kernel.diag();

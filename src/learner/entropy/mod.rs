@@ -26,6 +26,7 @@ use nalgebra::DMatrix;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+mod isa;
 mod sampling;
 mod scan;
 #[cfg(test)]
@@ -447,7 +448,7 @@ impl ContextBelief {
         let whitened = gp.whiten(&points)?;
         let r = whitened.len();
         let mean = gp.mean_whitened(outputs, &whitened)?;
-        let mut cov = gp.cross_cov(&whitened, &whitened);
+        let mut cov = gp.cov(&whitened);
         let floor = 1e-10 * gp.spec().kernel.signal_sd.powi(2);
         for i in 0..r {
             cov[(i, i)] += floor;

@@ -6,6 +6,9 @@ use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
 use super::LOG_ZERO;
+#[cfg(target_arch = "x86_64")]
+use super::isa::Avx2;
+use super::isa::{Baseline, Isa};
 use crate::gp::{Gp, GpError, Outputs, Whitened};
 
 /// The entropy −Σ p (log p + log u), log 0 taken as [`LOG_ZERO`](super::LOG_ZERO).
@@ -40,20 +43,29 @@ pub(super) fn first_argmax(m: usize, v: impl Fn(usize) -> f64) -> usize {
     best.0
 }
 
-/// Pivoted (incomplete) Cholesky factor of a positive semi-definite matrix: L (m × r) with
-/// L Lᵀ = A up to a residual whose largest diagonal entry is below `tol` (Harbrecht, Peters &
-/// Schneider 2012). A posterior covariance over points close together is numerically of low rank:
-/// samples μ + L z then cost m·r per sample instead of m².
-pub fn pivoted_cholesky(a: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
+crate::gp::simd::avx2_or_baseline! {
+    /// Pivoted (incomplete) Cholesky factor of a positive semi-definite matrix: L (m × r) with
+    /// L Lᵀ = A up to a residual whose largest diagonal entry is below `tol` (Harbrecht, Peters
+    /// & Schneider 2012). A posterior covariance over points close together is numerically of
+    /// low rank: samples μ + L z then cost m·r per sample instead of m².
+    pub fn pivoted_cholesky(a: &DMatrix<f64>, tol: f64) -> DMatrix<f64> = pivoted_cholesky_body;
+}
+
+#[inline(always)]
+fn pivoted_cholesky_body(a: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
     let m = a.nrows();
+    // The rows are kept in pivot order (row `pos` is point `perm[pos]`), so that the points not
+    // yet pivoted are the rows past the step's: each step's sums Σ_j L_qj L_pj run down a
+    // column at a time over those rows together, every row's sum in the order of j, from −0
+    // (as `Iterator::sum` starts).
     let mut d: Vec<f64> = a.diagonal().iter().copied().collect();
     let mut perm: Vec<usize> = (0..m).collect();
-    // Row-major rows of L, grown one column per step.
-    let mut rows: Vec<Vec<f64>> = vec![Vec::new(); m];
+    let mut cols: Vec<Vec<f64>> = Vec::new();
+    let mut sums = vec![0.0; m];
     let mut r = 0;
     while r < m {
         let (k, dmax) = (r..m)
-            .map(|k| (k, d[perm[k]]))
+            .map(|k| (k, d[k]))
             .fold(
                 (r, f64::NEG_INFINITY),
                 |acc, x| if x.1 > acc.1 { x } else { acc },
@@ -62,23 +74,38 @@ pub fn pivoted_cholesky(a: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
             break;
         }
         perm.swap(r, k);
+        d.swap(r, k);
+        for c in &mut cols {
+            c.swap(r, k);
+        }
         let p = perm[r];
         let lpp = dmax.sqrt();
-        let lp = rows[p].clone();
-        rows[p].push(lpp);
-        d[p] = 0.0;
-        for &q in &perm[r + 1..] {
-            let s: f64 = a[(q, p)] - rows[q].iter().zip(&lp).map(|(x, y)| x * y).sum::<f64>();
-            let v = s / lpp;
-            rows[q].push(v);
-            d[q] -= v * v;
+        let sums = &mut sums[r + 1..m];
+        sums.fill(-0.0);
+        for c in &cols {
+            let lpj = c[r];
+            for (t, x) in sums.iter_mut().zip(&c[r + 1..m]) {
+                *t += x * lpj;
+            }
         }
-        for &q in &perm[..r] {
-            rows[q].push(0.0);
+        let mut col = vec![0.0; m];
+        col[r] = lpp;
+        d[r] = 0.0;
+        for (pos, t) in (r + 1..m).zip(sums.iter()) {
+            let v = (a[(perm[pos], p)] - t) / lpp;
+            col[pos] = v;
+            d[pos] -= v * v;
         }
+        cols.push(col);
         r += 1;
     }
-    DMatrix::from_fn(m, r, |i, j| rows[i][j])
+    let mut l = DMatrix::zeros(m, r);
+    for (j, c) in cols.iter().enumerate() {
+        for (pos, v) in c.iter().enumerate() {
+            l[(perm[pos], j)] = *v;
+        }
+    }
+    l
 }
 
 /// Standard normals, `rows` × `cols`.
@@ -96,7 +123,7 @@ fn sample_factor(
     w: &Whitened,
 ) -> Result<(DMatrix<f64>, Vec<f64>), GpError> {
     let mean = gp.mean_whitened(outputs, w)?;
-    let cov = gp.cross_cov(w, w);
+    let cov = gp.cov(w);
     let tol = 1e-10 * gp.spec().kernel.signal_sd.powi(2);
     Ok((
         pivoted_cholesky(&cov, tol),
@@ -162,11 +189,9 @@ pub(super) fn joint_argmax_frequencies(
     let mut counts = vec![0usize; m];
     let mut done = 0;
     by_sample_blocks(&l.columns(0, lead), &z.rows(0, lead), |p| {
-        for col in p.column_iter() {
-            let zs = &z_rest[done * width..(done + 1) * width];
-            counts[sample_best(col.as_slice(), &offsets, &rest, &rho, zs)] += 1;
-            done += 1;
-        }
+        let zs = &z_rest[done * width..(done + p.ncols()) * width];
+        count_bests(p.as_slice(), &offsets, &rest, &rho, zs, &mut counts);
+        done += p.ncols();
     });
     Ok(counts.iter().map(|&c| c as f64 / s.max(1) as f64).collect())
 }
@@ -180,49 +205,122 @@ fn norm(x: &[f64]) -> f64 {
     dot(x, x).sqrt()
 }
 
-crate::gp::simd::avx2_or_baseline! {
-    /// The point holding one sample's largest value (the lowest among ties): point i's value is
-    /// (`lead[i]` + `rest`_i · `z_rest`) + `offsets[i]`, `rest` row-major with a row per point,
-    /// `rho[i]` its row's norm. A point whose bound `lead[i] + offsets[i] + rho[i] |z_rest|` is
-    /// below the best lower bound by a margin far above the rounding of the values and bounds
-    /// is not the largest, and its rest is not summed.
-    pub(super) fn sample_best(
-        lead: &[f64],
-        offsets: &[f64],
-        rest: &[f64],
-        rho: &[f64],
-        z_rest: &[f64],
-    ) -> usize = sample_best_body;
-}
-
-#[inline(always)]
-fn sample_best_body(
+/// Adds to `counts` the point holding each sample's largest value ([`sample_best`]): the samples'
+/// leading sums are the columns of `lead` (points × samples, column-major), their rests of z
+/// `z_rest` (each as long as a point's rest).
+fn count_bests(
     lead: &[f64],
     offsets: &[f64],
     rest: &[f64],
     rho: &[f64],
     z_rest: &[f64],
+    counts: &mut [usize],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::gp::simd::avx2() {
+        // SAFETY: AVX2 is all `count_bests_in_avx2` needs of the CPU, and `simd::avx2` found it.
+        unsafe { count_bests_in_avx2(lead, offsets, rest, rho, z_rest, counts) };
+        return;
+    }
+    count_bests_body::<Baseline>(lead, offsets, rest, rho, z_rest, counts);
+}
+
+/// [`count_bests`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn count_bests_in_avx2(
+    lead: &[f64],
+    offsets: &[f64],
+    rest: &[f64],
+    rho: &[f64],
+    z_rest: &[f64],
+    counts: &mut [usize],
+) {
+    count_bests_body::<Avx2>(lead, offsets, rest, rho, z_rest, counts);
+}
+
+#[inline(always)]
+fn count_bests_body<I: Isa>(
+    lead: &[f64],
+    offsets: &[f64],
+    rest: &[f64],
+    rho: &[f64],
+    z_rest: &[f64],
+    counts: &mut [usize],
+) {
+    let m = offsets.len();
+    if m == 0 {
+        return;
+    }
+    let width = rest.len() / m;
+    let (mut bound, mut near) = (vec![0.0; m], Vec::with_capacity(m));
+    for (c, col) in lead.chunks_exact(m).enumerate() {
+        let zs = &z_rest[c * width..(c + 1) * width];
+        counts[sample_best::<I>(col, offsets, rest, rho, zs, (&mut bound, &mut near))] += 1;
+    }
+}
+
+/// The point holding one sample's largest value (the lowest among ties): point i's value is
+/// (`lead[i]` + `rest`_i · `z_rest`) + `offsets[i]`, `rest` row-major with a row per point,
+/// `rho[i]` its row's norm. A point whose bound `lead[i] + offsets[i] + rho[i] |z_rest|` is below
+/// the best lower bound by a margin far above the rounding of the values and bounds is not the
+/// largest, and its rest is not summed; the others' rests are summed four points side by side.
+/// `scratch`: room for the bounds and the indices of the points that reach the floor.
+#[inline(always)]
+fn sample_best<I: Isa>(
+    lead: &[f64],
+    offsets: &[f64],
+    rest: &[f64],
+    rho: &[f64],
+    z_rest: &[f64],
+    (bound, near): (&mut [f64], &mut Vec<usize>),
 ) -> usize {
     let zeta = norm(z_rest);
-    let (mut lower, mut scale) = (f64::NEG_INFINITY, 0.0_f64);
-    for ((p, o), r) in lead.iter().zip(offsets).zip(rho) {
-        let (a, spread) = (p + o, r * zeta);
-        lower = lower.max(a - spread);
-        scale = scale.max(a.abs() + spread);
-    }
-    let floor = lower - 1e-10 * scale;
+    let (lower, scale) = I::bounds(lead, offsets, rho, zeta, bound);
+    I::at_least(bound, lower - 1e-10 * scale, near);
     let width = z_rest.len();
+    let row = |i: usize| &rest[i * width..(i + 1) * width];
     let mut best = (0, f64::NEG_INFINITY);
-    for (i, ((p, o), r)) in lead.iter().zip(offsets).zip(rho).enumerate() {
-        if p + o + r * zeta < floor {
-            continue;
-        }
-        let v = (p + dot(&rest[i * width..(i + 1) * width], z_rest)) + o;
-        if v > best.1 {
-            best = (i, v);
+    for four in near.chunks(4) {
+        // A short last four repeats its last point (its sums not read).
+        let at = |t: usize| four[t.min(four.len() - 1)];
+        let sums = dots4([row(at(0)), row(at(1)), row(at(2)), row(at(3))], z_rest);
+        for (&i, sum) in four.iter().zip(sums) {
+            let v = (lead[i] + sum) + offsets[i];
+            if v > best.1 {
+                best = (i, v);
+            }
         }
     }
     best.0
+}
+
+/// [`dot`] of each of four rows with `y`, bit for bit, the four side by side (the running sums'
+/// chains overlap).
+#[inline(always)]
+fn dots4(xs: [&[f64]; 4], y: &[f64]) -> [f64; 4] {
+    let n = y.len();
+    let whole = n / 8 * 8;
+    let xs = xs.map(|x| &x[..n]);
+    let mut acc = [[0.0; 8]; 4];
+    for k in (0..whole).step_by(8) {
+        let yc = &y[k..k + 8];
+        for (acc, x) in acc.iter_mut().zip(&xs) {
+            let xc = &x[k..k + 8];
+            for l in 0..8 {
+                acc[l] += xc[l] * yc[l];
+            }
+        }
+    }
+    let mut out = [0.0; 4];
+    for ((o, a), x) in out.iter_mut().zip(&acc).zip(&xs) {
+        let mut sum = ((a[0] + a[4]) + (a[1] + a[5])) + ((a[2] + a[6]) + (a[3] + a[7]));
+        for (p, q) in x[whole..].iter().zip(&y[whole..]) {
+            sum += p * q;
+        }
+        *o = sum;
+    }
+    out
 }
 
 /// x · y over eight running sums (two registers of four), added pairwise, then the tail.
@@ -301,6 +399,102 @@ mod tests {
     use super::{argmax_frequencies, joint_argmax_frequencies, joint_samples, normals};
     use crate::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
 
+    /// The factor as first written, a row of L at a time (the reference): the pivoted Cholesky factor of a positive semi-definite matrix: L (m × r) with
+    /// L Lᵀ = A up to a residual whose largest diagonal entry is below `tol` (Harbrecht, Peters &
+    /// Schneider 2012). A posterior covariance over points close together is numerically of low rank:
+    /// samples μ + L z then cost m·r per sample instead of m².
+    fn reference_pivoted_cholesky(a: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
+        let m = a.nrows();
+        let mut d: Vec<f64> = a.diagonal().iter().copied().collect();
+        let mut perm: Vec<usize> = (0..m).collect();
+        // Row-major rows of L, grown one column per step.
+        let mut rows: Vec<Vec<f64>> = vec![Vec::new(); m];
+        let mut r = 0;
+        while r < m {
+            let (k, dmax) =
+                (r..m)
+                    .map(|k| (k, d[perm[k]]))
+                    .fold(
+                        (r, f64::NEG_INFINITY),
+                        |acc, x| if x.1 > acc.1 { x } else { acc },
+                    );
+            if dmax <= tol {
+                break;
+            }
+            perm.swap(r, k);
+            let p = perm[r];
+            let lpp = dmax.sqrt();
+            let lp = rows[p].clone();
+            rows[p].push(lpp);
+            d[p] = 0.0;
+            for &q in &perm[r + 1..] {
+                let s: f64 = a[(q, p)] - rows[q].iter().zip(&lp).map(|(x, y)| x * y).sum::<f64>();
+                let v = s / lpp;
+                rows[q].push(v);
+                d[q] -= v * v;
+            }
+            for &q in &perm[..r] {
+                rows[q].push(0.0);
+            }
+            r += 1;
+        }
+        DMatrix::from_fn(m, r, |i, j| rows[i][j])
+    }
+
+    /// The factor is the reference's bit for bit, in either instruction set, for covariances of
+    /// full rank and of low rank (points on a line, repeated points), at tolerances that stop it
+    /// early and that take every pivot (summing the columns in another order fails it).
+    #[test]
+    fn pivoted_factors_equal_the_reference() {
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        let kernel = |x: &[f64], y: &[f64]| -> f64 {
+            (-x.iter().zip(y).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / 0.3).exp()
+        };
+        for case in 0..24 {
+            let m = 1 + case * 7 % 60;
+            let mut pts: Vec<Vec<f64>> = (0..m)
+                .map(|_| (0..2).map(|_| rng.random::<f64>()).collect())
+                .collect();
+            if case % 3 == 1 {
+                for p in &mut pts {
+                    p[1] = p[0];
+                }
+            }
+            if case % 3 == 2 && m > 2 {
+                pts[m - 1] = pts[0].clone();
+            }
+            let a = DMatrix::from_fn(m, m, |i, j| kernel(&pts[i], &pts[j]));
+            for tol in [1e-10, 1e-3, 0.0] {
+                let want = reference_pivoted_cholesky(&a, tol);
+                let got = super::pivoted_cholesky(&a, tol);
+                let base = crate::gp::simd::baseline(|| super::pivoted_cholesky(&a, tol));
+                let bits = |l: &DMatrix<f64>| l.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                assert_eq!(got.shape(), want.shape(), "case {case}, tol {tol}");
+                assert_eq!(bits(&got), bits(&want), "case {case}, tol {tol}");
+                assert_eq!(bits(&base), bits(&want), "case {case}, tol {tol}, baseline");
+            }
+        }
+    }
+
+    /// Four rows' dots side by side are each row's [`super::dot`] bit for bit, at lengths around
+    /// the eights (adding the running sums in another order fails it).
+    #[test]
+    fn four_dots_are_each_rows_dot() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for n in 0..70 {
+            let mut row = || {
+                (0..n)
+                    .map(|_| rng.random::<f64>() - 0.5)
+                    .collect::<Vec<f64>>()
+            };
+            let (x, y) = ([row(), row(), row(), row()], row());
+            let got = super::dots4([&x[0], &x[1], &x[2], &x[3]], &y);
+            for (g, x) in got.iter().zip(&x) {
+                assert_eq!(g.to_bits(), super::dot(x, &y).to_bits(), "length {n}");
+            }
+        }
+    }
+
     /// The count with the rests bounded equals the count of every value made in full, to the bit,
     /// for sample counts around the block's width and the small-matrix cut (a last block of ≤ 5
     /// columns would be multiplied another way, and its rounding with it); and the count of the
@@ -339,6 +533,10 @@ mod tests {
                 want.iter().map(|p| p.to_bits()).collect::<Vec<_>>(),
                 "{samples} samples"
             );
+            let baseline = crate::gp::simd::baseline(|| {
+                joint_argmax_frequencies(&gp, outputs, 0, &w, &z).unwrap_or_else(|e| panic!("{e}"))
+            });
+            assert_eq!(baseline, got, "{samples} samples, baseline");
             let mut plain = &l * z.rows(0, l.ncols());
             super::add_to_rows(&mut plain, &offsets);
             assert_eq!(
