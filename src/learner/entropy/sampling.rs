@@ -182,15 +182,17 @@ pub(super) fn joint_argmax_frequencies(
     let rho: Vec<f64> = (0..m)
         .map(|i| norm(&rest[i * width..(i + 1) * width]))
         .collect();
-    let mut z_rest = Vec::with_capacity(s * width);
-    for c in z.column_iter() {
-        z_rest.extend_from_slice(&c.as_slice()[lead..r]);
-    }
     let mut counts = vec![0usize; m];
     let mut done = 0;
+    let stride = z.nrows();
     by_sample_blocks(&l.columns(0, lead), &z.rows(0, lead), |p| {
-        let zs = &z_rest[done * width..(done + p.ncols()) * width];
-        count_bests(p.as_slice(), &offsets, &rest, &rho, zs, &mut counts);
+        let zs = &z.as_slice()[done * stride..(done + p.ncols()) * stride];
+        let z_rest = RestOfZ {
+            columns: zs,
+            stride,
+            from: lead,
+        };
+        count_bests(p.as_slice(), &offsets, &rest, &rho, z_rest, &mut counts);
         done += p.ncols();
     });
     Ok(counts.iter().map(|&c| c as f64 / s.max(1) as f64).collect())
@@ -205,15 +207,24 @@ fn norm(x: &[f64]) -> f64 {
     dot(x, x).sqrt()
 }
 
+/// The samples' normals past the leading pivots, read in place: sample c's are
+/// `columns[c * stride + from..]`, as many as a point's rest.
+#[derive(Clone, Copy)]
+struct RestOfZ<'a> {
+    columns: &'a [f64],
+    stride: usize,
+    from: usize,
+}
+
 /// Adds to `counts` the point holding each sample's largest value ([`sample_best`]): the samples'
-/// leading sums are the columns of `lead` (points × samples, column-major), their rests of z
-/// `z_rest` (each as long as a point's rest).
+/// leading sums are the columns of `lead` (points × samples, column-major), their rests of z in
+/// `z_rest`.
 fn count_bests(
     lead: &[f64],
     offsets: &[f64],
     rest: &[f64],
     rho: &[f64],
-    z_rest: &[f64],
+    z_rest: RestOfZ<'_>,
     counts: &mut [usize],
 ) {
     #[cfg(target_arch = "x86_64")]
@@ -233,7 +244,7 @@ fn count_bests_in_avx2(
     offsets: &[f64],
     rest: &[f64],
     rho: &[f64],
-    z_rest: &[f64],
+    z_rest: RestOfZ<'_>,
     counts: &mut [usize],
 ) {
     count_bests_body::<Avx2>(lead, offsets, rest, rho, z_rest, counts);
@@ -245,7 +256,7 @@ fn count_bests_body<I: Isa>(
     offsets: &[f64],
     rest: &[f64],
     rho: &[f64],
-    z_rest: &[f64],
+    z_rest: RestOfZ<'_>,
     counts: &mut [usize],
 ) {
     let m = offsets.len();
@@ -255,7 +266,8 @@ fn count_bests_body<I: Isa>(
     let width = rest.len() / m;
     let (mut bound, mut near) = (vec![0.0; m], Vec::with_capacity(m));
     for (c, col) in lead.chunks_exact(m).enumerate() {
-        let zs = &z_rest[c * width..(c + 1) * width];
+        let at = c * z_rest.stride + z_rest.from;
+        let zs = &z_rest.columns[at..at + width];
         counts[sample_best::<I>(col, offsets, rest, rho, zs, (&mut bound, &mut near))] += 1;
     }
 }
