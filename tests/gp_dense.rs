@@ -239,8 +239,10 @@ fn cholesky_and_its_inverse_equal_nalgebras_bit_for_bit() {
 /// The kernel a column at a time ([`Stationary::eval_many`], which the entropy search's
 /// covariances and every K(X, X) go through) is [`Kernel::eval`] of each pair bit for bit: the
 /// squared exponential with and without a periodic dimension and the Matérn, at points near and far
-/// (exponents down past −746, where e^x is +0), for column lengths around the vector's four; and
-/// `gram` is the per-pair matrix.
+/// (exponents down past −746, where e^x is +0), for column lengths around the vector's four; its
+/// factor over a range of the dimensions a column at a time ([`Stationary::partial_many`], which
+/// the entropy search's pool means take) is [`Stationary::partial`]'s; and `gram` is the
+/// per-pair matrix.
 #[test]
 fn kernel_columns_equal_pairwise_kernels_bit_for_bit() {
     let mut rng = ChaCha8Rng::seed_from_u64(53);
@@ -263,6 +265,31 @@ fn kernel_columns_equal_pairwise_kernels_bit_for_bit() {
                 m < 64 || kernel.profile != Profile::SquaredExp || got.contains(&0.0),
                 "no pair far enough to underflow"
             );
+            // The factor over a range of the dimensions, as the pool's means take it.
+            for dims in [0..3, 1..3, 0..1, 2..2] {
+                let w = dims.len();
+                let a_part: Vec<f64> = a
+                    .chunks_exact(3)
+                    .flat_map(|p| p[dims.clone()].to_vec())
+                    .collect();
+                let b_part = &b[dims.clone()];
+                let mut got = vec![f64::NAN; m];
+                let done = kernel.partial_many(dims.clone(), &a_part, b_part, &mut got);
+                assert_eq!(done, kernel.separable(), "{kernel:?}");
+                if done {
+                    let want: Vec<f64> = (0..m)
+                        .map(|i| {
+                            let ai = &a_part[w * i..w * (i + 1)];
+                            kernel.partial(dims.clone(), ai, b_part).unwrap_or(f64::NAN)
+                        })
+                        .collect();
+                    assert_eq!(
+                        to_bits(&got),
+                        to_bits(&want),
+                        "{kernel:?}, {m} points, {dims:?}"
+                    );
+                }
+            }
         }
         let x = random_points(&mut rng, 37, 3, -6.0, 6.0);
         let k = fcps::gp::model::gram(kernel, &x, 3, 0.01);

@@ -144,6 +144,34 @@ impl Stationary {
         Some((-0.5 * r2).exp())
     }
 
+    /// [`Stationary::partial`] of each point of `a` (row-major, `b.len()` values a point, as many
+    /// points as `out` has values) with `b` over the dimensions `dims`, into `out`, bit for bit, the exponentials four at a time
+    /// ([`exp::exp_in_place`]); `false`, with nothing written, for a kernel that does not factorise.
+    pub fn partial_many(
+        &self,
+        dims: std::ops::Range<usize>,
+        a: &[f64],
+        b: &[f64],
+        out: &mut [f64],
+    ) -> bool {
+        if !self.separable() {
+            return false;
+        }
+        let scales: Vec<DimScale> = dims.map(|i| self.dim_scale(i)).collect();
+        let w = b.len();
+        for (i, o) in out.iter_mut().enumerate() {
+            let ai = &a[w * i..w * (i + 1)];
+            // Σ r_i² from −0, as the iterator sum of `partial` adds them.
+            let mut r2 = -0.0;
+            for ((x, y), s) in ai.iter().zip(b).zip(&scales) {
+                r2 += s.r2(x - y);
+            }
+            *o = -0.5 * r2;
+        }
+        exp::exp_in_place(out);
+        true
+    }
+
     #[inline]
     fn r2(&self, a: &[f64], b: &[f64]) -> f64 {
         (0..a.len()).map(|i| self.component(i, a[i] - b[i]).0).sum()

@@ -360,15 +360,16 @@ impl Gp {
                 .collect()
         };
         let pool_s: Vec<f64> = pool.chunks_exact(td).flat_map(|t| scale(t, k)).collect();
-        let k_theta = DMatrix::from_fn(n, p, |i, j| {
-            kernel
-                .partial(
-                    k..d,
-                    &x[d * i + k..d * (i + 1)],
-                    &pool_s[td * j..td * (j + 1)],
-                )
-                .unwrap_or(0.0)
-        });
+        // The training points' trailing inputs, row-major; a column of k_θ per pool point.
+        let x_theta: Vec<f64> = x
+            .chunks_exact(d)
+            .flat_map(|xi| xi[k..].iter().copied())
+            .collect();
+        let mut k_theta = DMatrix::zeros(n, p);
+        for (j, mut col) in k_theta.column_iter_mut().enumerate() {
+            let b = &pool_s[td * j..td * (j + 1)];
+            kernel.partial_many(k..d, &x_theta, b, col.as_mut_slice());
+        }
         let s2 = kernel.signal_sd.powi(2);
         let prefixes: Vec<Vec<f64>> = contexts.iter().map(|(p, _)| scale(p, 0)).collect();
         let weights = DMatrix::from_fn(contexts.len(), n, |c, i| {
