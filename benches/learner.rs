@@ -179,6 +179,13 @@ fn benches(c: &mut Criterion) {
                 .collect();
             let (outputs, pairs) = m.outputs(&ctxs);
             let theta = m.theta().clone();
+            // The query search's episode from a seed of its own, and each of its searches from
+            // the same seed: what it is timed on does not depend on how many times the
+            // representers' bench ran before it (which draws from `rng`).
+            let es_rng = &mut ChaCha8Rng::seed_from_u64(4);
+            let es = EntropySearch::new(m.gp(), outputs.clone(), &pairs, &theta, spec, es_rng)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let search_rng = ChaCha8Rng::seed_from_u64(5);
             g.bench_with_input(
                 BenchmarkId::new(format!("{name} representers"), n),
                 &n,
@@ -188,15 +195,16 @@ fn benches(c: &mut Criterion) {
                     })
                 },
             );
-            let es = EntropySearch::new(m.gp(), outputs, &pairs, &theta, spec, &mut rng)
-                .unwrap_or_else(|e| panic!("{e}"));
             let intervals = [w.targets.x_m, w.targets.y_m];
             let qbox = query_box(&intervals[..k], &theta);
             g.bench_with_input(
                 BenchmarkId::new(format!("{name} query search"), n),
                 &n,
                 |b, _| {
-                    b.iter(|| maximise(&NegLoss { es: &es }, &qbox, &spec.search, &[], &mut rng))
+                    b.iter(|| {
+                        let rng = &mut search_rng.clone();
+                        maximise(&NegLoss { es: &es }, &qbox, &spec.search, &[], rng)
+                    })
                 },
             );
         }
