@@ -1,7 +1,7 @@
 //! The entropy search's kernels whose fastest form differs by instruction set, each written for
 //! the baseline (SSE2) and with AVX2's mask moves ([`Isa`]): the rival test of a sample's lines
-//! ([`super::scan`]) and the points whose bound reaches a sample's floor (the representers'
-//! proposal, [`super::sampling`]). A pass generic over [`Isa`] is compiled once per instruction
+//! ([`super::scan`]), and the representers' proposal's bounds and the points whose bound reaches
+//! a sample's floor ([`super::sampling`]). A pass generic over [`Isa`] is compiled once per instruction
 //! set; both forms give the same answer, which the tests hold them to.
 
 /// The instructions a pass runs in.
@@ -328,7 +328,7 @@ fn rivals_body(
 }
 
 /// Whether line (fk, gk) is not clearly below line (f0, g0) at x = `lo` or at x = `hi`
-/// ([`rivals`]; `base` the margin's part common to the lines).
+/// ([`Isa::rivals`]; `base` the margin's part common to the lines).
 #[inline(always)]
 fn is_rival(f0: f64, g0: f64, fk: f64, gk: f64, lo: f64, hi: f64, base: f64) -> bool {
     // gap ≥ 0: the leader is on top at x = 0.

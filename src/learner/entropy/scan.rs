@@ -50,7 +50,7 @@ fn rivals_in_avx2(
 /// Fantasies a register holds.
 const LANES: usize = 4;
 
-/// Registers of [`LANES`] fantasies a pass of [`shifted_winners`] tracks at once: three
+/// Registers of [`LANES`] fantasies a pass of [`shifted_winners_body`] tracks at once: three
 /// independent comparisons overlap at each line (the authors' 10 fantasies in one pass).
 const REGISTERS: usize = 3;
 
@@ -115,7 +115,7 @@ fn best_and_who<'a>(
     [(b0, w0), (b1, w1), (b2, w2)]
 }
 
-/// One register of [`shifted_winners`]: line k (value `fk`, slope `gk`, index `kf`) replaces the
+/// One register of [`shifted_winners_body`]: line k (value `fk`, slope `gk`, index `kf`) replaces the
 /// best where it is above it.
 #[inline(always)]
 fn raise(best: &mut Lanes, who: &mut Lanes, x: &Lanes, fk: f64, gk: f64, kf: f64) {
