@@ -1,8 +1,8 @@
 //! The entropy search's kernels whose fastest form differs by instruction set, each written for
 //! the baseline (SSE2) and with AVX2's mask moves ([`Isa`]): the rival test of a sample's lines
-//! (`scan.rs`), and the representers' proposal's bounds and the points whose bound reaches
-//! a sample's floor ([`super::sampling`]). A pass generic over [`Isa`] is compiled once per instruction
-//! set; both forms give the same answer, which the tests hold them to.
+//! (`scan.rs`), and the representers' proposal's bounds and the points whose bound reaches a
+//! sample's floor ([`super::sampling`]). A pass generic over [`Isa`] is compiled once per
+//! instruction set; both forms give the same answer, which the tests hold them to.
 
 /// The instructions a pass runs in.
 pub(super) trait Isa {
