@@ -145,8 +145,9 @@ impl Stationary {
     }
 
     /// [`Stationary::partial`] of each point of `a` (row-major, `b.len()` values a point, as many
-    /// points as `out` has values) with `b` over the dimensions `dims`, into `out`, bit for bit, the exponentials four at a time
-    /// ([`exp::exp_in_place`]); `false`, with nothing written, for a kernel that does not factorise.
+    /// points as `out` has values) with `b` over the dimensions `dims`, into `out`, bit for bit,
+    /// the exponentials four at a time ([`exp::exp_in_place`]); `false`, with nothing written,
+    /// for a kernel that does not factorise.
     pub fn partial_many(
         &self,
         dims: std::ops::Range<usize>,

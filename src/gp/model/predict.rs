@@ -422,7 +422,8 @@ impl Gp {
     }
 
     /// The latent posterior covariance of a whitened set (m × m): [`Gp::cross_cov`] of the set
-    /// with itself, bit for bit, each pair of points' dot made once ([`crate::gp::dense::sub_gram`]).
+    /// with itself, bit for bit, each pair of points' dot made once
+    /// ([`crate::gp::dense::sub_gram`]).
     pub fn cov(&self, a: &Whitened) -> DMatrix<f64> {
         let d = self.dim.max(1);
         let m = a.len();

@@ -411,10 +411,9 @@ mod tests {
     use super::{argmax_frequencies, joint_argmax_frequencies, joint_samples, normals};
     use crate::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
 
-    /// The factor as first written, a row of L at a time (the reference): the pivoted Cholesky factor of a positive semi-definite matrix: L (m × r) with
-    /// L Lᵀ = A up to a residual whose largest diagonal entry is below `tol` (Harbrecht, Peters &
-    /// Schneider 2012). A posterior covariance over points close together is numerically of low rank:
-    /// samples μ + L z then cost m·r per sample instead of m².
+    /// The pivoted Cholesky factor as first written, a row of L at a time (the reference the
+    /// factor is held to): L (m × r) with L Lᵀ = A up to a residual whose largest diagonal entry
+    /// is below `tol`.
     fn reference_pivoted_cholesky(a: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
         let m = a.nrows();
         let mut d: Vec<f64> = a.diagonal().iter().copied().collect();

@@ -115,8 +115,8 @@ fn best_and_who<'a>(
     [(b0, w0), (b1, w1), (b2, w2)]
 }
 
-/// One register of [`shifted_winners_body`]: line k (value `fk`, slope `gk`, index `kf`) replaces the
-/// best where it is above it.
+/// One register of [`shifted_winners_body`]: line k (value `fk`, slope `gk`, index `kf`)
+/// replaces the best where it is above it.
 #[inline(always)]
 fn raise(best: &mut Lanes, who: &mut Lanes, x: &Lanes, fk: f64, gk: f64, kf: f64) {
     for l in 0..LANES {
