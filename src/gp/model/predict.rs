@@ -408,6 +408,13 @@ impl Gp {
     /// The latent posterior cross-covariance between two whitened sets (m_a × m_b):
     /// K(A, B) − V_aᵀ V_b.
     pub fn cross_cov(&self, a: &Whitened, b: &Whitened) -> DMatrix<f64> {
+        let mut c = self.prior_between(a, b);
+        c.gemm_tr(-1.0, &a.v, &b.v, 1.0);
+        c
+    }
+
+    /// K(A, B) (m_a × m_b) between two whitened sets, a column of B at a time.
+    fn prior_between(&self, a: &Whitened, b: &Whitened) -> DMatrix<f64> {
         let d = self.dim.max(1);
         let (ma, mb) = (a.len(), b.len());
         let mut c = DMatrix::zeros(ma, mb);
@@ -417,7 +424,6 @@ impl Gp {
                 .kernel
                 .eval_many(&a.xs[..d * ma], &b.xs[d * j..d * (j + 1)], out);
         }
-        c.gemm_tr(-1.0, &a.v, &b.v, 1.0);
         c
     }
 
@@ -425,15 +431,7 @@ impl Gp {
     /// with itself, bit for bit, each pair of points' dot made once
     /// ([`crate::gp::dense::sub_gram`]).
     pub fn cov(&self, a: &Whitened) -> DMatrix<f64> {
-        let d = self.dim.max(1);
-        let m = a.len();
-        let mut c = DMatrix::zeros(m, m);
-        for (j, mut col) in c.column_iter_mut().enumerate() {
-            let out = col.as_mut_slice();
-            self.spec
-                .kernel
-                .eval_many(&a.xs[..d * m], &a.xs[d * j..d * (j + 1)], out);
-        }
+        let mut c = self.prior_between(a, a);
         crate::gp::dense::sub_gram(&mut c, &a.v);
         c
     }
