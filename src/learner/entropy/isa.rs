@@ -4,22 +4,47 @@
 //! sample's floor ([`super::sampling`]). A pass generic over [`Isa`] is compiled once per
 //! instruction set; both forms give the same answer, which the tests hold them to.
 
+/// The margin the scan's tests (the runner-up's and [`Isa::rivals`]) need for the lines f_k + g_k x with |f_k| ≤ `f_abs` and
+/// |g_k| ≤ `g_abs` over shifts |x| ≤ `reach`: a value f + g x as computed (a product, then a
+/// sum) is within two roundings of `f_abs` + `g_abs` `reach` of its exact value, and the test's
+/// threshold within one more, so a line below by this at both ends (by 10⁻¹² of that size, some
+/// thousand roundings) stays below at every shift in between as computed, and ties none.
+pub(super) fn margin(f_abs: f64, g_abs: f64, reach: f64) -> f64 {
+    1e-12 * (f_abs + g_abs * reach)
+}
+
+/// Shifts [`Isa::winners`] takes at once: three registers of four, whose comparisons at a line
+/// are independent (the authors' 10 fantasies in one pass).
+pub(super) const BLOCK: usize = 12;
+
+/// Shifts a register holds.
+const LANES: usize = 4;
+
+/// Registers of [`LANES`] shifts in a block.
+const REGISTERS: usize = BLOCK / LANES;
+
 /// The instructions a pass runs in.
 pub(super) trait Isa {
     /// The lines f_k + g_k x that may be on top somewhere in x ∈ [`lo`, `hi`] as computed, into
     /// `out` (at least one more than the lines): line `w0`, on top at x = 0, first, then in row
-    /// order every line not clearly below it at both ends. A line that is (by a margin far above
-    /// the rounding of the test and of the two values, `g_abs` bounding every |g_k|) stays below
-    /// it for every x in between, the lines being linear. Returns how many were written.
+    /// order every line whose value at `lo` or at `hi` is above line `w0`'s there less `margin`.
+    /// The others are below it by `margin` at both ends, so (the lines being linear) at every x
+    /// in between, and with a `margin` far above the rounding of the values and of the test they
+    /// stay below it as computed ([`margin`]). Returns how many were written.
     fn rivals(
         f: &[f64],
         g: &[f64],
         w0: usize,
         lo: f64,
         hi: f64,
-        g_abs: f64,
+        margin: f64,
         out: &mut [u16],
     ) -> usize;
+
+    /// Per shift x of a block, the line on top of the lines f_k + g_k x, k in `lines` (not
+    /// empty): the largest of `f[k] + g[k] * x` as computed (a product, then a sum: the sample's
+    /// value after the pathwise update), ties to the line earlier in `lines`.
+    fn winners(f: &[f64], g: &[f64], lines: &[u16], x: &[f64; BLOCK]) -> [u64; BLOCK];
 
     /// The indices of the values at least `floor`, in order, into `out` (cleared first).
     fn at_least(values: &[f64], floor: f64, out: &mut Vec<usize>);
@@ -63,10 +88,15 @@ impl Isa for Baseline {
         w0: usize,
         lo: f64,
         hi: f64,
-        g_abs: f64,
+        margin: f64,
         out: &mut [u16],
     ) -> usize {
-        rivals_body(f, g, w0, lo, hi, g_abs, out)
+        rivals_body(f, g, w0, lo, hi, margin, out)
+    }
+
+    #[inline(always)]
+    fn winners(f: &[f64], g: &[f64], lines: &[u16], x: &[f64; BLOCK]) -> [u64; BLOCK] {
+        winners_body(f, g, lines, x)
     }
 
     #[inline(always)]
@@ -111,10 +141,15 @@ impl Isa for Avx2 {
         w0: usize,
         lo: f64,
         hi: f64,
-        g_abs: f64,
+        margin: f64,
         out: &mut [u16],
     ) -> usize {
-        rivals_avx2(f, g, w0, lo, hi, g_abs, out)
+        rivals_avx2(f, g, w0, lo, hi, margin, out)
+    }
+
+    #[inline(always)]
+    fn winners(f: &[f64], g: &[f64], lines: &[u16], x: &[f64; BLOCK]) -> [u64; BLOCK] {
+        winners_avx2(f, g, lines, x)
     }
 
     #[inline(always)]
@@ -240,15 +275,14 @@ fn rivals_avx2(
     w0: usize,
     lo: f64,
     hi: f64,
-    g_abs: f64,
+    margin: f64,
     out: &mut [u16],
 ) -> usize {
     use std::arch::x86_64::{
-        _CMP_LT_OQ, _mm256_add_pd, _mm256_cmp_pd, _mm256_loadu_pd, _mm256_movemask_pd,
-        _mm256_mul_pd, _mm256_or_pd, _mm256_set1_pd, _mm256_sub_pd,
+        _CMP_GT_OQ, _mm256_add_pd, _mm256_cmp_pd, _mm256_loadu_pd, _mm256_movemask_pd,
+        _mm256_mul_pd, _mm256_or_pd, _mm256_set1_pd,
     };
-    let (f0, g0) = (f[w0], g[w0]);
-    let base = 1e-12 * (f0.abs() + g_abs * lo.abs().max(hi.abs()));
+    let floors = floors(f[w0], g[w0], lo, hi, margin);
     out[0] = w0 as u16;
     let len = f.len().min(g.len());
     let whole = len / 4 * 4;
@@ -257,23 +291,21 @@ fn rivals_avx2(
     // where the CPU has it; the loads read f[k..k + 4] and g[k..k + 4], k + 4 ≤ whole ≤ both
     // lengths.
     unsafe {
-        let (vf0, vg0) = (_mm256_set1_pd(f0), _mm256_set1_pd(g0));
         let (vlo, vhi) = (_mm256_set1_pd(lo), _mm256_set1_pd(hi));
-        let (vbase, veps) = (_mm256_set1_pd(base), _mm256_set1_pd(1e-12));
+        let (floor_lo, floor_hi) = (_mm256_set1_pd(floors.0), _mm256_set1_pd(floors.1));
         let mut k0 = 0;
         while k0 < whole {
             let end = (k0 + 64).min(whole);
             let mut bits = 0_u64;
             let mut k = k0;
             while k < end {
-                let gap = _mm256_sub_pd(vf0, _mm256_loadu_pd(f.as_ptr().add(k)));
-                let e = _mm256_sub_pd(vg0, _mm256_loadu_pd(g.as_ptr().add(k)));
-                let margin = _mm256_add_pd(vbase, _mm256_mul_pd(veps, gap));
-                let at_lo = _mm256_add_pd(gap, _mm256_mul_pd(e, vlo));
-                let at_hi = _mm256_add_pd(gap, _mm256_mul_pd(e, vhi));
+                let fk = _mm256_loadu_pd(f.as_ptr().add(k));
+                let gk = _mm256_loadu_pd(g.as_ptr().add(k));
+                let at_lo = _mm256_add_pd(fk, _mm256_mul_pd(gk, vlo));
+                let at_hi = _mm256_add_pd(fk, _mm256_mul_pd(gk, vhi));
                 let rival = _mm256_or_pd(
-                    _mm256_cmp_pd::<_CMP_LT_OQ>(at_lo, margin),
-                    _mm256_cmp_pd::<_CMP_LT_OQ>(at_hi, margin),
+                    _mm256_cmp_pd::<_CMP_GT_OQ>(at_lo, floor_lo),
+                    _mm256_cmp_pd::<_CMP_GT_OQ>(at_hi, floor_hi),
                 );
                 bits |= (_mm256_movemask_pd(rival) as u64) << (k - k0);
                 k += 4;
@@ -291,7 +323,7 @@ fn rivals_avx2(
     }
     for (k, (&fk, &gk)) in f.iter().zip(g).enumerate().take(len).skip(whole) {
         out[n] = k as u16;
-        n += usize::from(is_rival(f0, g0, fk, gk, lo, hi, base) && k != w0);
+        n += usize::from(is_rival(fk, gk, lo, hi, floors) && k != w0);
     }
     n
 }
@@ -303,37 +335,113 @@ fn rivals_body(
     w0: usize,
     lo: f64,
     hi: f64,
-    g_abs: f64,
+    margin: f64,
     out: &mut [u16],
 ) -> usize {
-    let (f0, g0) = (f[w0], g[w0]);
-    let base = 1e-12 * (f0.abs() + g_abs * lo.abs().max(hi.abs()));
+    let floors = floors(f[w0], g[w0], lo, hi, margin);
     out[0] = w0 as u16;
-    // Most samples have no rival: counted first in one pass the compiler vectorises, the leader
-    // (whose own test is that of a tie) taken out; the rivals are listed only where there are.
+    // Most samples have few rivals: counted first in one pass the compiler vectorises, the
+    // leader (above its own floor unless `margin` is 0) taken out; listed only where there are.
     let count: usize = f
         .iter()
         .zip(g)
-        .map(|(&fk, &gk)| usize::from(is_rival(f0, g0, fk, gk, lo, hi, base)))
+        .map(|(&fk, &gk)| usize::from(is_rival(fk, gk, lo, hi, floors)))
         .sum();
-    if count == usize::from(is_rival(f0, g0, f0, g0, lo, hi, base)) {
+    if count == usize::from(is_rival(f[w0], g[w0], lo, hi, floors)) {
         return 1;
     }
     let mut n = 1;
     for (k, (&fk, &gk)) in f.iter().zip(g).enumerate() {
         out[n] = k as u16;
-        n += usize::from(is_rival(f0, g0, fk, gk, lo, hi, base) && k != w0);
+        n += usize::from(is_rival(fk, gk, lo, hi, floors) && k != w0);
     }
     n
 }
 
-/// Whether line (fk, gk) is not clearly below line (f0, g0) at x = `lo` or at x = `hi`
-/// ([`Isa::rivals`]; `base` the margin's part common to the lines).
+/// Line (f0, g0)'s values at `lo` and at `hi` less `margin`: the floors a rival reaches.
 #[inline(always)]
-fn is_rival(f0: f64, g0: f64, fk: f64, gk: f64, lo: f64, hi: f64, base: f64) -> bool {
-    // gap ≥ 0: the leader is on top at x = 0.
-    let gap = f0 - fk;
-    let e = g0 - gk;
-    let margin = base + 1e-12 * gap;
-    (gap + e * lo < margin) | (gap + e * hi < margin)
+fn floors(f0: f64, g0: f64, lo: f64, hi: f64, margin: f64) -> (f64, f64) {
+    ((f0 + g0 * lo) - margin, (f0 + g0 * hi) - margin)
+}
+
+/// Whether line (fk, gk) is above a floor at x = `lo` or at x = `hi` ([`Isa::rivals`]; a NaN is
+/// not).
+#[inline(always)]
+fn is_rival(fk: f64, gk: f64, lo: f64, hi: f64, (floor_lo, floor_hi): (f64, f64)) -> bool {
+    (fk + gk * lo > floor_lo) | (fk + gk * hi > floor_hi)
+}
+
+/// [`Isa::winners`] a register of four shifts at a time: each lane's best value and its line,
+/// the line replacing the best where its value is above it. The lines' indices ride in the
+/// lanes as the bits of floats, so that the choice is one blend and the index reads back as it
+/// went in.
+#[inline(always)]
+fn winners_body(f: &[f64], g: &[f64], lines: &[u16], x: &[f64; BLOCK]) -> [u64; BLOCK] {
+    let (&first, rest) = lines.split_first().expect("a line");
+    let (f0, g0) = (f[usize::from(first)], g[usize::from(first)]);
+    let mut xr = [[0.0; LANES]; REGISTERS];
+    let mut best = [[0.0; LANES]; REGISTERS];
+    for r in 0..REGISTERS {
+        for l in 0..LANES {
+            xr[r][l] = x[LANES * r + l];
+            best[r][l] = f0 + g0 * xr[r][l];
+        }
+    }
+    let mut who = [[f64::from_bits(u64::from(first)); LANES]; REGISTERS];
+    for &k in rest {
+        let (fk, gk) = (f[usize::from(k)], g[usize::from(k)]);
+        let kf = f64::from_bits(u64::from(k));
+        for r in 0..REGISTERS {
+            for l in 0..LANES {
+                let v = fk + gk * xr[r][l];
+                let above = v > best[r][l];
+                best[r][l] = if above { v } else { best[r][l] };
+                who[r][l] = if above { kf } else { who[r][l] };
+            }
+        }
+    }
+    let mut out = [0; BLOCK];
+    for (o, w) in out.iter_mut().zip(who.as_flattened()) {
+        *o = w.to_bits();
+    }
+    out
+}
+
+/// [`winners_body`] in AVX2 registers, the same operations in the same order: the comparison
+/// ordered (a NaN is never above), the best and the line chosen by blends.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn winners_avx2(f: &[f64], g: &[f64], lines: &[u16], x: &[f64; BLOCK]) -> [u64; BLOCK] {
+    use std::arch::x86_64::{
+        __m256d, _CMP_GT_OQ, _mm256_add_pd, _mm256_blendv_pd, _mm256_castsi256_pd, _mm256_cmp_pd,
+        _mm256_loadu_pd, _mm256_mul_pd, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_storeu_pd,
+    };
+    let (&first, rest) = lines.split_first().expect("a line");
+    let (f0, g0) = (f[usize::from(first)], g[usize::from(first)]);
+    let mut out = [0.0; BLOCK];
+    // SAFETY: this is inlined only into functions compiled for AVX2 ([`Avx2`]), which run only
+    // where the CPU has it; the loads and stores touch x[4 i..4 i + 4] and out[4 i..4 i + 4],
+    // i < 3, within the blocks of twelve.
+    unsafe {
+        let index = |k: u16| _mm256_castsi256_pd(_mm256_set1_epi64x(i64::from(k)));
+        let xr: [__m256d; REGISTERS] =
+            [0, 1, 2].map(|r| _mm256_loadu_pd(x.as_ptr().add(LANES * r)));
+        let (vf0, vg0) = (_mm256_set1_pd(f0), _mm256_set1_pd(g0));
+        let mut best = xr.map(|x| _mm256_add_pd(vf0, _mm256_mul_pd(vg0, x)));
+        let mut who = [index(first); REGISTERS];
+        for &k in rest {
+            let (fk, gk) = (f[usize::from(k)], g[usize::from(k)]);
+            let (vf, vg, vk) = (_mm256_set1_pd(fk), _mm256_set1_pd(gk), index(k));
+            for r in 0..REGISTERS {
+                let v = _mm256_add_pd(vf, _mm256_mul_pd(vg, xr[r]));
+                let above = _mm256_cmp_pd::<_CMP_GT_OQ>(v, best[r]);
+                best[r] = _mm256_blendv_pd(best[r], v, above);
+                who[r] = _mm256_blendv_pd(who[r], vk, above);
+            }
+        }
+        for (r, w) in who.iter().enumerate() {
+            _mm256_storeu_pd(out.as_mut_ptr().add(LANES * r), *w);
+        }
+    }
+    out.map(f64::to_bits)
 }

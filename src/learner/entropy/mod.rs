@@ -34,7 +34,7 @@ mod tests;
 
 use sampling::{add_to_rows, first_argmax, joint_argmax_frequencies, normals};
 pub use sampling::{argmax_frequencies, entropy, pivoted_cholesky, weighted_without_replacement};
-use scan::{project, scan};
+use scan::{Leader, project, scan};
 
 use super::Settings;
 use super::optimise::{Objective, Search, SearchBox, uniform_points};
@@ -136,9 +136,9 @@ pub struct ContextBelief {
     w: DMatrix<f64>,
     /// Joint posterior samples at the representers, R × S.
     f: DMatrix<f64>,
-    /// Per sample, its best representer (the lowest row among ties) and how far below it the
-    /// runner-up is (+∞ with one representer).
-    leaders: Vec<(u16, f64)>,
+    /// Per sample, its best representer (the lowest row among ties), how far below it the
+    /// runner-up is and the sample's largest |value|.
+    leaders: Vec<Leader>,
 }
 
 /// The pathwise update of a context's samples for one query: sample s moves by g·(y − ỹ_s).
@@ -466,7 +466,11 @@ impl ContextBelief {
                     .filter(|&i| i != w)
                     .map(|i| c[i])
                     .fold(f64::NEG_INFINITY, f64::max);
-                (w as u16, c[w] - runner_up)
+                Leader {
+                    row: w as u16,
+                    gap: c[w] - runner_up,
+                    size: c.iter().fold(0.0, |m, v| m.max(v.abs())),
+                }
             })
             .collect();
         Ok(Self {

@@ -6,14 +6,13 @@
 
 #[cfg(target_arch = "x86_64")]
 use super::isa::Avx2;
-use super::isa::{Baseline, Isa};
+use super::isa::{BLOCK, Baseline, Isa, margin};
 use crate::gp::simd;
 
-/// The lines f_k + g_k x that may be on top somewhere in x ∈ [`lo`, `hi`] as computed, into
-/// `out` (at least one more than the lines): line `w0`, on top at x = 0, first, then in row
-/// order every line not clearly below it at both ends. A line that is (by a margin far above
-/// the rounding of the test and of the two values, `g_abs` bounding every |g_k|) stays below
-/// it for every x in between, the lines being linear. Returns how many were written.
+/// [`Isa::rivals`] in the CPU's instructions: the lines f_k + g_k x that may be on top somewhere
+/// in x ∈ [`lo`, `hi`] as computed, line `w0` first, into `out` (at least one more than the
+/// lines); the others are below line `w0` by `margin` ([`margin`]) at both ends. Returns how
+/// many were written.
 #[cfg(test)]
 pub(super) fn rivals(
     f: &[f64],
@@ -21,15 +20,15 @@ pub(super) fn rivals(
     w0: usize,
     lo: f64,
     hi: f64,
-    g_abs: f64,
+    margin: f64,
     out: &mut [u16],
 ) -> usize {
     #[cfg(target_arch = "x86_64")]
     if simd::avx2() {
         // SAFETY: AVX2 is all `rivals_in_avx2` needs of the CPU, and `simd::avx2` found it.
-        return unsafe { rivals_in_avx2(f, g, w0, lo, hi, g_abs, out) };
+        return unsafe { rivals_in_avx2(f, g, w0, lo, hi, margin, out) };
     }
-    Baseline::rivals(f, g, w0, lo, hi, g_abs, out)
+    Baseline::rivals(f, g, w0, lo, hi, margin, out)
 }
 
 /// [`rivals`] compiled for AVX2.
@@ -41,100 +40,72 @@ fn rivals_in_avx2(
     w0: usize,
     lo: f64,
     hi: f64,
-    g_abs: f64,
+    margin: f64,
     out: &mut [u16],
 ) -> usize {
-    Avx2::rivals(f, g, w0, lo, hi, g_abs, out)
+    Avx2::rivals(f, g, w0, lo, hi, margin, out)
 }
 
-/// Fantasies a register holds.
-const LANES: usize = 4;
-
-/// Registers of [`LANES`] fantasies a pass of [`shifted_winners_body`] tracks at once: three
-/// independent comparisons overlap at each line (the authors' 10 fantasies in one pass).
-const REGISTERS: usize = 3;
-
-type Lanes = [f64; LANES];
-
+/// Per shift x of `xs`, the line on top of the lines f_k + g_k x, k in `lines`: the largest of
+/// `f[k] + g[k] * x` as computed (a product, then a sum: the sample's value after the pathwise
+/// update), ties to the line earlier in `lines` ([`Isa::winners`] in the CPU's instructions, a
+/// block of shifts at a time). Written to `out` (as many as `xs`).
 #[cfg(test)]
-crate::gp::simd::avx2_or_baseline! {
-    /// Per shift x of `xs`, the line on top of the lines f_k + g_k x, k in `lines`: the largest
-    /// of `f[k] + g[k] * x` as computed (a product, then a sum: the sample's value after the
-    /// pathwise update), ties to the line earlier in `lines`. Written to `out` (as many as `xs`).
-    pub(super) fn shifted_winners(
-        f: &[f64],
-        g: &[f64],
-        lines: &[u16],
-        xs: &[f64],
-        out: &mut [usize],
-    ) = shifted_winners_body;
-}
-
-#[inline(always)]
-fn shifted_winners_body(f: &[f64], g: &[f64], lines: &[u16], xs: &[f64], out: &mut [usize]) {
-    let Some((&first, rest)) = lines.split_first() else {
+pub(super) fn shifted_winners(f: &[f64], g: &[f64], lines: &[u16], xs: &[f64], out: &mut [usize]) {
+    if lines.is_empty() {
         return;
-    };
-    let (f0, g0) = (f[first as usize], g[first as usize]);
-    for (x, out) in xs
-        .chunks(LANES * REGISTERS)
-        .zip(out.chunks_mut(LANES * REGISTERS))
-    {
-        // A short last pass repeats its last shift in the lanes it lacks (not written out).
-        let mut xr = [[0.0; LANES]; REGISTERS];
-        let mut best = [[0.0; LANES]; REGISTERS];
-        for r in 0..REGISTERS {
-            for l in 0..LANES {
-                xr[r][l] = x[(LANES * r + l).min(x.len() - 1)];
-                best[r][l] = f0 + g0 * xr[r][l];
-            }
-        }
-        // The line's index as a float, so that the choice is one vector blend per register.
-        let mut who = [[f64::from(first); LANES]; REGISTERS];
-        for &k in rest {
-            let (fk, gk, kf) = (f[k as usize], g[k as usize], f64::from(k));
-            let [(b0, w0), (b1, w1), (b2, w2)] = best_and_who(&mut best, &mut who);
-            raise(b0, w0, &xr[0], fk, gk, kf);
-            raise(b1, w1, &xr[1], fk, gk, kf);
-            raise(b2, w2, &xr[2], fk, gk, kf);
-        }
-        for (o, w) in out.iter_mut().zip(who.as_flattened()) {
-            *o = *w as usize;
+    }
+    for (x, out) in xs.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
+        let x = padded(x);
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: AVX2 is all `winners_in_avx2` needs of the CPU, and `simd::avx2` found it.
+        let who = if simd::avx2() {
+            unsafe { winners_in_avx2(f, g, lines, &x) }
+        } else {
+            Baseline::winners(f, g, lines, &x)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let who = Baseline::winners(f, g, lines, &x);
+        for (o, w) in out.iter_mut().zip(who) {
+            *o = w as usize;
         }
     }
 }
 
-/// Each register's best values and lines, paired.
-#[inline(always)]
-fn best_and_who<'a>(
-    best: &'a mut [Lanes; REGISTERS],
-    who: &'a mut [Lanes; REGISTERS],
-) -> [(&'a mut Lanes, &'a mut Lanes); REGISTERS] {
-    let [b0, b1, b2] = best;
-    let [w0, w1, w2] = who;
-    [(b0, w0), (b1, w1), (b2, w2)]
+/// [`Isa::winners`] compiled for AVX2.
+#[cfg(all(test, target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+fn winners_in_avx2(f: &[f64], g: &[f64], lines: &[u16], x: &[f64; BLOCK]) -> [u64; BLOCK] {
+    Avx2::winners(f, g, lines, x)
 }
 
-/// One register of [`shifted_winners_body`]: line k (value `fk`, slope `gk`, index `kf`)
-/// replaces the best where it is above it.
+/// `x` (1 to [`BLOCK`] shifts) filling a block, its last repeated in the lanes it lacks.
 #[inline(always)]
-fn raise(best: &mut Lanes, who: &mut Lanes, x: &Lanes, fk: f64, gk: f64, kf: f64) {
-    for l in 0..LANES {
-        let v = fk + gk * x[l];
-        let above = v > best[l];
-        best[l] = if above { v } else { best[l] };
-        who[l] = if above { kf } else { who[l] };
-    }
+fn padded(x: &[f64]) -> [f64; BLOCK] {
+    let mut block = [x[x.len() - 1]; BLOCK];
+    block[..x.len()].copy_from_slice(x);
+    block
+}
+
+/// A sample's best representer, as [`scan`] needs it.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Leader {
+    /// Its row (the lowest among ties).
+    pub row: u16,
+    /// How far below it the runner-up is (+∞ with one representer).
+    pub gap: f64,
+    /// The largest |value| of the sample.
+    pub size: f64,
 }
 
 /// One context's samples as a query's fantasies move them: per sample s (a column of `f`,
-/// R × S column-major) with leader and runner-up gap `leaders[s]`, its values move by g·δ with
+/// R × S column-major) with its best representer `leaders[s]`, its values move by g·δ with
 /// δ = `ys[j]` − `base[s]` at fantasy j (`ys` ascending). Adds to `counts` (fantasy-major, R per
 /// fantasy) the winner of each fantasy of each sample that has rivals, and to `stay` (R) the
 /// leader of each sample that has none, which wins every fantasy.
 pub(super) fn scan(
     f: &[f64],
-    leaders: &[(u16, f64)],
+    leaders: &[Leader],
     g: &[f64],
     base: &[f64],
     ys: &[f64],
@@ -155,7 +126,7 @@ pub(super) fn scan(
 #[target_feature(enable = "avx2")]
 fn scan_in_avx2(
     f: &[f64],
-    leaders: &[(u16, f64)],
+    leaders: &[Leader],
     g: &[f64],
     base: &[f64],
     ys: &[f64],
@@ -168,7 +139,7 @@ fn scan_in_avx2(
 #[inline(always)]
 fn scan_body<I: Isa>(
     f: &[f64],
-    leaders: &[(u16, f64)],
+    leaders: &[Leader],
     g: &[f64],
     base: &[f64],
     ys: &[f64],
@@ -184,34 +155,43 @@ fn scan_body<I: Isa>(
         g.iter().copied().fold(f64::INFINITY, f64::min),
     );
     let g_abs = gmax.abs().max(gmin.abs());
-    let mut deltas = vec![0.0; jn];
-    let mut winners = vec![0usize; jn];
+    // Per line, how much faster the others may rise and fall than it.
+    let slack: Vec<(f64, f64)> = g.iter().map(|gk| (gmax - gk, gk - gmin)).collect();
+    // The fantasies in blocks, a short last block repeating the last fantasy.
+    let blocks: Vec<[f64; BLOCK]> = ys.chunks(BLOCK).map(padded).collect();
     let mut lines = vec![0u16; r + 1];
-    for ((col, &(w0, gap)), &b) in f.chunks_exact(r).zip(leaders).zip(base) {
-        for (d, y) in deltas.iter_mut().zip(ys) {
-            *d = y - b;
-        }
-        let w0 = usize::from(w0);
-        let (lo, hi) = (deltas[0], deltas[jn - 1]);
-        // No representer passes the leader when even the runner-up is more than `cutoff` below
-        // it (the lines are linear in the shift), nor ties it as computed: the margin is far
-        // above the rounding of the two values.
+    for ((col, lead), &b) in f.chunks_exact(r).zip(leaders).zip(base) {
+        let w0 = usize::from(lead.row);
+        let (lo, hi) = (ys[0] - b, ys[jn - 1] - b);
         let reach = lo.abs().max(hi.abs());
-        let spread = reach * (gmax - g[w0]).max(g[w0] - gmin);
-        if gap > spread + 1e-12 * (col[w0].abs() + spread + g_abs * reach) {
+        let m = margin(lead.size, g_abs, reach);
+        // No representer passes the leader when even the runner-up is below it by more than
+        // the most any line gains on it over the shifts (at an end, the gain being convex in
+        // the shift) and the margin.
+        let (up, down) = slack[w0];
+        let gain = |x: f64| if x >= 0.0 { x * up } else { -x * down };
+        if lead.gap > gain(lo).max(gain(hi)) + m {
             stay[w0] += 1;
             continue;
         }
         // Else the leader and the representers that may pass it somewhere between the smallest
         // shift and the largest; the others stay below it for every fantasy.
-        let n = I::rivals(col, g, w0, lo, hi, g_abs, &mut lines);
+        let n = I::rivals(col, g, w0, lo, hi, m, &mut lines);
         if n == 1 {
             stay[w0] += 1;
             continue;
         }
-        shifted_winners_body(col, g, &lines[..n], &deltas, &mut winners);
-        for (j, w) in winners.iter().enumerate() {
-            counts[j * r + w] += 1;
+        for (block, ys) in blocks.iter().enumerate() {
+            // The shifts y − b, as the pathwise update makes them.
+            let mut x = [0.0; BLOCK];
+            for (x, y) in x.iter_mut().zip(ys) {
+                *x = y - b;
+            }
+            let who = I::winners(col, g, &lines[..n], &x);
+            let j0 = block * BLOCK;
+            for (j, &w) in who.iter().enumerate().take(jn - j0) {
+                counts[(j0 + j) * r + w as usize] += 1;
+            }
         }
     }
 }

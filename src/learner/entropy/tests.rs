@@ -5,6 +5,7 @@ use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::isa::margin;
 use super::sampling::first_argmax;
 use super::scan::{project, rivals, shifted_winners};
 use super::{EntropySearch, EsSpec};
@@ -26,9 +27,11 @@ fn reference_winner(f: &[f64], g: &[f64], w0: usize, x: f64) -> usize {
 /// What the loss computes for one sample: its winner at each shift, through the rivals.
 fn winners(f: &[f64], g: &[f64], xs: &[f64]) -> Vec<usize> {
     let w0 = first_argmax(f.len(), |i| f[i]);
-    let g_abs = g.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    let size = |v: &[f64]| v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    let (lo, hi) = (xs[0], xs[xs.len() - 1]);
+    let m = margin(size(f), size(g), lo.abs().max(hi.abs()));
     let mut lines = vec![0u16; f.len() + 1];
-    let n = rivals(f, g, w0, xs[0], xs[xs.len() - 1], g_abs, &mut lines);
+    let n = rivals(f, g, w0, lo, hi, m, &mut lines);
     assert_eq!(lines[0] as usize, w0);
     let mut out = vec![usize::MAX; xs.len()];
     shifted_winners(f, g, &lines[..n], xs, &mut out);
