@@ -5,9 +5,8 @@ use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::isa::margin;
 use super::sampling::first_argmax;
-use super::scan::{project, rivals, shifted_winners};
+use super::scan::{Leader, project, scan};
 use super::{EntropySearch, EsSpec};
 use crate::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
 use crate::learner::optimise::{Search, SearchBox};
@@ -24,27 +23,39 @@ fn reference_winner(f: &[f64], g: &[f64], w0: usize, x: f64) -> usize {
     }
 }
 
-/// What the loss computes for one sample: its winner at each shift, through the rivals.
+/// What the loss computes for one sample: its winner at each shift, from [`scan`] of that sample
+/// alone (the shifts as fantasies from a base of 0, so each shift as given), read off its counts.
 fn winners(f: &[f64], g: &[f64], xs: &[f64]) -> Vec<usize> {
-    let w0 = first_argmax(f.len(), |i| f[i]);
-    let size = |v: &[f64]| v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
-    let (lo, hi) = (xs[0], xs[xs.len() - 1]);
-    let m = margin(size(f), size(g), lo.abs().max(hi.abs()));
-    let mut lines = vec![0u16; f.len() + 1];
-    let n = rivals(f, g, w0, lo, hi, m, &mut lines);
-    assert_eq!(lines[0] as usize, w0);
-    let mut out = vec![usize::MAX; xs.len()];
-    shifted_winners(f, g, &lines[..n], xs, &mut out);
-    if n == 1 {
-        assert!(out.iter().all(|&w| w == w0));
+    let r = f.len();
+    let w0 = first_argmax(r, |i| f[i]);
+    let runner_up = (0..r)
+        .filter(|&i| i != w0)
+        .map(|i| f[i])
+        .fold(f64::NEG_INFINITY, f64::max);
+    let lead = Leader {
+        row: w0 as u16,
+        gap: f[w0] - runner_up,
+        size: f.iter().fold(0.0_f64, |m, x| m.max(x.abs())),
+    };
+    let (mut counts, mut stay) = (vec![0; r * xs.len()], vec![0; r]);
+    scan(f, &[lead], g, &[0.0], xs, &mut counts, &mut stay);
+    if stay[w0] == 1 {
+        assert!(counts.iter().all(|&c| c == 0));
+        return vec![w0; xs.len()];
     }
-    out
+    counts
+        .chunks_exact(r)
+        .map(|row| {
+            assert_eq!(row.iter().sum::<usize>(), 1);
+            row.iter().position(|&c| c == 1).expect("a winner")
+        })
+        .collect()
 }
 
 /// Random lines (continuous, and small integers with exact ties and crossings exactly at a
 /// shift), 1 to 70 of them (the lanes' remainders), 1 to 14 shifts (a pass of twelve and more):
-/// the winners are every line's argmax, in the AVX2 and the baseline copies alike. Dropping
-/// either end of the rival test, or ties going to the later line, fails it.
+/// the winners of the scan are every line's argmax, in the AVX2 and the baseline copies alike.
+/// Dropping either end of the rival test, or ties going to the later line, fails it.
 #[test]
 fn rivals_and_winners_give_the_argmax_of_every_line() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
