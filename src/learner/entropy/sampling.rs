@@ -182,6 +182,16 @@ pub(super) fn joint_argmax_frequencies(
     let rho: Vec<f64> = (0..m)
         .map(|i| norm(&rest[i * width..(i + 1) * width]))
         .collect();
+    let head = head_of(width);
+    let tail_rho: Vec<f64> = (0..m)
+        .map(|i| norm(&rest[i * width + head..(i + 1) * width]))
+        .collect();
+    let rests = Rests {
+        rows: &rest,
+        rho: &rho,
+        head,
+        tail_rho: &tail_rho,
+    };
     let mut counts = vec![0usize; m];
     let mut done = 0;
     let stride = z.nrows();
@@ -192,7 +202,7 @@ pub(super) fn joint_argmax_frequencies(
             stride,
             from: lead,
         };
-        count_bests(p.as_slice(), &offsets, &rest, &rho, z_rest, &mut counts);
+        count_bests(p.as_slice(), &offsets, rests, z_rest, &mut counts);
         done += p.ncols();
     });
     Ok(counts.iter().map(|&c| c as f64 / s.max(1) as f64).collect())
@@ -200,6 +210,23 @@ pub(super) fn joint_argmax_frequencies(
 
 /// Pivots whose columns make every point's leading sum in [`joint_argmax_frequencies`].
 const LEADING: usize = 32;
+
+/// The points' rests: their rows of L past the leading pivots (row-major, a row per point), each
+/// row's norm, and each row's norm past its first `head` entries.
+#[derive(Clone, Copy)]
+struct Rests<'a> {
+    rows: &'a [f64],
+    rho: &'a [f64],
+    head: usize,
+    tail_rho: &'a [f64],
+}
+
+/// Entries of a rest of `width` summed before its bound is tightened ([`sample_best`]): about
+/// half of them, at most 48, in whole eights (where the running sums of [`dot`] stand between
+/// two of its steps); 0 below 16.
+fn head_of(width: usize) -> usize {
+    (width / 2).min(48) / 8 * 8
+}
 
 /// The Euclidean norm.
 #[inline(always)]
@@ -222,18 +249,17 @@ struct RestOfZ<'a> {
 fn count_bests(
     lead: &[f64],
     offsets: &[f64],
-    rest: &[f64],
-    rho: &[f64],
+    rests: Rests<'_>,
     z_rest: RestOfZ<'_>,
     counts: &mut [usize],
 ) {
     #[cfg(target_arch = "x86_64")]
     if crate::gp::simd::avx2() {
         // SAFETY: AVX2 is all `count_bests_in_avx2` needs of the CPU, and `simd::avx2` found it.
-        unsafe { count_bests_in_avx2(lead, offsets, rest, rho, z_rest, counts) };
+        unsafe { count_bests_in_avx2(lead, offsets, rests, z_rest, counts) };
         return;
     }
-    count_bests_body::<Baseline>(lead, offsets, rest, rho, z_rest, counts);
+    count_bests_body::<Baseline>(lead, offsets, rests, z_rest, counts);
 }
 
 /// [`count_bests`] compiled for AVX2.
@@ -242,20 +268,18 @@ fn count_bests(
 fn count_bests_in_avx2(
     lead: &[f64],
     offsets: &[f64],
-    rest: &[f64],
-    rho: &[f64],
+    rests: Rests<'_>,
     z_rest: RestOfZ<'_>,
     counts: &mut [usize],
 ) {
-    count_bests_body::<Avx2>(lead, offsets, rest, rho, z_rest, counts);
+    count_bests_body::<Avx2>(lead, offsets, rests, z_rest, counts);
 }
 
 #[inline(always)]
 fn count_bests_body<I: Isa>(
     lead: &[f64],
     offsets: &[f64],
-    rest: &[f64],
-    rho: &[f64],
+    rests: Rests<'_>,
     z_rest: RestOfZ<'_>,
     counts: &mut [usize],
 ) {
@@ -263,43 +287,76 @@ fn count_bests_body<I: Isa>(
     if m == 0 {
         return;
     }
-    let width = rest.len() / m;
+    let width = rests.rows.len() / m;
     let (mut bound, mut near) = (vec![0.0; m], Vec::with_capacity(m));
     for (c, col) in lead.chunks_exact(m).enumerate() {
         let at = c * z_rest.stride + z_rest.from;
         let zs = &z_rest.columns[at..at + width];
-        counts[sample_best::<I>(col, offsets, rest, rho, zs, (&mut bound, &mut near))] += 1;
+        counts[sample_best::<I>(col, offsets, rests, zs, (&mut bound, &mut near))] += 1;
     }
 }
 
 /// The point holding one sample's largest value (the lowest among ties): point i's value is
-/// (`lead[i]` + `rest`_i · `z_rest`) + `offsets[i]`, `rest` row-major with a row per point,
-/// `rho[i]` its row's norm. A point whose bound `lead[i] + offsets[i] + rho[i] |z_rest|` is below
-/// the best lower bound by a margin far above the rounding of the values and bounds is not the
-/// largest, and its rest is not summed; the others' rests are summed four points side by side.
+/// (`lead[i]` + rest_i · `z_rest`) + `offsets[i]`, the rests in `rests`. A point whose bound
+/// `lead[i] + offsets[i] + rho[i] |z_rest|` is below the best lower bound by a margin far above
+/// the rounding of the values and bounds is not the largest, and its rest is not summed. Of the
+/// others, the one with the largest bound is summed first; the rest four side by side, their
+/// sums over the rests' heads first and finished only if one of the four may still pass the
+/// best so far (by its head's sum and |tail| |z_tail|, Cauchy–Schwarz, with the same margin).
+/// A finished sum is the one [`dot`] makes, the running sums continued where they stood.
 /// `scratch`: room for the bounds and the indices of the points that reach the floor.
 #[inline(always)]
 fn sample_best<I: Isa>(
     lead: &[f64],
     offsets: &[f64],
-    rest: &[f64],
-    rho: &[f64],
+    rests: Rests<'_>,
     z_rest: &[f64],
     (bound, near): (&mut [f64], &mut Vec<usize>),
 ) -> usize {
-    let zeta = norm(z_rest);
-    let (lower, scale) = I::bounds(lead, offsets, rho, zeta, bound);
-    I::at_least(bound, lower - 1e-10 * scale, near);
+    let head = rests.head;
+    let (z_head, z_tail) = (
+        dot(&z_rest[..head], &z_rest[..head]),
+        dot(&z_rest[head..], &z_rest[head..]),
+    );
+    // Rounded as computed, far inside the margin below.
+    let (zeta, zeta_tail) = ((z_head + z_tail).sqrt(), z_tail.sqrt());
+    let (lower, scale) = I::bounds(lead, offsets, rests.rho, zeta, bound);
+    let slack = 1e-10 * scale;
+    I::at_least(bound, lower - slack, near);
     let width = z_rest.len();
-    let row = |i: usize| &rest[i * width..(i + 1) * width];
-    let mut best = (0, f64::NEG_INFINITY);
+    let row = |i: usize| &rests.rows[i * width..(i + 1) * width];
+    let value = |i: usize, sum: f64| (lead[i] + sum) + offsets[i];
+    // The point of the largest bound (the first of ties) first, as a mark to beat.
+    let Some(first) = near
+        .iter()
+        .copied()
+        .reduce(|a, b| if bound[b] > bound[a] { b } else { a })
+    else {
+        return 0;
+    };
+    let mut best = match value(first, dot(row(first), z_rest)) {
+        v if v.is_nan() => (0, f64::NEG_INFINITY),
+        v => (first, v),
+    };
+    near.retain(|&i| i != first);
     for four in near.chunks(4) {
         // A short last four repeats its last point (its sums not read).
         let at = |t: usize| four[t.min(four.len() - 1)];
-        let sums = dots4([row(at(0)), row(at(1)), row(at(2)), row(at(3))], z_rest);
-        for (&i, sum) in four.iter().zip(sums) {
-            let v = (lead[i] + sum) + offsets[i];
-            if v > best.1 {
+        let rows = [row(at(0)), row(at(1)), row(at(2)), row(at(3))];
+        let mut acc = [[0.0; 8]; 4];
+        run_sums(&mut acc, rows, z_rest, 0, head);
+        let may_pass = four.iter().zip(&acc).any(|(&i, a)| {
+            let head_sum: f64 = a.iter().sum();
+            value(i, head_sum) + rests.tail_rho[i] * zeta_tail >= best.1 - slack
+        });
+        if !may_pass {
+            continue;
+        }
+        run_sums(&mut acc, rows, z_rest, head, width / 8 * 8);
+        for (&i, sum) in four.iter().zip(finish_sums(&acc, rows, z_rest)) {
+            let v = value(i, sum);
+            // Above, or level with it and earlier (a NaN never wins).
+            if v >= best.1 && (v > best.1 || i < best.0) {
                 best = (i, v);
             }
         }
@@ -307,15 +364,11 @@ fn sample_best<I: Isa>(
     best.0
 }
 
-/// [`dot`] of each of four rows with `y`, bit for bit, the four side by side (the running sums'
-/// chains overlap).
+/// [`dots4`] of four rows with `y`: its running sums over the eights of [`from`, `to`) (both
+/// multiples of 8, `to` at most the whole eights), continued from where `acc` stands.
 #[inline(always)]
-fn dots4(xs: [&[f64]; 4], y: &[f64]) -> [f64; 4] {
-    let n = y.len();
-    let whole = n / 8 * 8;
-    let xs = xs.map(|x| &x[..n]);
-    let mut acc = [[0.0; 8]; 4];
-    for k in (0..whole).step_by(8) {
+fn run_sums(acc: &mut [[f64; 8]; 4], xs: [&[f64]; 4], y: &[f64], from: usize, to: usize) {
+    for k in (from..to).step_by(8) {
         let yc = &y[k..k + 8];
         for (acc, x) in acc.iter_mut().zip(&xs) {
             let xc = &x[k..k + 8];
@@ -324,8 +377,15 @@ fn dots4(xs: [&[f64]; 4], y: &[f64]) -> [f64; 4] {
             }
         }
     }
+}
+
+/// [`dots4`]'s end: each row's running sums added in pairs, then the entries past the whole
+/// eights one at a time.
+#[inline(always)]
+fn finish_sums(acc: &[[f64; 8]; 4], xs: [&[f64]; 4], y: &[f64]) -> [f64; 4] {
+    let whole = y.len() / 8 * 8;
     let mut out = [0.0; 4];
-    for ((o, a), x) in out.iter_mut().zip(&acc).zip(&xs) {
+    for ((o, a), x) in out.iter_mut().zip(acc).zip(&xs) {
         let mut sum = ((a[0] + a[4]) + (a[1] + a[5])) + ((a[2] + a[6]) + (a[3] + a[7]));
         for (p, q) in x[whole..].iter().zip(&y[whole..]) {
             sum += p * q;
@@ -333,6 +393,17 @@ fn dots4(xs: [&[f64]; 4], y: &[f64]) -> [f64; 4] {
         *o = sum;
     }
     out
+}
+
+/// [`dot`] of each of four rows with `y`, bit for bit, the four side by side (the running sums'
+/// chains overlap).
+#[cfg(test)]
+fn dots4(xs: [&[f64]; 4], y: &[f64]) -> [f64; 4] {
+    let n = y.len();
+    let xs = xs.map(|x| &x[..n]);
+    let mut acc = [[0.0; 8]; 4];
+    run_sums(&mut acc, xs, y, 0, n / 8 * 8);
+    finish_sums(&acc, xs, y)
 }
 
 /// x · y over eight running sums (two registers of four), added pairwise, then the tail.
