@@ -1,14 +1,16 @@
 //! The entropy search's kernels whose fastest form differs by instruction set, each written for
-//! the baseline (SSE2) and with AVX2's mask moves ([`Isa`]): the rival test of a sample's lines
-//! (`scan.rs`), and the representers' proposal's bounds and the points whose bound reaches a
-//! sample's floor ([`super::sampling`]). A pass generic over [`Isa`] is compiled once per
-//! instruction set; both forms give the same answer, which the tests hold them to.
+//! the baseline (SSE2) and with AVX2's intrinsics ([`Isa`]): the rival test of a sample's lines
+//! and the winners among the rivals at a block of fantasies (`scan.rs`), and the representers'
+//! proposal's bounds and the points whose bound reaches a sample's floor ([`super::sampling`]).
+//! A pass generic over [`Isa`] is compiled once per instruction set; both forms give the same
+//! answer, which the tests hold them to.
 
-/// The margin the scan's tests (the runner-up's and [`Isa::rivals`]) need for the lines f_k + g_k x with |f_k| ≤ `f_abs` and
-/// |g_k| ≤ `g_abs` over shifts |x| ≤ `reach`: a value f + g x as computed (a product, then a
-/// sum) is within two roundings of `f_abs` + `g_abs` `reach` of its exact value, and the test's
-/// threshold within one more, so a line below by this at both ends (by 10⁻¹² of that size, some
-/// thousand roundings) stays below at every shift in between as computed, and ties none.
+/// The margin the scan's tests (the runner-up's and [`Isa::rivals`]) need for the lines
+/// f_k + g_k x with |f_k| ≤ `f_abs` and |g_k| ≤ `g_abs` over shifts |x| ≤ `reach`: a value
+/// f + g x as computed (a product, then a sum) is within two roundings of `f_abs` + `g_abs`
+/// `reach` of its exact value, and the test's threshold within one more, so a line below by this
+/// at both ends (by 10⁻¹² of that size, some thousand roundings) stays below at every shift in
+/// between as computed, and ties none.
 pub(super) fn margin(f_abs: f64, g_abs: f64, reach: f64) -> f64 {
     1e-12 * (f_abs + g_abs * reach)
 }
