@@ -32,7 +32,7 @@ mod scan;
 #[cfg(test)]
 mod tests;
 
-use sampling::{add_to_rows, first_argmax, joint_argmax_frequencies, normals};
+use sampling::{add_to_rows, joint_argmax_frequencies, normals};
 pub use sampling::{argmax_frequencies, entropy, pivoted_cholesky, weighted_without_replacement};
 use scan::{Leader, project, scan};
 
@@ -458,21 +458,7 @@ impl ContextBelief {
         let offsets: Vec<f64> = mean.row(column).iter().copied().collect();
         add_to_rows(&mut f, &offsets);
         let p_opt = argmax_frequencies(&f);
-        let leaders = f
-            .column_iter()
-            .map(|c| {
-                let w = first_argmax(r, |i| c[i]);
-                let runner_up = (0..r)
-                    .filter(|&i| i != w)
-                    .map(|i| c[i])
-                    .fold(f64::NEG_INFINITY, f64::max);
-                Leader {
-                    row: w as u16,
-                    gap: c[w] - runner_up,
-                    size: c.iter().fold(0.0, |m, v| m.max(v.abs())),
-                }
-            })
-            .collect();
+        let leaders = f.column_iter().map(|c| Leader::of(c.as_slice())).collect();
         Ok(Self {
             prefix: prefix.to_vec(),
             column,

@@ -7,6 +7,7 @@
 #[cfg(target_arch = "x86_64")]
 use super::isa::Avx2;
 use super::isa::{BLOCK, Baseline, Isa, margin};
+use super::sampling::first_argmax;
 use crate::gp::simd;
 
 /// `x` (1 to [`BLOCK`] shifts) filling a block, its last repeated in the lanes it lacks.
@@ -26,6 +27,23 @@ pub(super) struct Leader {
     pub gap: f64,
     /// The largest |value| of the sample.
     pub size: f64,
+}
+
+impl Leader {
+    /// The leader of a sample's values (at least one).
+    pub(super) fn of(values: &[f64]) -> Self {
+        let r = values.len();
+        let w = first_argmax(r, |i| values[i]);
+        let runner_up = (0..r)
+            .filter(|&i| i != w)
+            .map(|i| values[i])
+            .fold(f64::NEG_INFINITY, f64::max);
+        Self {
+            row: w as u16,
+            gap: values[w] - runner_up,
+            size: values.iter().fold(0.0, |m, v| m.max(v.abs())),
+        }
+    }
 }
 
 /// One context's samples as a query's fantasies move them: per sample s (a column of `f`,

@@ -27,16 +27,8 @@ fn reference_winner(f: &[f64], g: &[f64], w0: usize, x: f64) -> usize {
 /// alone (the shifts as fantasies from a base of 0, so each shift as given), read off its counts.
 fn winners(f: &[f64], g: &[f64], xs: &[f64]) -> Vec<usize> {
     let r = f.len();
-    let w0 = first_argmax(r, |i| f[i]);
-    let runner_up = (0..r)
-        .filter(|&i| i != w0)
-        .map(|i| f[i])
-        .fold(f64::NEG_INFINITY, f64::max);
-    let lead = Leader {
-        row: w0 as u16,
-        gap: f[w0] - runner_up,
-        size: f.iter().fold(0.0_f64, |m, x| m.max(x.abs())),
-    };
+    let lead = Leader::of(f);
+    let w0 = usize::from(lead.row);
     let (mut counts, mut stay) = (vec![0; r * xs.len()], vec![0; r]);
     scan(f, &[lead], g, &[0.0], xs, &mut counts, &mut stay);
     if stay[w0] == 1 {
