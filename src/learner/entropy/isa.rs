@@ -1,9 +1,14 @@
 //! The entropy search's kernels whose fastest form differs by instruction set, each written for
 //! the baseline (SSE2) and with AVX2's intrinsics ([`Isa`]): the rival test of a sample's lines
 //! and the winners among the rivals at a block of fantasies (`scan.rs`), and the representers'
-//! proposal's bounds and the points whose bound reaches a sample's floor ([`super::sampling`]).
+//! proposal's bounds, the points whose bound reaches a sample's floor and the dots of their rests
+//! ([`super::sampling`], the dots' kernels in `dots.rs`).
 //! A pass generic over [`Isa`] is compiled once per instruction set; both forms give the same
 //! answer, which the tests hold them to.
+
+use super::dots::{dot, run_sums};
+#[cfg(target_arch = "x86_64")]
+use super::dots::{dot_avx2, run_sums_avx2};
 
 /// The margin the scan's tests (the runner-up's and [`Isa::rivals`]) need for the lines
 /// f_k + g_k x with |f_k| ≤ `f_abs` and |g_k| ≤ `g_abs` over shifts |x| ≤ `reach`: a value
@@ -50,6 +55,12 @@ pub(super) trait Isa {
 
     /// The indices of the values at least `floor`, in order, into `out` (cleared first).
     fn at_least(values: &[f64], floor: f64, out: &mut Vec<usize>);
+
+    /// [`dot`], the same operations in the same order.
+    fn dot(x: &[f64], y: &[f64]) -> f64;
+
+    /// [`run_sums`], the same operations in the same order.
+    fn run_sums(acc: &mut [[f64; 8]; 4], xs: [&[f64]; 4], y: &[f64], from: usize, to: usize);
 
     /// Per point a = `lead` + `offsets` and s = `rho` · `zeta`: a + s into `bound`, and the
     /// largest a − s and the largest |a| + s (from −∞ and 0; a NaN is passed over, as `f64::max`
@@ -118,6 +129,16 @@ impl Isa for Baseline {
     }
 
     #[inline(always)]
+    fn dot(x: &[f64], y: &[f64]) -> f64 {
+        dot(x, y)
+    }
+
+    #[inline(always)]
+    fn run_sums(acc: &mut [[f64; 8]; 4], xs: [&[f64]; 4], y: &[f64], from: usize, to: usize) {
+        run_sums(acc, xs, y, from, to);
+    }
+
+    #[inline(always)]
     fn at_least(values: &[f64], floor: f64, out: &mut Vec<usize>) {
         out.clear();
         for (i, v) in values.iter().enumerate() {
@@ -157,6 +178,16 @@ impl Isa for Avx2 {
     #[inline(always)]
     fn at_least(values: &[f64], floor: f64, out: &mut Vec<usize>) {
         at_least_avx2(values, floor, out);
+    }
+
+    #[inline(always)]
+    fn dot(x: &[f64], y: &[f64]) -> f64 {
+        dot_avx2(x, y)
+    }
+
+    #[inline(always)]
+    fn run_sums(acc: &mut [[f64; 8]; 4], xs: [&[f64]; 4], y: &[f64], from: usize, to: usize) {
+        run_sums_avx2(acc, xs, y, from, to);
     }
 
     #[inline(always)]
@@ -446,4 +477,60 @@ fn winners_avx2(f: &[f64], g: &[f64], lines: &[u16], x: &[f64; BLOCK]) -> [u64; 
         }
     }
     out.map(f64::to_bits)
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::{Baseline, Isa};
+
+    /// [`Isa::dot`] and [`Isa::run_sums`] of `I`, in a function compiled for AVX2 where `I` is
+    /// [`super::Avx2`] (the CPU checked by the caller).
+    fn dots<I: Isa>(xs: [&[f64]; 4], y: &[f64], split: usize) -> ([f64; 4], [[f64; 8]; 4]) {
+        let mut acc = [[0.0; 8]; 4];
+        let whole = y.len() / 8 * 8;
+        I::run_sums(&mut acc, xs, y, 0, split);
+        I::run_sums(&mut acc, xs, y, split, whole);
+        (xs.map(|x| I::dot(x, y)), acc)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn dots_avx2(xs: [&[f64]; 4], y: &[f64], split: usize) -> ([f64; 4], [[f64; 8]; 4]) {
+        dots::<super::Avx2>(xs, y, split)
+    }
+
+    /// The AVX2 dots and running sums are the portable ones bit for bit, at lengths around the
+    /// eights, the running sums split at every eight (pairing the sums otherwise, fusing the
+    /// product into the sum or restarting a split's sums fails it). Where the CPU has no AVX2
+    /// there is nothing to compare, and it says so.
+    #[test]
+    fn avx2_dots_are_the_portable_dots() {
+        #[cfg(target_arch = "x86_64")]
+        if crate::gp::simd::avx2() {
+            let mut rng = ChaCha8Rng::seed_from_u64(23);
+            for n in 0..70 {
+                let mut row = || {
+                    (0..n)
+                        .map(|_| (rng.random::<f64>() - 0.5) * 1e3_f64.powf(rng.random()))
+                        .collect::<Vec<f64>>()
+                };
+                let (x, y) = ([row(), row(), row(), row()], row());
+                let xs = [&x[0][..], &x[1], &x[2], &x[3]];
+                for split in (0..=n / 8 * 8).step_by(8) {
+                    let want = dots::<Baseline>(xs, &y, split);
+                    // SAFETY: the CPU has AVX2 (checked above).
+                    let got = unsafe { dots_avx2(xs, &y, split) };
+                    let bits = |(d, a): ([f64; 4], [[f64; 8]; 4])| {
+                        (d.map(f64::to_bits), a.map(|r| r.map(f64::to_bits)))
+                    };
+                    assert_eq!(bits(got), bits(want), "length {n}, split {split}");
+                }
+            }
+            return;
+        }
+        eprintln!("no AVX2 here: nothing to compare");
+    }
 }

@@ -26,6 +26,7 @@ use nalgebra::DMatrix;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+mod dots;
 mod isa;
 mod sampling;
 mod scan;

@@ -6,6 +6,7 @@ use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
 use super::LOG_ZERO;
+use super::dots::dot;
 #[cfg(target_arch = "x86_64")]
 use super::isa::Avx2;
 use super::isa::{Baseline, Isa};
@@ -315,8 +316,8 @@ fn sample_best<I: Isa>(
 ) -> usize {
     let head = rests.head;
     let (z_head, z_tail) = (
-        dot(&z_rest[..head], &z_rest[..head]),
-        dot(&z_rest[head..], &z_rest[head..]),
+        I::dot(&z_rest[..head], &z_rest[..head]),
+        I::dot(&z_rest[head..], &z_rest[head..]),
     );
     // Rounded as computed, far inside the margin below.
     let (zeta, zeta_tail) = ((z_head + z_tail).sqrt(), z_tail.sqrt());
@@ -334,7 +335,7 @@ fn sample_best<I: Isa>(
     else {
         return 0;
     };
-    let mut best = match value(first, dot(row(first), z_rest)) {
+    let mut best = match value(first, I::dot(row(first), z_rest)) {
         v if v.is_nan() => (0, f64::NEG_INFINITY),
         v => (first, v),
     };
@@ -344,7 +345,7 @@ fn sample_best<I: Isa>(
         let at = |t: usize| four[t.min(four.len() - 1)];
         let rows = [row(at(0)), row(at(1)), row(at(2)), row(at(3))];
         let mut acc = [[0.0; 8]; 4];
-        run_sums(&mut acc, rows, z_rest, 0, head);
+        I::run_sums(&mut acc, rows, z_rest, 0, head);
         let may_pass = four.iter().zip(&acc).any(|(&i, a)| {
             let head_sum: f64 = a.iter().sum();
             value(i, head_sum) + rests.tail_rho[i] * zeta_tail >= best.1 - slack
@@ -352,7 +353,7 @@ fn sample_best<I: Isa>(
         if !may_pass {
             continue;
         }
-        run_sums(&mut acc, rows, z_rest, head, width / 8 * 8);
+        I::run_sums(&mut acc, rows, z_rest, head, width / 8 * 8);
         for (&i, sum) in four.iter().zip(finish_sums(&acc, rows, z_rest)) {
             let v = value(i, sum);
             // Above, or level with it and earlier (a NaN never wins).
@@ -362,21 +363,6 @@ fn sample_best<I: Isa>(
         }
     }
     best.0
-}
-
-/// [`dots4`] of four rows with `y`: its running sums over the eights of [`from`, `to`) (both
-/// multiples of 8, `to` at most the whole eights), continued from where `acc` stands.
-#[inline(always)]
-fn run_sums(acc: &mut [[f64; 8]; 4], xs: [&[f64]; 4], y: &[f64], from: usize, to: usize) {
-    for k in (from..to).step_by(8) {
-        let yc = &y[k..k + 8];
-        for (acc, x) in acc.iter_mut().zip(&xs) {
-            let xc = &x[k..k + 8];
-            for l in 0..8 {
-                acc[l] += xc[l] * yc[l];
-            }
-        }
-    }
 }
 
 /// [`dots4`]'s end: each row's running sums added in pairs, then the entries past the whole
@@ -402,25 +388,8 @@ fn dots4(xs: [&[f64]; 4], y: &[f64]) -> [f64; 4] {
     let n = y.len();
     let xs = xs.map(|x| &x[..n]);
     let mut acc = [[0.0; 8]; 4];
-    run_sums(&mut acc, xs, y, 0, n / 8 * 8);
+    super::dots::run_sums(&mut acc, xs, y, 0, n / 8 * 8);
     finish_sums(&acc, xs, y)
-}
-
-/// x · y over eight running sums (two registers of four), added pairwise, then the tail.
-#[inline(always)]
-fn dot(x: &[f64], y: &[f64]) -> f64 {
-    let whole = x.len() / 8 * 8;
-    let mut acc = [0.0; 8];
-    for (xc, yc) in x[..whole].chunks_exact(8).zip(y[..whole].chunks_exact(8)) {
-        for l in 0..8 {
-            acc[l] += xc[l] * yc[l];
-        }
-    }
-    let mut sum = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
-    for (a, b) in x[whole..].iter().zip(&y[whole..]) {
-        sum += a * b;
-    }
-    sum
 }
 
 /// L Z a block of [`SAMPLE_BLOCK`] columns at a time, in order, each handed to `each`: every
