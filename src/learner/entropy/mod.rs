@@ -162,6 +162,33 @@ impl Update {
     }
 }
 
+/// One query's scan of one context's samples, as it goes: its update, the fantasies' values
+/// less the query's mean (ascending), and the winners' counts so far ([`scan`]'s).
+struct Scanned {
+    u: Update,
+    ys: Vec<f64>,
+    /// Fantasy-major, R per fantasy.
+    counts: Vec<usize>,
+    /// Per representer, the samples it led without rivals.
+    stay: Vec<usize>,
+}
+
+impl Scanned {
+    /// Before any sample, for `r` representers and the fantasies' normals `fantasy_z`.
+    fn new(u: Update, fantasy_z: &[f64], r: usize) -> Self {
+        Self {
+            ys: fantasy_z.iter().map(|z| z * u.sd_f).collect(),
+            counts: vec![0; r * fantasy_z.len()],
+            stay: vec![0; r],
+            u,
+        }
+    }
+}
+
+/// Samples a query's scan takes at once ([`EntropySearch::loss`]): 40 representers' F and Z
+/// over 256 samples are 160 kB, within a core's L2 cache beside the scan's own.
+const SAMPLE_BLOCK: usize = 256;
+
 /// One episode's entropy search over a GP.
 pub struct EntropySearch<'a> {
     gp: &'a Gp,
@@ -282,20 +309,20 @@ impl<'a> EntropySearch<'a> {
             // W c for every query of the batch (the product's rounding depends on its width),
             // (W c)ᵀ z_s only for the queries this context enters (ACES: 8 of 20 contexts).
             let a = &belief.w * &cc;
-            let r = belief.w.nrows();
-            let zt = &self.zt[..r * self.z.ncols()];
-            for j in 0..q {
-                if !members[j].contains(&c) {
-                    continue;
-                }
-                let a_j = a.column(j);
-                loss[j] += self.context_loss(
-                    belief,
-                    s2[j],
-                    cc.column(j).as_slice(),
-                    (a_j.as_slice(), a_j.norm_squared()),
-                    zt,
-                );
+            let mut scans: Vec<(usize, Option<Scanned>)> = (0..q)
+                .filter(|j| members[*j].contains(&c))
+                .map(|j| {
+                    let a_j = a.column(j);
+                    let update = self.update(s2[j], cc.column(j).as_slice(), a_j.norm_squared());
+                    (
+                        j,
+                        update.map(|u| Scanned::new(u, &self.fantasy_z, belief.p_opt.len())),
+                    )
+                })
+                .collect();
+            self.scan_blocks(belief, &a, &mut scans);
+            for (j, scanned) in scans {
+                loss[j] += scanned.map_or(0.0, |s| self.mean_change(belief, s));
             }
         }
         Ok(loss)
@@ -369,46 +396,61 @@ impl<'a> EntropySearch<'a> {
         Ok(f)
     }
 
-    /// One context's mean change of entropy over the fantasies at one query: `s2_q` the query's
-    /// latent variance, `c` its cross-covariance with the representers, `a` = W c and |W c|²,
-    /// `zt` the representers' rows of Z (row-major). The fantasy y = m_q + z σ and the sample's
-    /// ỹ = m_q + … share the query's mean, so only their difference enters.
-    fn context_loss(
+    /// Each query's scan of one context's samples (`scans`, by the query's column of `a` = W c;
+    /// `None` for a query that cannot move them), a block of [`SAMPLE_BLOCK`] samples at a time
+    /// for every query in turn, so that the block's F and Z are read from the cache by all but
+    /// the first. A sample's scan is its own, so the counts are those of one pass over all.
+    fn scan_blocks(
         &self,
         b: &ContextBelief,
-        s2_q: f64,
-        c: &[f64],
-        (a, a2): (&[f64], f64),
-        zt: &[f64],
-    ) -> f64 {
-        let Some(u) = self.update(s2_q, c, a2) else {
-            return 0.0;
-        };
+        a: &DMatrix<f64>,
+        scans: &mut [(usize, Option<Scanned>)],
+    ) {
+        let (r, s_n) = b.f.shape();
+        if r == 0 || self.fantasy_z.is_empty() {
+            return;
+        }
+        let zt = &self.zt[..r * s_n];
+        let mut base = vec![0.0; SAMPLE_BLOCK.min(s_n)];
+        for from in (0..s_n).step_by(SAMPLE_BLOCK) {
+            let to = (from + SAMPLE_BLOCK).min(s_n);
+            let base = &mut base[..to - from];
+            for (j, scanned) in scans.iter_mut() {
+                let Some(sc) = scanned else {
+                    continue;
+                };
+                // ỹ_s − m_q: the query's observation in each sample, jointly with F's column;
+                // the shift of fantasy j is y_j − ỹ_s, ascending with the sorted fantasy normals.
+                project(a.column(*j).as_slice(), zt, s_n, from, base);
+                let noise = self.xi[from..to].iter().zip(&self.eta[from..to]);
+                for (b, (xi, eta)) in base.iter_mut().zip(noise) {
+                    *b = sc.u.observed(*b, *xi, *eta);
+                }
+                scan(
+                    &b.f.as_slice()[from * r..to * r],
+                    &b.leaders[from..to],
+                    &sc.u.g,
+                    base,
+                    &sc.ys,
+                    &mut sc.counts,
+                    &mut sc.stay,
+                );
+            }
+        }
+    }
+
+    /// One context's mean change of entropy over the fantasies of one query, from its scan: the
+    /// fantasy y = m_q + z σ and the sample's ỹ = m_q + … share the query's mean, so only their
+    /// difference entered.
+    fn mean_change(&self, b: &ContextBelief, scanned: Scanned) -> f64 {
         let r = b.p_opt.len();
         let jn = self.fantasy_z.len();
         if jn == 0 || r == 0 {
             return 0.0;
         }
-        // ỹ_s − m_q: the query's observation in each sample, jointly with F's column; the shift
-        // of fantasy j is y_j − ỹ_s, ascending with the sorted fantasy normals.
-        let mut base = vec![0.0; self.xi.len()];
-        project(a, zt, &mut base);
-        for ((b, xi), eta) in base.iter_mut().zip(&self.xi).zip(&self.eta) {
-            *b = u.observed(*b, *xi, *eta);
-        }
-        let ys: Vec<f64> = self.fantasy_z.iter().map(|z| z * u.sd_f).collect();
-        let mut counts = vec![0usize; r * jn];
-        // Samples whose leader has no rival, counted once per leader.
-        let mut stay = vec![0usize; r];
-        scan(
-            b.f.as_slice(),
-            &b.leaders,
-            &u.g,
-            &base,
-            &ys,
-            &mut counts,
-            &mut stay,
-        );
+        let Scanned {
+            mut counts, stay, ..
+        } = scanned;
         for row in counts.chunks_exact_mut(r) {
             for (c, k) in row.iter_mut().zip(&stay) {
                 *c += k;

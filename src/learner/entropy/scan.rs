@@ -145,17 +145,27 @@ fn scan_body<I: Isa>(
 }
 
 simd::avx2_or_baseline! {
-    /// Per sample s, a · z_s with z_s column s of Z (R × S, given row-major as `zt`: each
-    /// representer's normals over the samples), into `out` (S): the sum nalgebra's dot makes,
-    /// bit for bit (eight running sums over the whole eights, added in pairs into a sum from
-    /// zero, then the rest one at a time), four samples side by side.
-    pub(super) fn project(a: &[f64], zt: &[f64], out: &mut [f64]) = project_body;
+    /// Per sample s of `from`..`from` + `out.len()`, a · z_s with z_s column s of Z (R × S, given
+    /// row-major as `zt`: each representer's `stride` normals over the samples), into `out`: the
+    /// sum nalgebra's dot makes, bit for bit (eight running sums over the whole eights, added in
+    /// pairs into a sum from zero, then the rest one at a time), four samples side by side.
+    pub(super) fn project(
+        a: &[f64],
+        zt: &[f64],
+        stride: usize,
+        from: usize,
+        out: &mut [f64],
+    ) = project_body;
 }
 
 #[inline(always)]
-fn project_body(a: &[f64], zt: &[f64], out: &mut [f64]) {
-    let (r, s) = (a.len(), out.len());
-    assert_eq!(zt.len(), r * s, "Z is R × S");
+fn project_body(a: &[f64], zt: &[f64], stride: usize, from: usize, out: &mut [f64]) {
+    let r = a.len();
+    assert!(
+        zt.len() == r * stride && from + out.len() <= stride,
+        "Z is R × stride and the samples within it"
+    );
+    let (zt, s) = (&zt[from.min(zt.len())..], stride);
     let whole = r / 8 * 8;
     let one = |c: usize| -> f64 {
         let mut acc = [0.0; 8];
@@ -173,7 +183,7 @@ fn project_body(a: &[f64], zt: &[f64], out: &mut [f64]) {
         }
         res
     };
-    let fours = s / 4 * 4;
+    let fours = out.len() / 4 * 4;
     for c in (0..fours).step_by(4) {
         let mut acc = [[0.0; 4]; 8];
         for i in (0..whole).step_by(8) {

@@ -85,10 +85,11 @@ fn rivals_and_winners_give_the_argmax_of_every_line() {
     assert!(changed > 10_000, "{changed}");
 }
 
-/// Each sample's a · z_s for all samples at once equals nalgebra's dot of a with Z's column, bit
-/// for bit, for 1 to 70 representers and 1 to 13 samples (the eights' and fours' remainders), in
-/// both instruction sets. Summing in another order (one running sum, or the pairs added in
-/// another order) fails it.
+/// Each sample's a · z_s for a run of samples at once equals nalgebra's dot of a with Z's
+/// column, bit for bit, for 1 to 70 representers and 1 to 13 samples (the eights' and fours'
+/// remainders), every run of them, in both instruction sets. Summing in another order (one
+/// running sum, or the pairs added in another order) or reading the run from its first sample
+/// but not from `from` fails it.
 #[test]
 fn projections_are_nalgebras_dots() {
     let mut rng = ChaCha8Rng::seed_from_u64(13);
@@ -99,15 +100,19 @@ fn projections_are_nalgebras_dots() {
         let want: Vec<u64> = z.column_iter().map(|c| a.dot(&c).to_bits()).collect();
         let zt = z.transpose();
         for baseline in [false, true] {
-            let mut got = vec![0.0; s];
-            let mut run = || project(a.as_slice(), zt.as_slice(), &mut got);
-            if baseline {
-                crate::gp::simd::baseline(run);
-            } else {
-                run();
+            for from in 0..s {
+                for to in from + 1..=s {
+                    let mut got = vec![0.0; to - from];
+                    let mut run = || project(a.as_slice(), zt.as_slice(), s, from, &mut got);
+                    if baseline {
+                        crate::gp::simd::baseline(run);
+                    } else {
+                        run();
+                    }
+                    let got: Vec<u64> = got.iter().map(|v| v.to_bits()).collect();
+                    assert_eq!(got, want[from..to], "{r} × {s} [{from}, {to}), {baseline}");
+                }
             }
-            let got: Vec<u64> = got.iter().map(|v| v.to_bits()).collect();
-            assert_eq!(got, want, "{r} × {s}, baseline {baseline}");
         }
     }
 }
