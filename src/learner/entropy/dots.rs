@@ -1,4 +1,4 @@
-//! The dot products of the representers' proposal (`sampling.rs`): one row's with the sample's
+//! The dot products of the representers' proposal (`sampling/`): one row's with the sample's
 //! normals, and the running sums of four rows' side by side, each in the portable form and with
 //! AVX2's intrinsics, the same operations in the same order ([`super::isa::Isa`] picks one).
 
