@@ -423,8 +423,8 @@ impl<'a> EntropySearch<'a> {
                 // the shift of fantasy j is y_j − ỹ_s, ascending with the sorted fantasy normals.
                 project(a.column(*j).as_slice(), zt, s_n, from, base);
                 let noise = self.xi[from..to].iter().zip(&self.eta[from..to]);
-                for (b, (xi, eta)) in base.iter_mut().zip(noise) {
-                    *b = sc.u.observed(*b, *xi, *eta);
+                for (v, (xi, eta)) in base.iter_mut().zip(noise) {
+                    *v = sc.u.observed(*v, *xi, *eta);
                 }
                 scan(
                     &b.f.as_slice()[from * r..to * r],

@@ -177,33 +177,39 @@ fn the_loss_is_the_entropy_of_the_updated_samples_argmax() {
             vec![0.5, 1.0, 1.0],
             vec![0.5, 1.0, 60.0],
         ]);
-        for q in &queries {
+        let z = es.z.rows(0, r);
+        // The definition for the query of column j of a batch (its latent variances, its
+        // cross-covariances with the representers and W c as the batch made them).
+        let mut reference = |s2: &[f64], cc: &DMatrix<f64>, a: &DMatrix<f64>, j: usize| -> f64 {
+            let Some(u) = es.update(s2[j], cc.column(j).as_slice(), a.column(j).norm_squared())
+            else {
+                return 0.0;
+            };
+            let mut total = 0.0;
+            for zj in &es.fantasy_z {
+                let mut counts = vec![0usize; r];
+                for s in 0..s_n {
+                    let base = u.observed(a.column(j).dot(&z.column(s)), es.xi[s], es.eta[s]);
+                    let delta = zj * u.sd_f - base;
+                    let col: Vec<f64> = (0..r).map(|i| b.f[(i, s)]).collect();
+                    let w0 = first_argmax(r, |i| col[i]);
+                    let w = reference_winner(&col, &u.g, w0, delta);
+                    moved += usize::from(w != w0);
+                    counts[w] += 1;
+                }
+                total += es.count_entropy(&counts, &b.log_u) - b.entropy;
+            }
+            total / es.fantasy_z.len() as f64
+        };
+        let terms = |q: &[f64]| {
             let wq = gp.whiten(q).unwrap_or_else(|e| panic!("{e}"));
-            let s2 = gp.var_whitened(&wq)[0];
             let cc = gp.cross_cov(&b.whitened, &wq);
             let a = &b.w * &cc;
-            let z = es.z.rows(0, r);
-            let want = match es.update(s2, cc.as_slice(), a.norm_squared()) {
-                None => 0.0,
-                Some(u) => {
-                    let mut total = 0.0;
-                    for zj in &es.fantasy_z {
-                        let mut counts = vec![0usize; r];
-                        for s in 0..s_n {
-                            let base =
-                                u.observed(a.column(0).dot(&z.column(s)), es.xi[s], es.eta[s]);
-                            let delta = zj * u.sd_f - base;
-                            let col: Vec<f64> = (0..r).map(|i| b.f[(i, s)]).collect();
-                            let w0 = first_argmax(r, |i| col[i]);
-                            let w = reference_winner(&col, &u.g, w0, delta);
-                            moved += usize::from(w != w0);
-                            counts[w] += 1;
-                        }
-                        total += es.count_entropy(&counts, &b.log_u) - b.entropy;
-                    }
-                    total / es.fantasy_z.len() as f64
-                }
-            };
+            (gp.var_whitened(&wq), cc, a)
+        };
+        for q in &queries {
+            let (s2, cc, a) = terms(q);
+            let want = reference(&s2, &cc, &a, 0);
             let got = es.loss(q).unwrap_or_else(|e| panic!("{e}"))[0];
             assert_eq!(
                 got.to_bits(),
@@ -216,6 +222,15 @@ fn the_loss_is_the_entropy_of_the_updated_samples_argmax() {
                 want.to_bits(),
                 "query {q:?}, baseline"
             );
+        }
+        // All the queries in one batch, each block of samples scanned for every query in turn:
+        // each query's loss is still its own definition's.
+        let batch = queries.concat();
+        let (s2, cc, a) = terms(&batch);
+        let got = es.loss(&batch).unwrap_or_else(|e| panic!("{e}"));
+        for (j, q) in queries.iter().enumerate() {
+            let want = reference(&s2, &cc, &a, j);
+            assert_eq!(got[j].to_bits(), want.to_bits(), "query {q:?} in the batch");
         }
     }
     // The fantasies move the argmax of many samples: the rivals are exercised.
