@@ -35,7 +35,7 @@ mod tests;
 
 use sampling::{add_to_rows, joint_argmax_frequencies, normals};
 pub use sampling::{argmax_frequencies, entropy, pivoted_cholesky, weighted_without_replacement};
-use scan::{Leader, project, scan};
+use scan::{Leader, Panels, project, scan};
 
 use super::Settings;
 use super::optimise::{Objective, Search, SearchBox, uniform_points};
@@ -199,10 +199,10 @@ pub struct EntropySearch<'a> {
     /// Per context, its prefix in the kernel's metric (for `nearest`).
     located: Vec<Vec<f64>>,
     /// Common random numbers: R × S normals behind every context's samples; per sample the
-    /// normals of the query's residual latent and of its noise; one normal per fantasy. `zt`
-    /// holds Z row-major (each representer's normals over the samples, for [`project`]).
+    /// normals of the query's residual latent and of its noise; one normal per fantasy. `panels`
+    /// holds Z as [`project`] reads it.
     z: DMatrix<f64>,
-    zt: Vec<f64>,
+    panels: Panels,
     xi: Vec<f64>,
     eta: Vec<f64>,
     fantasy_z: Vec<f64>,
@@ -276,7 +276,7 @@ impl<'a> EntropySearch<'a> {
             spec,
             contexts: beliefs,
             located,
-            zt: z.transpose().as_slice().to_vec(),
+            panels: Panels::new(&z),
             z,
             xi,
             eta,
@@ -410,7 +410,6 @@ impl<'a> EntropySearch<'a> {
         if r == 0 || self.fantasy_z.is_empty() {
             return;
         }
-        let zt = &self.zt[..r * s_n];
         let mut base = vec![0.0; SAMPLE_BLOCK.min(s_n)];
         for from in (0..s_n).step_by(SAMPLE_BLOCK) {
             let to = (from + SAMPLE_BLOCK).min(s_n);
@@ -421,7 +420,7 @@ impl<'a> EntropySearch<'a> {
                 };
                 // ỹ_s − m_q: the query's observation in each sample, jointly with F's column;
                 // the shift of fantasy j is y_j − ỹ_s, ascending with the sorted fantasy normals.
-                project(a.column(*j).as_slice(), zt, s_n, from, base);
+                project(a.column(*j).as_slice(), &self.panels, from, base);
                 let noise = self.xi[from..to].iter().zip(&self.eta[from..to]);
                 for (v, (xi, eta)) in base.iter_mut().zip(noise) {
                     *v = sc.u.observed(*v, *xi, *eta);

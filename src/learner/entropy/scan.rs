@@ -4,6 +4,8 @@
 //! the samples compiled for the CPU's instructions; and the query's draw in each sample,
 //! (W c)ᵀ z_s, for every sample at once ([`project`]).
 
+use nalgebra::DMatrix;
+
 #[cfg(target_arch = "x86_64")]
 use super::isa::Avx2;
 use super::isa::{BLOCK, Baseline, Isa, margin};
@@ -144,71 +146,78 @@ fn scan_body<I: Isa>(
     }
 }
 
+/// Samples a panel of [`Panels`] holds.
+const PANEL: usize = 4;
+
+/// The normals Z (R × S) behind a context's samples, in panels of [`PANEL`] samples: panel p
+/// holds, representer by representer, the normals of samples 4p..4p + 4 (zeros past S), so that
+/// [`project`] reads a run of samples' normals in the order it sums them.
+pub(super) struct Panels {
+    r: usize,
+    s: usize,
+    data: Vec<f64>,
+}
+
+impl Panels {
+    /// The panels of `z`, R × S.
+    pub(super) fn new(z: &DMatrix<f64>) -> Self {
+        let (r, s) = z.shape();
+        let mut data = vec![0.0; r * s.div_ceil(PANEL) * PANEL];
+        for (c, col) in z.column_iter().enumerate() {
+            let (p, k) = (c / PANEL, c % PANEL);
+            for (i, v) in col.iter().enumerate() {
+                data[(p * r + i) * PANEL + k] = *v;
+            }
+        }
+        Self { r, s, data }
+    }
+}
+
 simd::avx2_or_baseline! {
-    /// Per sample s of `from`..`from` + `out.len()`, a · z_s with z_s column s of Z (R × S, given
-    /// row-major as `zt`: each representer's `stride` normals over the samples), into `out`: the
-    /// sum nalgebra's dot makes, bit for bit (eight running sums over the whole eights, added in
-    /// pairs into a sum from zero, then the rest one at a time), four samples side by side.
-    pub(super) fn project(
-        a: &[f64],
-        zt: &[f64],
-        stride: usize,
-        from: usize,
-        out: &mut [f64],
-    ) = project_body;
+    /// Per sample s of `from`..`from` + `out.len()`, a · z_s with z_s the first `a.len()` rows
+    /// of column s of Z (in [`Panels`]), into `out`: the sum nalgebra's dot makes, bit for bit
+    /// (eight running sums over the whole eights, added in pairs into a sum from zero, then the
+    /// rest one at a time), a panel's four samples side by side.
+    pub(super) fn project(a: &[f64], z: &Panels, from: usize, out: &mut [f64]) = project_body;
 }
 
 #[inline(always)]
-fn project_body(a: &[f64], zt: &[f64], stride: usize, from: usize, out: &mut [f64]) {
+fn project_body(a: &[f64], z: &Panels, from: usize, out: &mut [f64]) {
     let r = a.len();
+    let to = from + out.len();
     assert!(
-        zt.len() == r * stride && from + out.len() <= stride,
-        "Z is R × stride and the samples within it"
+        r <= z.r && to <= z.s,
+        "Z has a's representers and the samples"
     );
-    let (zt, s) = (&zt[from.min(zt.len())..], stride);
     let whole = r / 8 * 8;
-    let one = |c: usize| -> f64 {
-        let mut acc = [0.0; 8];
-        for i in (0..whole).step_by(8) {
-            for (l, acc) in acc.iter_mut().enumerate() {
-                *acc += a[i + l] * zt[(i + l) * s + c];
-            }
-        }
-        let mut res = 0.0;
-        for l in 0..4 {
-            res += acc[l] + acc[l + 4];
-        }
-        for (i, ai) in a.iter().enumerate().skip(whole) {
-            res += ai * zt[i * s + c];
-        }
-        res
-    };
-    let fours = out.len() / 4 * 4;
-    for c in (0..fours).step_by(4) {
-        let mut acc = [[0.0; 4]; 8];
-        for i in (0..whole).step_by(8) {
-            for (l, acc) in acc.iter_mut().enumerate() {
-                let (ai, row) = (a[i + l], &zt[(i + l) * s + c..(i + l) * s + c + 4]);
-                for k in 0..4 {
-                    acc[k] += ai * row[k];
+    let (a_whole, a_rest) = a.split_at(whole);
+    for p in from / PANEL..to.div_ceil(PANEL) {
+        let panel = &z.data[p * z.r * PANEL..(p * z.r + r) * PANEL];
+        let (z_whole, z_rest) = panel.split_at(whole * PANEL);
+        let mut acc = [[0.0; PANEL]; 8];
+        for (a8, z8) in a_whole.chunks_exact(8).zip(z_whole.chunks_exact(8 * PANEL)) {
+            for (l, (acc, row)) in acc.iter_mut().zip(z8.chunks_exact(PANEL)).enumerate() {
+                for k in 0..PANEL {
+                    acc[k] += a8[l] * row[k];
                 }
             }
         }
-        let mut res = [0.0; 4];
+        let mut res = [0.0; PANEL];
         for l in 0..4 {
-            for k in 0..4 {
+            for k in 0..PANEL {
                 res[k] += acc[l][k] + acc[l + 4][k];
             }
         }
-        for (i, ai) in a.iter().enumerate().skip(whole) {
-            let row = &zt[i * s + c..i * s + c + 4];
-            for k in 0..4 {
+        for (ai, row) in a_rest.iter().zip(z_rest.chunks_exact(PANEL)) {
+            for k in 0..PANEL {
                 res[k] += ai * row[k];
             }
         }
-        out[c..c + 4].copy_from_slice(&res);
-    }
-    for (c, o) in out.iter_mut().enumerate().skip(fours) {
-        *o = one(c);
+        for (k, v) in res.iter().enumerate() {
+            let c = p * PANEL + k;
+            if (from..to).contains(&c) {
+                out[c - from] = *v;
+            }
+        }
     }
 }

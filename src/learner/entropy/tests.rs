@@ -6,7 +6,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::sampling::first_argmax;
-use super::scan::{Leader, project, scan};
+use super::scan::{Leader, Panels, project, scan};
 use super::{EntropySearch, EsSpec};
 use crate::gp::{Gp, GpSpec, InputScaling, PriorMean, Profile, Stationary};
 use crate::learner::optimise::{Search, SearchBox};
@@ -88,8 +88,9 @@ fn rivals_and_winners_give_the_argmax_of_every_line() {
 /// Each sample's a · z_s for a run of samples at once equals nalgebra's dot of a with Z's
 /// column, bit for bit, for 1 to 70 representers and 1 to 13 samples (the eights' and fours'
 /// remainders), every run of them, in both instruction sets. Summing in another order (one
-/// running sum, or the pairs added in another order) or reading the run from its first sample
-/// but not from `from` fails it.
+/// running sum, or the pairs added in another order), reading the run from its first sample but
+/// not from `from`, or stepping from panel to panel by a's length and not Z's (Z has up to two
+/// representers more than a) fails it.
 #[test]
 fn projections_are_nalgebras_dots() {
     let mut rng = ChaCha8Rng::seed_from_u64(13);
@@ -98,12 +99,16 @@ fn projections_are_nalgebras_dots() {
         let a = nalgebra::DVector::from_fn(r, |_, _| rng.random::<f64>() - 0.5);
         let z = DMatrix::from_fn(r, s, |_, _| rng.random::<f64>() * 4.0 - 2.0);
         let want: Vec<u64> = z.column_iter().map(|c| a.dot(&c).to_bits()).collect();
-        let zt = z.transpose();
+        // Z with more representers than a: a reads the first of them.
+        let extra = DMatrix::from_fn(case % 3, s, |_, _| rng.random::<f64>());
+        let panels = Panels::new(&DMatrix::from_fn(r + case % 3, s, |i, c| {
+            if i < r { z[(i, c)] } else { extra[(i - r, c)] }
+        }));
         for baseline in [false, true] {
             for from in 0..s {
                 for to in from + 1..=s {
                     let mut got = vec![0.0; to - from];
-                    let mut run = || project(a.as_slice(), zt.as_slice(), s, from, &mut got);
+                    let mut run = || project(a.as_slice(), &panels, from, &mut got);
                     if baseline {
                         crate::gp::simd::baseline(run);
                     } else {
