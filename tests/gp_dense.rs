@@ -6,7 +6,7 @@
 
 use std::f64::consts::TAU;
 
-use fcps::gp::dense::{cholesky, lower_inverse, sub_gram, sub_scaled_wtw};
+use fcps::gp::dense::{cholesky, lower_inverse, sub_cross, sub_gram, sub_scaled_wtw};
 use fcps::gp::{InputScaling, Kernel, Profile, Stationary, exp, simd};
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
@@ -185,6 +185,56 @@ fn posterior_covariance_products_equal_nalgebras_gemm_tr_bit_for_bit() {
         let w = model.whiten(&xs).unwrap_or_else(|e| panic!("{e}"));
         let cross = model.cross_cov(&w, &w);
         assert_eq!(bits(&model.cov(&w)), bits(&cross), "cov, n {n}, m {m}");
+    }
+}
+
+/// The posterior cross-covariance's K(A, B) − V_aᵀ V_b ([`sub_cross`]) is nalgebra's
+/// `gemm_tr(−1, V_a, V_b, 1)` bit for bit, in either instruction set, for n from 0 to 19 rows
+/// (the chunks of eight and their remainders) and 0 to 5 columns each side (the pairs and their
+/// remainder), with C, V_a and V_b of unrelated values, and for `Gp::cross_cov` of whitened sets.
+/// Pairing the partial sums otherwise, or writing one column's dots to another, fails it.
+#[test]
+fn cross_covariance_equals_nalgebras_gemm_tr_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(61);
+    for n in 0..20 {
+        for (ma, mb) in [(0, 2), (2, 0), (1, 1), (2, 3), (5, 4), (4, 5)] {
+            let mut draw = |r: usize, c: usize| {
+                DMatrix::from_fn(r, c, |_, _| {
+                    (rng.random::<f64>() - 0.5) * 1e2_f64.powf(rng.random())
+                })
+            };
+            let (va, vb, c0) = (draw(n, ma), draw(n, mb), draw(ma, mb));
+            let mut want = c0.clone();
+            want.gemm_tr(-1.0, &va, &vb, 1.0);
+            let mut got = c0.clone();
+            sub_cross(&mut got, &va, &vb);
+            assert_eq!(bits(&got), bits(&want), "n {n}, {ma} × {mb}");
+            let mut base = c0.clone();
+            simd::baseline(|| sub_cross(&mut base, &va, &vb));
+            assert_eq!(bits(&base), bits(&want), "baseline, n {n}, {ma} × {mb}");
+        }
+    }
+    // Gp::cross_cov of a whitened set with itself against Gp::cov of it (K** − VᵀV by
+    // `sub_gram`, held to gemm_tr above), and its shape between two sets.
+    for (n, ma, mb) in [(9, 8, 3), (40, 17, 10), (130, 40, 11)] {
+        let x = random_points(&mut rng, n, 3, -2.0, 2.0);
+        let model = gp(
+            spec(Profile::SquaredExp, vec![0.8, 1.1, 0.6]),
+            &x,
+            outputs(&mut rng, n, 2),
+        );
+        let whiten = |rng: &mut ChaCha8Rng, m: usize| {
+            model
+                .whiten(&random_points(rng, m, 3, -2.0, 2.0))
+                .unwrap_or_else(|e| panic!("{e}"))
+        };
+        let (a, b) = (whiten(&mut rng, ma), whiten(&mut rng, mb));
+        assert_eq!(
+            bits(&model.cross_cov(&a, &a)),
+            bits(&model.cov(&a)),
+            "n {n}"
+        );
+        assert_eq!(model.cross_cov(&a, &b).shape(), (ma, mb));
     }
 }
 

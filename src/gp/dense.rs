@@ -86,19 +86,69 @@ fn sub_scaled_gram(a: &mut DMatrix<f64>, v: &DMatrix<f64>, t: f64, triangular: b
     }
 }
 
+/// `c` ← `c` − V_aᵀ V_b for `c` m_a × m_b, V_a n × m_a and V_b n × m_b: `c.gemm_tr(−1.0, va,
+/// vb, 1.0)` bit for bit (the posterior cross-covariance K(A, B) − V_aᵀ V_b): each entry
+/// (−1)·(va_i · vb_j) + c_ij with the dot in `gemm_tr`'s order, a column of V_b against two
+/// columns of V_a a pass.
+pub fn sub_cross(c: &mut DMatrix<f64>, va: &DMatrix<f64>, vb: &DMatrix<f64>) {
+    let (n, ma) = va.shape();
+    let mb = vb.ncols();
+    assert!(
+        vb.nrows() == n && c.nrows() == ma && c.ncols() == mb,
+        "sub_cross: V_a {n}×{ma}, V_b {}×{mb}, C {}×{}",
+        vb.nrows(),
+        c.nrows(),
+        c.ncols()
+    );
+    // `gemm_tr`'s alpha: each entry alpha · dot + 1 · c_ij, and 1 · c_ij is c_ij.
+    const ALPHA: f64 = -1.0;
+    let mut dots = vec![0.0; ma];
+    for (j, mut col) in c.column_iter_mut().enumerate() {
+        dots_with(
+            &vb.as_slice()[j * n..(j + 1) * n],
+            va.as_slice(),
+            n,
+            &mut dots,
+        );
+        for (v, d) in col.iter_mut().zip(&dots) {
+            // In gemm_tr's order of operands (a NaN's payload depends on it).
+            let x = ALPHA * d + *v;
+            *v = x;
+        }
+    }
+}
+
 avx2_or_baseline! {
     /// The dots of column i of `w` (column-major, n rows) with columns 0..=i into `out`, each
     /// from row `from` (a multiple of eight) on.
     fn column_dots(w: &[f64], n: usize, i: usize, from: usize, out: &mut [f64]) = column_dots_body;
 }
 
+avx2_or_baseline! {
+    /// The dots of `x` (n values) with the columns of `w` (column-major, n rows, as many columns
+    /// as `out` holds) into `out`.
+    fn dots_with(x: &[f64], w: &[f64], n: usize, out: &mut [f64]) = dots_with_body;
+}
+
 #[inline(always)]
 fn column_dots_body(w: &[f64], n: usize, i: usize, from: usize, out: &mut [f64]) {
+    dots_body(&w[i * n..(i + 1) * n], w, n, from, &mut out[..=i]);
+}
+
+#[inline(always)]
+fn dots_with_body(x: &[f64], w: &[f64], n: usize, out: &mut [f64]) {
+    dots_body(x, w, n, 0, out);
+}
+
+/// The dots of `x` with columns 0..`out.len()` of `w` (column-major, n rows) into `out`, each
+/// from row `from` (a multiple of eight) on, in `gemm_tr`'s order.
+#[inline(always)]
+fn dots_body(x: &[f64], w: &[f64], n: usize, from: usize, out: &mut [f64]) {
     let whole = n / 8 * 8;
-    let x = &w[i * n..(i + 1) * n];
+    let m = out.len();
     let mut j = 0;
-    // Two columns j a pass: the loads of column i are shared.
-    while j < i {
+    // Two columns j a pass: the loads of x are shared.
+    while j + 1 < m {
         let (y0, y1) = (&w[j * n..(j + 1) * n], &w[(j + 1) * n..(j + 2) * n]);
         let mut acc = [[f64x4::ZERO; 2]; 2];
         let mut k = from;
@@ -114,7 +164,7 @@ fn column_dots_body(w: &[f64], n: usize, i: usize, from: usize, out: &mut [f64])
         out[j + 1] = finish(acc[1], x, y1, whole);
         j += 2;
     }
-    if j <= i {
+    if j < m {
         let y = &w[j * n..(j + 1) * n];
         let mut acc = [f64x4::ZERO; 2];
         let mut k = from;

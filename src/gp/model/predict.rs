@@ -406,10 +406,11 @@ impl Gp {
     }
 
     /// The latent posterior cross-covariance between two whitened sets (m_a × m_b):
-    /// K(A, B) − V_aᵀ V_b.
+    /// K(A, B) − V_aᵀ V_b, as nalgebra's `gemm_tr` makes it, bit for bit
+    /// ([`crate::gp::dense::sub_cross`]).
     pub fn cross_cov(&self, a: &Whitened, b: &Whitened) -> DMatrix<f64> {
         let mut c = self.prior_between(a, b);
-        c.gemm_tr(-1.0, &a.v, &b.v, 1.0);
+        crate::gp::dense::sub_cross(&mut c, &a.v, &b.v);
         c
     }
 
