@@ -7,7 +7,7 @@
 use std::f64::consts::TAU;
 
 use fcps::gp::dense::{cholesky, lower_inverse, sub_cross, sub_gram, sub_scaled_wtw};
-use fcps::gp::{InputScaling, Kernel, Profile, Stationary, exp, simd};
+use fcps::gp::{InputScaling, Kernel, Profile, Stationary, Whitened, exp, simd};
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -191,8 +191,9 @@ fn posterior_covariance_products_equal_nalgebras_gemm_tr_bit_for_bit() {
 /// The posterior cross-covariance's K(A, B) − V_aᵀ V_b ([`sub_cross`]) is nalgebra's
 /// `gemm_tr(−1, V_a, V_b, 1)` bit for bit, in either instruction set, for n from 0 to 19 rows
 /// (the chunks of eight and their remainders) and 0 to 5 columns each side (the pairs and their
-/// remainder), with C, V_a and V_b of unrelated values, and for `Gp::cross_cov` of whitened sets.
-/// Pairing the partial sums otherwise, or writing one column's dots to another, fails it.
+/// remainder), with C, V_a and V_b of unrelated values; and `Gp::cross_cov` of two whitened sets
+/// is the block of `Gp::cov` of both as one set. Pairing the partial sums otherwise, or writing
+/// one column's dots to another, fails it.
 #[test]
 fn cross_covariance_equals_nalgebras_gemm_tr_bit_for_bit() {
     let mut rng = ChaCha8Rng::seed_from_u64(61);
@@ -214,8 +215,8 @@ fn cross_covariance_equals_nalgebras_gemm_tr_bit_for_bit() {
             assert_eq!(bits(&base), bits(&want), "baseline, n {n}, {ma} × {mb}");
         }
     }
-    // Gp::cross_cov of a whitened set with itself against Gp::cov of it (K** − VᵀV by
-    // `sub_gram`, held to gemm_tr above), and its shape between two sets.
+    // Gp::cross_cov of a whitened set with itself, and between two sets, against Gp::cov (K** −
+    // VᵀV by `sub_gram`, held to gemm_tr by the test above).
     for (n, ma, mb) in [(9, 8, 3), (40, 17, 10), (130, 40, 11)] {
         let x = random_points(&mut rng, n, 3, -2.0, 2.0);
         let model = gp(
@@ -223,18 +224,29 @@ fn cross_covariance_equals_nalgebras_gemm_tr_bit_for_bit() {
             &x,
             outputs(&mut rng, n, 2),
         );
-        let whiten = |rng: &mut ChaCha8Rng, m: usize| {
-            model
-                .whiten(&random_points(rng, m, 3, -2.0, 2.0))
-                .unwrap_or_else(|e| panic!("{e}"))
-        };
-        let (a, b) = (whiten(&mut rng, ma), whiten(&mut rng, mb));
+        let whiten = |p: &[f64]| model.whiten(p).unwrap_or_else(|e| panic!("{e}"));
+        let (pa, pb) = (
+            random_points(&mut rng, ma, 3, -2.0, 2.0),
+            random_points(&mut rng, mb, 3, -2.0, 2.0),
+        );
+        let (a, b) = (whiten(&pa), whiten(&pb));
         assert_eq!(
             bits(&model.cross_cov(&a, &a)),
             bits(&model.cov(&a)),
             "n {n}"
         );
-        assert_eq!(model.cross_cov(&a, &b).shape(), (ma, mb));
+        // Between two sets: the off-diagonal block of the covariance of both as one set (the
+        // same whitened columns side by side), which `sub_gram` makes as gemm_tr does.
+        let join = |x: &DMatrix<f64>, y: &DMatrix<f64>| {
+            DMatrix::from_iterator(n, ma + mb, x.iter().chain(y.iter()).copied())
+        };
+        let union = Whitened {
+            xs: [a.xs.clone(), b.xs.clone()].concat(),
+            kt: join(&a.kt, &b.kt),
+            v: join(&a.v, &b.v),
+        };
+        let block = model.cov(&union).view((0, ma), (ma, mb)).into_owned();
+        assert_eq!(bits(&model.cross_cov(&a, &b)), bits(&block), "A × B, n {n}");
     }
 }
 
