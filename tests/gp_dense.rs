@@ -2,11 +2,13 @@
 //! them in every bit, in either instruction set: the kernel's exponentials four at a time
 //! ([`exp::exp_in_place`] against `f64::exp`), the fit's A − t·WᵀW, the posterior covariance's
 //! K** − VᵀV, the Cholesky factor and its inverse ([`fcps::gp::dense`] against nalgebra's
-//! `gemm_tr`, `Cholesky` and `solve_lower_triangular`), on and off their fast paths.
+//! `gemm_tr`, `Cholesky` and `solve_lower_triangular`), on and off their fast paths; the
+//! samples' leading product ([`fcps::gp::fused::product`] against nalgebra's `*`).
 
 use std::f64::consts::TAU;
 
 use fcps::gp::dense::{cholesky, lower_inverse, sub_cross, sub_gram, sub_scaled_wtw};
+use fcps::gp::fused::{self, Operands};
 use fcps::gp::{InputScaling, Kernel, Profile, Stationary, Whitened, exp, simd};
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
@@ -247,6 +249,46 @@ fn cross_covariance_equals_nalgebras_gemm_tr_bit_for_bit() {
         };
         let block = model.cov(&union).view((0, ma), (ma, mb)).into_owned();
         assert_eq!(bits(&model.cross_cov(&a, &b)), bits(&block), "A × B, n {n}");
+    }
+}
+
+/// The fused product of strided operands ([`fused::product`], the joint samples' leading sums)
+/// is nalgebra's `*` of the same matrices bit for bit, in either instruction set: at rows around
+/// its tiles' 12, 8 and 4 (and below six, nalgebra's other path), inner dimensions from 1 to
+/// past matrixmultiply's one block of 256, and columns around its fours, b's columns strided.
+/// Summing the terms unfused (in the tiles or in the rows past them) or in another order fails it.
+#[test]
+fn fused_product_equals_nalgebras_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(67);
+    let mut draw = |len: usize| -> Vec<f64> {
+        (0..len)
+            .map(|_| (rng.random::<f64>() - 0.5) * 1e3_f64.powf(rng.random()))
+            .collect()
+    };
+    for m in [0, 1, 5, 6, 7, 11, 12, 13, 20, 23, 24, 28, 200] {
+        for k in [1, 5, 6, 7, 31, 32, 33, 256, 257] {
+            for n in [0, 3, 5, 6, 7, 9, 13] {
+                let ldb = k + 3;
+                let (a, b) = (draw(m * k), draw(n * ldb));
+                let o = Operands {
+                    a: &a,
+                    m,
+                    k,
+                    b: &b,
+                    ldb,
+                    n,
+                };
+                let (am, bm) = o.matrices();
+                let want = &am * &bm;
+                // The views the samples' product is of: a's leading columns, b's first rows.
+                let wide = DMatrix::from_column_slice(ldb, n, &b);
+                assert_eq!(bits(&(&am * wide.rows(0, k))), bits(&want), "views");
+                let got = fused::product(o);
+                assert_eq!(bits(&got), bits(&want), "{m} × {k} × {n}");
+                let base = simd::baseline(|| fused::product(o));
+                assert_eq!(bits(&base), bits(&want), "baseline, {m} × {k} × {n}");
+            }
+        }
     }
 }
 

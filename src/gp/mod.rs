@@ -12,6 +12,7 @@ mod error;
 pub mod exp;
 pub mod factor;
 pub mod fit;
+pub mod fused;
 pub mod kernel;
 pub mod model;
 pub mod product;

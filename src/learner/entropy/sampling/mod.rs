@@ -1,7 +1,7 @@
 //! The Monte Carlo side of entropy search: joint samples (pivoted Cholesky), argmax counts and the
 //! entropy of p_opt, and the weighted draw of representers.
 
-use nalgebra::{DMatrix, DMatrixView};
+use nalgebra::DMatrix;
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
@@ -10,6 +10,7 @@ use super::dots::dot;
 #[cfg(target_arch = "x86_64")]
 use super::isa::Avx2;
 use super::isa::{Baseline, Isa};
+use crate::gp::fused::{self, Operands};
 use crate::gp::{Gp, GpError, Outputs, Whitened};
 
 /// The entropy −Σ p (log p + log u), log 0 taken as [`LOG_ZERO`](super::LOG_ZERO).
@@ -196,7 +197,7 @@ pub(super) fn joint_argmax_frequencies(
     let mut counts = vec![0usize; m];
     let mut done = 0;
     let stride = z.nrows();
-    by_sample_blocks(&l.columns(0, lead), &z.rows(0, lead), |p| {
+    by_sample_blocks(&l, z, lead, |p| {
         let zs = &z.as_slice()[done * stride..(done + p.ncols()) * stride];
         let z_rest = RestOfZ {
             columns: zs,
@@ -392,22 +393,35 @@ fn dots4(xs: [&[f64]; 4], y: &[f64]) -> [f64; 4] {
     finish_sums(&acc, xs, y)
 }
 
-/// L Z a block of [`SAMPLE_BLOCK`] columns at a time, in order, each handed to `each`: every
-/// entry the same sum as in the whole product (a last block of at most 5 columns, which nalgebra
-/// would multiply another way, joins the one before it).
+/// L Z over the first `lead` columns of L and rows of Z, a block of [`SAMPLE_BLOCK`] columns at
+/// a time, in order, each handed to `each`: every entry the same sum as in nalgebra's whole
+/// product (a last block of at most 5 columns, which nalgebra would multiply another way, joins
+/// the one before it), by [`fused::product`] from L and Z in place.
 fn by_sample_blocks(
-    l: &DMatrixView<'_, f64>,
-    z: &DMatrixView<'_, f64>,
+    l: &DMatrix<f64>,
+    z: &DMatrix<f64>,
+    lead: usize,
     mut each: impl FnMut(&DMatrix<f64>),
 ) {
-    let s = z.ncols();
+    let (m, stride, s) = (l.nrows(), z.nrows(), z.ncols());
+    assert!(
+        lead <= l.ncols() && lead <= stride,
+        "L and Z have the leading pivots"
+    );
     let mut start = 0;
     while start < s {
         let mut width = SAMPLE_BLOCK.min(s - start);
         if s - start - width <= 5 {
             width = s - start;
         }
-        each(&(l * z.columns(start, width)));
+        each(&fused::product(Operands {
+            a: &l.as_slice()[..m * lead],
+            m,
+            k: lead,
+            b: &z.as_slice()[start * stride..],
+            ldb: stride,
+            n: width,
+        }));
         start += width;
     }
 }

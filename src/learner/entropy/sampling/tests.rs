@@ -154,7 +154,7 @@ fn bounded_counts_equal_the_counts_of_every_value() {
         let l = normals(200, 150, &mut rng);
         let whole_lz = &l * z.rows(0, 150);
         let mut blocks = Vec::new();
-        super::by_sample_blocks(&l.columns(0, 150), &z.rows(0, 150), |b| {
+        super::by_sample_blocks(&l, &z, 150, |b| {
             blocks.extend(b.iter().map(|v| v.to_bits()))
         });
         assert_eq!(
