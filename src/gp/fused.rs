@@ -146,7 +146,10 @@ unsafe fn tile<const R: usize>(o: Operands<'_>, i0: usize, j0: usize, c: &mut [f
         let mut acc = [[_mm256_setzero_pd(); R]; 4];
         let ap = a.as_ptr().add(i0);
         for kk in 0..k {
-            let av: [__m256d; R] = std::array::from_fn(|r| _mm256_loadu_pd(ap.add(kk * m + 4 * r)));
+            let mut av: [__m256d; R] = [_mm256_setzero_pd(); R];
+            for (r, v) in av.iter_mut().enumerate() {
+                *v = _mm256_loadu_pd(ap.add(kk * m + 4 * r));
+            }
             for (q, col) in cols.iter().enumerate() {
                 let bv = _mm256_broadcast_sd(&*col.add(kk));
                 for r in 0..R {

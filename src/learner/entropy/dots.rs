@@ -91,7 +91,7 @@ pub(super) fn run_sums_avx2(
     to: usize,
 ) {
     use std::arch::x86_64::{
-        __m256d, _mm256_add_pd, _mm256_loadu_pd, _mm256_mul_pd, _mm256_storeu_pd,
+        __m256d, _mm256_add_pd, _mm256_loadu_pd, _mm256_mul_pd, _mm256_setzero_pd, _mm256_storeu_pd,
     };
     if from >= to {
         return;
@@ -108,8 +108,13 @@ pub(super) fn run_sums_avx2(
     // k + 8 ≤ to, within every length (asserted), and acc's loads and stores its own 4 × 8
     // entries.
     unsafe {
-        let mut sums: [[__m256d; 2]; 4] =
-            std::array::from_fn(|r| [0, 4].map(|h| _mm256_loadu_pd(acc[r].as_ptr().add(h))));
+        // Loaded in place, not through closures (`array::from_fn`, `map`), which are compiled
+        // without AVX2 and call the loads out of line.
+        let mut sums: [[__m256d; 2]; 4] = [[_mm256_setzero_pd(); 2]; 4];
+        for (s, a) in sums.iter_mut().zip(acc.iter()) {
+            s[0] = _mm256_loadu_pd(a.as_ptr());
+            s[1] = _mm256_loadu_pd(a.as_ptr().add(4));
+        }
         let mut k = from;
         while k < to {
             let yp = y.as_ptr().add(k);
