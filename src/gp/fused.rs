@@ -7,7 +7,9 @@
 //! the inner dimension (one block when it is shorter). Its 8 × 4 tiles are filled from packed
 //! copies of a and b and rotate b's lanes through shuffles, which this CPU (Zen 1) splits into
 //! many micro-operations. [`product`] makes the same chain per output, from the operands in
-//! place: a column of four rows of a against one of b broadcast, eight accumulators a tile.
+//! place: three registers of a's column (12 rows) against each of four entries of b broadcast,
+//! twelve accumulators a tile. On a CPU with AVX-512, matrixmultiply's own kernel makes the
+//! same chains too (one accumulator per output, fused, k in order).
 
 use nalgebra::DMatrix;
 
