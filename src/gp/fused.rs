@@ -49,11 +49,19 @@ impl Operands<'_> {
 /// a · b, equal in every bit to nalgebra's product of the same matrices (the views a and b
 /// are of, or [`Operands::matrices`]).
 ///
-/// Panics when the operands are shorter than their shapes say.
+/// Panics when the operands are shorter than their shapes say, or their sizes overflow.
 pub fn product(o: Operands<'_>) -> DMatrix<f64> {
     let Operands { a, m, k, b, ldb, n } = o;
+    // Checked: a size that wrapped round would let the tiles read past the slices.
+    let a_len = m.checked_mul(k);
+    let b_len = match n {
+        0 => Some(0),
+        _ => (n - 1).checked_mul(ldb).and_then(|x| x.checked_add(k)),
+    };
     assert!(
-        a.len() >= m * k && ldb >= k && (n == 0 || b.len() >= (n - 1) * ldb + k),
+        a_len.is_some_and(|len| a.len() >= len)
+            && ldb >= k
+            && b_len.is_some_and(|len| b.len() >= len),
         "product: operands shorter than their shapes"
     );
     #[cfg(target_arch = "x86_64")]
@@ -166,5 +174,28 @@ unsafe fn tile<const R: usize>(o: Operands<'_>, i0: usize, j0: usize, c: &mut [f
                 _mm256_storeu_pd(out.add(4 * r), _mm256_add_pd(*v, zero));
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Operands, product};
+
+    /// A stride whose (n − 1)·ldb wraps round to a few entries is refused before any read,
+    /// not let through to the tiles (5·ldb = 2⁶⁴ + 4 here: 4 after wrapping, within b).
+    #[test]
+    #[should_panic(expected = "operands shorter than their shapes")]
+    fn a_stride_that_overflows_is_refused() {
+        let (a, b) = (vec![1.0; 36], vec![1.0; 16]);
+        let ldb = usize::MAX / 5 + 1;
+        assert_eq!(ldb.wrapping_mul(5), 4);
+        product(Operands {
+            a: &a,
+            m: 6,
+            k: 6,
+            b: &b,
+            ldb,
+            n: 6,
+        });
     }
 }
